@@ -1,0 +1,63 @@
+# gp-overtake — the two commands: `make demo` and `make test`.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+STAMP := $(VENV)/.installed
+DEV_STAMP := $(VENV)/.installed-dev
+export SDL_VIDEODRIVER ?= offscreen
+export PYGAME_HIDE_SUPPORT_PROMPT := 1
+export MPLBACKEND ?= Agg
+
+.PHONY: venv dev demo test test-fast lint format bench-env bench-agent bench train-rl clean
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install --quiet --upgrade pip
+
+# torch first, pinned: 2.13.0 is a local CPU build here; an open range would pull CUDA.
+$(STAMP): $(VENV)/bin/python pyproject.toml
+	$(PIP) install --quiet torch==2.13.0
+	$(PIP) install --quiet -e .
+	touch $@
+
+$(DEV_STAMP): $(STAMP)
+	$(PIP) install --quiet -e ".[dev,rl,video]"
+	touch $@
+
+venv: $(STAMP)
+
+dev: $(DEV_STAMP)
+
+demo: $(STAMP)
+	$(PY) scripts/reproduce_paper.py --out outputs/paper
+
+test: $(DEV_STAMP)
+	$(PY) -m pytest -n 2 -q
+
+# Local loop: skips the long soak runs.
+test-fast: $(DEV_STAMP)
+	$(PY) -m pytest -n 2 -q -m "not soak"
+
+lint: $(DEV_STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: $(DEV_STAMP)
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
+
+bench-env: $(STAMP)
+	$(PY) scripts/bench_env.py
+
+bench-agent: $(STAMP)
+	$(PY) scripts/bench_agent.py
+
+bench: $(DEV_STAMP)
+	$(PY) scripts/benchmark.py --out outputs/bench
+
+train-rl: $(DEV_STAMP)
+	$(PY) scripts/train_rl.py --algo ppo sac
+
+clean:
+	rm -rf $(VENV) outputs .pytest_cache .ruff_cache

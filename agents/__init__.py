@@ -1,0 +1,1 @@
+"""agents: controllers for ``Overtake-v0`` behind one interface (see :mod:`agents.base`)."""

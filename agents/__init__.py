@@ -1,1 +1,14 @@
-"""agents: controllers for ``Overtake-v0`` behind one interface (see :mod:`agents.base`)."""
+"""agents: controllers for ``Overtake-v0`` behind one interface (see :mod:`agents.base`).
+
+``agents.make(name, env, **options)`` with a name from ``agents.AGENTS``.
+"""
+
+from agents.base import AGENTS, Agent, agent_class, make, register
+
+register("gp_smpc", "agents.smpc_agent:GPSMPCAgent")
+register("mpc", "agents.smpc_agent:MPCAgent")
+register("smpc_fixed", "agents.smpc_agent:FixedSMPCAgent")
+register("rule", "agents.rule:RuleAgent")
+register("idle", "agents.rule:IdleAgent")
+
+__all__ = ["AGENTS", "Agent", "agent_class", "make", "register"]

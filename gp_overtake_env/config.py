@@ -33,6 +33,14 @@ class ConfigError(ValueError):
 
 
 def _vector(name: str, value: Any, length: int) -> tuple[float, ...]:
+    if (
+        isinstance(value, (tuple, list))
+        and len(value) == length
+        and all(type(v) is float or type(v) is int for v in value)
+    ):
+        out = tuple(float(v) for v in value)  # the common case, without numpy's overhead
+        if all(math.isfinite(v) for v in out):
+            return out
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -86,9 +94,10 @@ def _flag(name: str, value: Any) -> bool:
 
 def _reject_unknown(cls: type, data: Mapping[str, Any]) -> None:
     valid = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(data) - set(valid))
+    unknown = sorted(set(data) - set(valid), key=str)
     if unknown:
-        raise ConfigError(f"unknown {cls.__name__} key(s) {unknown}; valid keys are: {', '.join(valid)}")
+        what = "reward" if cls is RewardWeights else "config"
+        raise ConfigError(f"unknown {what} key(s) {unknown}; valid keys are: {', '.join(valid)}")
 
 
 @dataclass(frozen=True)
@@ -220,6 +229,8 @@ class OvertakeConfig:
         s(self, "ev_init", _vector("ev_init", self.ev_init, 4))
         if self.ev_init[3] < 0:
             raise ConfigError(f"config field 'ev_init' speed must be >= 0, got {self.ev_init[3]}")
+        if not -math.pi <= self.ev_init[2] <= math.pi:
+            raise ConfigError(f"config field 'ev_init' heading must be in [-pi, pi], got {self.ev_init[2]}")
         for name in ("ev_u_min", "ev_u_max", "ev_du_max", "tv_u_min", "tv_u_max"):
             s(self, name, _vector(name, getattr(self, name), 2))
         for lo, hi in (("ev_u_min", "ev_u_max"), ("tv_u_min", "tv_u_max")):

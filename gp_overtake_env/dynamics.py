@@ -17,8 +17,9 @@ Target vehicle (TV): the paper's discrete double integrator ``xi+ = A xi + B u``
 state ``[x, vx, y, vy]`` and input ``[ux, uy]`` (``results.tex``), and its saturated
 linear feedback ``u = clip(K (xi - xi_ref))``.
 
-The step functions work on Python floats internally: for 4-vectors that is several times
-faster than numpy arithmetic, and the env steps in microseconds because of it.
+The step functions work on Python floats internally (:func:`ev_advance`, :func:`tv_advance`
+take and return floats): for 4-vectors that is several times faster than numpy arithmetic,
+and the env steps in microseconds because of it.
 """
 
 from __future__ import annotations
@@ -52,24 +53,58 @@ def ev_derivative(state: ArrayLike, u: ArrayLike, l_f: float, l_r: float) -> np.
 
 
 def ev_step(state: ArrayLike, u: ArrayLike, dt: float, substeps: int, l_f: float, l_r: float) -> np.ndarray:
-    """Advance the EV by ``dt`` with ``u`` held constant, RK4 with ``substeps`` steps."""
+    """Advance the EV by ``dt`` with ``u`` held constant, RK4 with ``substeps`` steps.
+
+    Under braking the car stops and stays stopped: a substep in which the speed would cross
+    zero is integrated only up to the standstill time ``v / |a|`` (so no RK4 stage ever sees a
+    negative speed, which would move the car backwards), and the rest of the hold stands still.
+    ``v' = a`` and ``phi' = v sin(alpha) / l_r`` are polynomial in time, so RK4 is exact for
+    ``v`` and ``phi``; only ``s`` and ``d`` carry the ``O(h^4)`` error.
+    """
     s, d, phi, v = (float(z) for z in state)
-    a = float(u[0])
-    alpha = slip_angle(float(u[1]), l_f, l_r)
+    return np.array(ev_advance(s, d, phi, v, float(u[0]), float(u[1]), dt, substeps, l_f, l_r))
+
+
+def ev_advance(
+    s: float,
+    d: float,
+    phi: float,
+    v: float,
+    a: float,
+    delta: float,
+    dt: float,
+    substeps: int,
+    l_f: float,
+    l_r: float,
+) -> tuple[float, float, float, float]:
+    """:func:`ev_step` on Python floats, returning the new ``(s, d, phi, v)`` (the env's hot path)."""
+    cos, sin = math.cos, math.sin
+    alpha = math.atan(l_r / (l_r + l_f) * math.tan(delta))
+    yaw = sin(alpha) / l_r  # phi' per unit speed
     h = dt / substeps
     for _ in range(substeps):
-        k1 = _ev_rhs(phi, v, a, alpha, l_r)
-        k2 = _ev_rhs(phi + 0.5 * h * k1[2], v + 0.5 * h * k1[3], a, alpha, l_r)
-        k3 = _ev_rhs(phi + 0.5 * h * k2[2], v + 0.5 * h * k2[3], a, alpha, l_r)
-        k4 = _ev_rhs(phi + h * k3[2], v + h * k3[3], a, alpha, l_r)
-        w = h / 6.0
-        s += w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-        d += w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-        phi += w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-        v += w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-        if v < 0.0:
-            v = 0.0
-    return np.array((s, d, phi, v))
+        tau, stops = h, False
+        if a < 0.0 and v + a * h <= 0.0:
+            tau, stops = -v / a, True  # reaches standstill within this substep
+        if tau > 0.0:
+            v_mid, v_end = v + 0.5 * a * tau, v + a * tau
+            # RK4 stages of (s', d', phi'); the stage speeds are exact since v' = a is constant.
+            p1 = v * yaw
+            p2 = p3 = v_mid * yaw
+            p4 = v_end * yaw
+            h1 = phi + alpha
+            h2 = h1 + 0.5 * tau * p1
+            h3 = h1 + 0.5 * tau * p2
+            h4 = h1 + tau * p3
+            w = tau / 6.0
+            s += w * (v * cos(h1) + 2.0 * v_mid * (cos(h2) + cos(h3)) + v_end * cos(h4))
+            d += w * (v * sin(h1) + 2.0 * v_mid * (sin(h2) + sin(h3)) + v_end * sin(h4))
+            phi += w * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
+            v = v_end
+        if stops:
+            v = 0.0  # braking at standstill does not reverse the car: nothing moves any more
+            break
+    return s, d, phi, max(v, 0.0)
 
 
 def ev_jacobians(state: ArrayLike, u: ArrayLike, l_f: float, l_r: float) -> tuple[np.ndarray, np.ndarray]:
@@ -111,11 +146,17 @@ def tv_matrices(dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def tv_step(tv_state: ArrayLike, u: ArrayLike, dt: float) -> np.ndarray:
-    """``A xi + B u`` for the TV, written out (it is the hot path of the env)."""
+    """``A xi + B u`` for the TV (see :func:`tv_matrices`)."""
     x, vx, y, vy = (float(z) for z in tv_state)
-    ux, uy = float(u[0]), float(u[1])
+    return np.array(tv_advance(x, vx, y, vy, float(u[0]), float(u[1]), dt))
+
+
+def tv_advance(
+    x: float, vx: float, y: float, vy: float, ux: float, uy: float, dt: float
+) -> tuple[float, float, float, float]:
+    """:func:`tv_step` written out on Python floats (the env's hot path)."""
     half = 0.5 * dt * dt
-    return np.array((x + dt * vx + half * ux, vx + dt * ux, y + dt * vy + half * uy, vy + dt * uy))
+    return x + dt * vx + half * ux, vx + dt * ux, y + dt * vy + half * uy, vy + dt * uy
 
 
 def tv_feedback(
@@ -126,12 +167,16 @@ def tv_feedback(
     u_max: ArrayLike,
 ) -> tuple[float, float]:
     """Saturated TV feedback ``clip(K (xi - xi_ref), u_min, u_max)``."""
-    e = [float(tv_state[i]) - float(tv_ref[i]) for i in range(4)]
-    ux = sum(gain[0][i] * e[i] for i in range(4))
-    uy = sum(gain[1][i] * e[i] for i in range(4))
-    return (min(max(ux, u_min[0]), u_max[0]), min(max(uy, u_min[1]), u_max[1]))
+    e0, e1 = float(tv_state[0]) - float(tv_ref[0]), float(tv_state[1]) - float(tv_ref[1])
+    e2, e3 = float(tv_state[2]) - float(tv_ref[2]), float(tv_state[3]) - float(tv_ref[3])
+    k0, k1 = gain[0], gain[1]
+    ux = k0[0] * e0 + k0[1] * e1 + k0[2] * e2 + k0[3] * e3
+    uy = k1[0] * e0 + k1[1] * e1 + k1[2] * e2 + k1[3] * e3
+    return min(max(ux, u_min[0]), u_max[0]), min(max(uy, u_min[1]), u_max[1])
 
 
 def wrap_angle(angle: float) -> float:
-    """Wrap to ``[-pi, pi)``."""
+    """Wrap to ``[-pi, pi)`` (an angle already inside is returned unchanged, bit for bit)."""
+    if -math.pi <= angle < math.pi:
+        return angle
     return (angle + math.pi) % (2.0 * math.pi) - math.pi

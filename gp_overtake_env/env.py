@@ -13,12 +13,13 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from gp_overtake_env.config import OvertakeConfig
-from gp_overtake_env.dynamics import ev_step, tv_step, wrap_angle
-from gp_overtake_env.geometry import rectangles_overlap
+from gp_overtake_env.dynamics import ev_advance, tv_advance, wrap_angle
+from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap
 from gp_overtake_env.opponents import TVBehavior, make_behavior
 from gp_overtake_env.scenarios import Scenario, get_scenario
 
 OBS_NAMES = ("s", "d", "phi", "v", "x", "vx", "y", "vy")
+REWARD_TERMS = ("progress", "speed", "centering", "heading", "effort", "collision", "off_road", "overtake")
 
 
 class OvertakeEnv(gym.Env):
@@ -150,7 +151,9 @@ class OvertakeEnv(gym.Env):
         self._ev: tuple[float, float, float, float] | None = None
         self._tv: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._behavior: TVBehavior | None = None
-        self._last_action = np.zeros(2)
+        self._last_action = (0.0, 0.0)
+        self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
+        self._noise_std: float | tuple[float, ...] | None = None
         self._step = 0
         self._history: deque[tuple[tuple[float, ...], tuple[float, ...]]] = deque(maxlen=30)
         self._overlay: Any = None
@@ -165,17 +168,21 @@ class OvertakeEnv(gym.Env):
             drawn = {k: v for k, v in drawn.items() if k not in self._user_keys}
             cfg = cfg.replace(**drawn)
         self.config = cfg
+        # Per-episode constants of step(), read once here instead of from the config each step.
+        self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
+        self._noise_std = cfg.sensor_noise_std if np.any(np.asarray(cfg.sensor_noise_std) > 0.0) else None
         self._ev = tuple(cfg.ev_init)
         self._tv = tuple(cfg.tv_init)
         self._behavior = make_behavior(cfg)
         self._behavior.reset(self._tv, self._ev)
-        self._last_action = np.zeros(2)
+        self._last_action = (0.0, 0.0)
         self._step = 0
         self._history.clear()
         self._history.append((self._ev, self._tv))
         self._overlay = None
         obs = self._observe()
-        info = self._info(False, False, False, {}, np.zeros(2), np.zeros(2), (0.0, 0.0))
+        rewards = dict.fromkeys(REWARD_TERMS, 0.0)
+        info = self._info(False, False, False, rewards, np.zeros(2), (0.0, 0.0), (0.0, 0.0))
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -185,42 +192,50 @@ class OvertakeEnv(gym.Env):
             raise ResetNeeded("Cannot call env.step() before calling env.reset()")
         cfg = self.config
         action_raw = self._validate_action(action)
-        applied = np.clip(action_raw, cfg.ev_u_min, cfg.ev_u_max)
+        (a_lo, delta_lo), (a_hi, delta_hi) = self._u_lo, self._u_hi
+        a = min(max(float(action_raw[0]), a_lo), a_hi)
+        delta = min(max(float(action_raw[1]), delta_lo), delta_hi)
         if cfg.enforce_input_rate:
-            du = np.asarray(cfg.ev_du_max)
-            applied = np.clip(applied, self._last_action - du, self._last_action + du)
-        gap_before = self._ev[0] - self._tv[0]
+            (a_prev, delta_prev), (da, ddelta) = self._last_action, cfg.ev_du_max
+            a = min(max(a, a_prev - da), a_prev + da)
+            delta = min(max(delta, delta_prev - ddelta), delta_prev + ddelta)
+        ev_before, tv_before = self._ev, self._tv
 
         # The TV reacts to the current states; then both move over one period.
-        tv_action = self._behavior.control(self._ev, self._tv)
-        s, d, phi, v = ev_step(self._ev, applied, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
-        self._ev = (float(s), float(d), wrap_angle(float(phi)), float(v))
-        self._tv = tuple(float(z) for z in tv_step(self._tv, tv_action, cfg.dt))
-        self._last_action = applied
+        ux, uy = self._behavior.control(ev_before, tv_before)
+        s, d, phi, v = ev_advance(*ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
+        self._ev = (s, d, wrap_angle(phi), v)
+        self._tv = tv_advance(*tv_before, ux, uy, cfg.dt)
+        self._last_action = (a, delta)
         self._step += 1
         self._history.append((self._ev, self._tv))
 
-        collision = rectangles_overlap(
-            (self._ev[0], self._ev[1], self._ev[2]), self._tv_pose(), cfg.veh_length, cfg.veh_width
+        # Collision: the oriented rectangles overlap at the end of the step, or the EV went
+        # through the TV within it (only possible at a closing speed above ~2 * veh_width / dt).
+        ev_pose, tv_pose = (s, d, phi), self._tv_pose(self._tv)
+        collision = rectangles_overlap(ev_pose, tv_pose, cfg.veh_length, cfg.veh_width) or (
+            swept_rectangles_overlap(
+                ev_before[:3], ev_pose, self._tv_pose(tv_before), tv_pose, cfg.veh_length, cfg.veh_width
+            )
         )
-        off_road = abs(self._ev[1]) > cfg.d_max
-        overtaken = self._ev[0] - self._tv[0] >= cfg.veh_length
-        rewards = self._reward_terms(gap_before, applied, collision, off_road, overtaken)
+        off_road = abs(d) > self._d_max
+        overtaken = s - self._tv[0] >= cfg.veh_length
+        rewards = self._reward_terms(ev_before[0] - tv_before[0], a, delta, collision, off_road, overtaken)
         terminated = (
             (collision and cfg.terminate_on_collision)
             or (off_road and cfg.terminate_on_off_road)
             or (overtaken and cfg.terminate_on_overtake)
         )
         obs = self._observe()
-        info = self._info(collision, off_road, overtaken, rewards, action_raw, applied, tv_action)
+        info = self._info(collision, off_road, overtaken, rewards, action_raw, (a, delta), (ux, uy))
         if self.render_mode == "human":
             self.render()
-        return obs, sum(rewards.values()), bool(terminated), False, info
+        return obs, sum(rewards.values()), terminated, False, info
 
     # ------------------------------------------------------------------------------------
     def _validate_action(self, action: Any) -> np.ndarray:
         try:
-            arr = np.asarray(action, dtype=np.float64)
+            arr = np.array(action, dtype=np.float64)  # a copy: info["action_raw"] is ours
         except (TypeError, ValueError) as exc:
             raise ValueError(f"action must be numeric [a, delta], got {action!r}") from exc
         if arr.shape != (2,):
@@ -229,32 +244,35 @@ class OvertakeEnv(gym.Env):
             raise ValueError(f"action must be finite, got {arr.tolist()}")
         return arr
 
-    def _tv_pose(self) -> tuple[float, float, float]:
-        x, vx, y, vy = self._tv
-        heading = math.atan2(vy, vx) if abs(vx) > 1e-3 else 0.0
-        return (x, y, heading)
+    @staticmethod
+    def _tv_pose(tv: tuple[float, float, float, float]) -> tuple[float, float, float]:
+        """The TV's rectangle pose ``(x, y, heading)``: its heading is that of its velocity."""
+        x, vx, y, vy = tv
+        return (x, y, math.atan2(vy, vx) if abs(vx) > 1e-3 else 0.0)
 
     def _observe(self) -> np.ndarray:
         obs = np.array(self._ev + self._tv)
-        std = self.config.sensor_noise_std
-        if np.any(np.asarray(std) > 0.0):
-            obs[4:] += self.np_random.normal(0.0, std, size=4)
+        if self._noise_std is not None:
+            obs[4:] += self.np_random.normal(0.0, self._noise_std, size=4)
         return obs
 
     def _reward_terms(
-        self, gap_before: float, u: np.ndarray, collision: bool, off_road: bool, overtaken: bool
+        self, gap_before: float, a: float, delta: float, collision: bool, off_road: bool, overtaken: bool
     ) -> dict[str, float]:
         cfg, w = self.config, self.config.reward
         s, d, phi, v = self._ev
-        a_bound = cfg.ev_u_max[0] if u[0] >= 0.0 else -cfg.ev_u_min[0]
+        # Each input normalised by its bound; a zero bound admits only a zero input.
+        a_bound = cfg.ev_u_max[0] if a >= 0.0 else -cfg.ev_u_min[0]
         delta_bound = max(abs(cfg.ev_u_min[1]), abs(cfg.ev_u_max[1]))
+        effort = (a / a_bound) ** 2 if a_bound > 0.0 else 0.0
+        effort += (delta / delta_bound) ** 2 if delta_bound > 0.0 else 0.0
         v_scale = max(cfg.ev_v_ref, 1.0)
         return {
             "progress": w.progress * ((s - self._tv[0]) - gap_before),
             "speed": -w.speed * ((v - cfg.ev_v_ref) / v_scale) ** 2,
-            "centering": -w.centering * (d / cfg.d_max) ** 2,
+            "centering": -w.centering * (d / self._d_max) ** 2,
             "heading": -w.heading * phi * phi,
-            "effort": -w.effort * float((u[0] / a_bound) ** 2 + (u[1] / delta_bound) ** 2),
+            "effort": -w.effort * effort,
             "collision": -w.collision if collision else 0.0,
             "off_road": -w.off_road if off_road else 0.0,
             "overtake": w.overtake if overtaken else 0.0,
@@ -266,13 +284,13 @@ class OvertakeEnv(gym.Env):
         return {
             "ev_state": np.array(self._ev),
             "tv_state": np.array(self._tv),
-            "collision": bool(collision),
-            "off_road": bool(off_road),
-            "overtaken": bool(overtaken),
+            "collision": collision,
+            "off_road": off_road,
+            "overtaken": overtaken,
             "rewards": rewards,
-            "action_raw": np.array(action_raw, dtype=np.float64),
-            "action_applied": np.array(applied, dtype=np.float64),
-            "tv_action": np.array(tv_action, dtype=np.float64),
+            "action_raw": action_raw,
+            "action_applied": np.array(applied),
+            "tv_action": np.array(tv_action),
             "step": self._step,
         }
 

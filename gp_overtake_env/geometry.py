@@ -50,6 +50,40 @@ def rectangles_overlap(
     return True
 
 
+def swept_rectangles_overlap(
+    a0: tuple[float, float, float],
+    a1: tuple[float, float, float],
+    b0: tuple[float, float, float],
+    b1: tuple[float, float, float],
+    length: float,
+    width: float,
+) -> bool:
+    """Do the rectangles overlap at a pose strictly between ``0`` and ``1`` (both moving linearly)?
+
+    A check at the end of a step only misses a car that drives *through* the other one within
+    the step, which takes a relative displacement of more than ``2 * width``. The relative
+    motion is therefore sampled so that consecutive samples are at most ``width`` apart (no
+    sample at all in normal driving); the end poses are the caller's to check.
+    """
+    p_s, p_d = a0[0] - b0[0], a0[1] - b0[1]  # relative position at the start ...
+    rel_s, rel_d = (a1[0] - b1[0]) - p_s, (a1[1] - b1[1]) - p_d  # ... and its change
+    half_diagonal = 0.5 * math.hypot(length, width)
+    moved2 = rel_s * rel_s + rel_d * rel_d
+    # Cheap rejection: the centres never come within twice the half-diagonal during the step.
+    t = min(max(-(p_s * rel_s + p_d * rel_d) / moved2, 0.0), 1.0) if moved2 > 0.0 else 0.0
+    if (p_s + t * rel_s) ** 2 + (p_d + t * rel_d) ** 2 >= 4.0 * half_diagonal * half_diagonal:
+        return False
+    turn = (abs(a1[2] - a0[2]) + abs(b1[2] - b0[2])) * half_diagonal
+    n = math.ceil((math.sqrt(moved2) + turn) / width)
+    for i in range(1, n):
+        f = i / n
+        a = (a0[0] + f * (a1[0] - a0[0]), a0[1] + f * (a1[1] - a0[1]), a0[2] + f * (a1[2] - a0[2]))
+        b = (b0[0] + f * (b1[0] - b0[0]), b0[1] + f * (b1[1] - b0[1]), b0[2] + f * (b1[2] - b0[2]))
+        if rectangles_overlap(a, b, length, width):
+            return True
+    return False
+
+
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     ab = b - a
     t = float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0))

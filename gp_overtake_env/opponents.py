@@ -3,7 +3,15 @@
 Every behaviour produces ``xi_ref = [x, vx_ref, y_ref, 0]`` each step; the TV input is then
 ``u = clip(K (xi - xi_ref), u_min, u_max)`` (SPEC §3). ``x_ref`` is the TV's own ``x``, so
 the longitudinal position is never tracked. All behaviours keep ``y_ref`` inside
-``±tv_y_limit`` (the road limit minus ``tv_road_margin``), so the TV stays on the road.
+``±tv_y_limit`` (the road limit minus ``tv_road_margin``).
+
+That alone does not keep the TV on the road: the feedback is saturated (``|uy| <= 0.4``), so a
+far reference builds up a lateral speed it cannot brake in time (a 9 m reference step
+overshoots by 2 m, past the road edge). A *reference governor* therefore checks every new
+reference: it predicts the TV's own closed loop holding it (with the behaviour's ratchet) and
+accepts it only if the TV's centre stays within ``|y| <= road_width/2 - veh_width/2``;
+otherwise it uses the furthest safe value between the last (safe) reference and the new one.
+Away from the road edges it never intervenes, so the blockers behave exactly as described.
 
 =================  ==========================================================================
 ``tv_behavior``    what the TV does
@@ -12,9 +20,12 @@ the longitudinal position is never tracked. All behaviours keep ``y_ref`` inside
                    ``y_ref`` to the EV's ``d``. The first time its reference leaves its line
                    (by ``tv_commit_threshold``) it commits to that side; from then on ``y_ref``
                    only moves further that way and never lies behind the TV's own ``y`` (a
-                   ratchet: it never swings back). Once passed it drives straight.
+                   ratchet: it never swings back). Once passed (``s >= x``) it drives
+                   straight: ``y_ref`` is its own ``y``, so only its lateral speed is damped.
 ``multi_blocker``  Like the paper blocker, but reacts to the EV's ``d`` of ``tv_reaction_delay``
-                   steps ago and may change its side up to ``tv_max_switches`` times.
+                   steps ago and may change its side up to ``tv_max_switches`` times: it
+                   switches when that ``d`` lies on the other side of its own ``y`` (by
+                   ``tv_commit_threshold``) than the side it is committed to.
 ``late_blocker``   Holds its line until the gap ``x - s`` drops below ``tv_block_gap``, then
                    blocks like the paper blocker.
 ``weaver``         Ignores the EV: ``y_ref`` is a sinusoid (amplitude ``tv_weave_amplitude``,
@@ -25,15 +36,150 @@ the longitudinal position is never tracked. All behaviours keep ``y_ref`` inside
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
+
+import numpy as np
 
 from gp_overtake_env.config import OvertakeConfig
 from gp_overtake_env.dynamics import tv_feedback
 
+_PREDICTION_STEPS = 150
+"""Horizon of the governor's prediction [steps]."""
+_BISECTIONS = 12
+"""Bisections when a reference is unsafe (resolution ``|target - safe| / 4096``)."""
+_SETTLED_SPEED = 0.01
+"""Lateral speed [m/s] towards the reference below which the prediction stops."""
+_TABLE_DE, _TABLE_DV, _TABLE_VMAX, _TABLE_MARGIN = 0.05, 0.05, 3.0, 0.1
+"""Overshoot table: lead and speed resolution, largest speed, and the safety margin added to it [SI]."""
+
 
 def _clip(value: float, limit: float) -> float:
     return min(max(value, -limit), limit)
+
+
+@functools.lru_cache(maxsize=32)
+def _overshoot_table(
+    k_y: float, k_vy: float, u_lo: float, u_hi: float, dt: float, e_max: float
+) -> tuple[list[list[float]], list[list[float]]]:
+    """How far the TV's lateral loop carries it past a held reference, and back behind its start.
+
+    Entry ``[i][j]`` starts ``i * _TABLE_DE`` behind the reference with speed
+    ``j * _TABLE_DV - _TABLE_VMAX`` towards it; the reference ratchets to the TV's own ``y``
+    once passed (the blockers' law; a plain held reference overshoots less, it pulls back).
+    Returns ``(past, back)``: the largest excursion beyond the reference and the largest one
+    behind the start (moving away at first). Built once per gain set with numpy.
+    """
+    lead = np.arange(0.0, e_max + 2.0 * _TABLE_DE, _TABLE_DE)
+    speed = np.arange(-_TABLE_VMAX, _TABLE_VMAX + 2.0 * _TABLE_DV, _TABLE_DV)
+    start, v = (a.copy() for a in np.meshgrid(-lead, speed, indexing="ij"))  # y - ref, vy
+    p, ref = start.copy(), np.zeros_like(start)
+    past, low = np.maximum(p, 0.0), p.copy()
+    half = 0.5 * dt * dt
+    for _ in range(_PREDICTION_STEPS):
+        u = np.clip(k_y * (p - ref) + k_vy * v, u_lo, u_hi)
+        p = p + dt * v + half * u
+        v = v + dt * u
+        np.maximum(ref, p, out=ref)
+        np.maximum(past, p, out=past)
+        np.minimum(low, p, out=low)
+    return past.tolist(), (start - low).tolist()
+
+
+class LateralGovernor:
+    """Reference governor: keeps the TV's centre on the road (``|y| <= d_max``), see the module doc.
+
+    :meth:`__call__` accepts a new lateral reference if the TV, holding it, stays on the road;
+    otherwise it returns the furthest safe value (bisection) between a known-safe reference and
+    the new one. "Stays on the road" is a look-up in a precomputed table of the lateral loop's
+    overshoot (with a margin); for states outside the table (moving away from the reference,
+    very fast, or gains that couple the lateral loop to the speed error) an exact prediction
+    of the TV's saturated closed loop.
+    """
+
+    def __init__(self, config: OvertakeConfig, vx_ref: float) -> None:
+        k = config.tv_gain
+        self.kx = (k[0][1], k[0][2], k[0][3])
+        self.ky = (k[1][1], k[1][2], k[1][3])
+        self.u_lo, self.u_hi = config.tv_u_min, config.tv_u_max
+        self.dt, self.limit, self.vx_ref = config.dt, config.d_max, vx_ref
+        e_max = 2.0 * config.d_max
+        uy_lo, uy_hi = config.tv_u_min[1], config.tv_u_max[1]
+        # The table holds when the lateral loop ignores the longitudinal speed error.
+        self.tables = (
+            (k[1][2], k[1][3], uy_lo, uy_hi, config.dt, e_max),  # moving left
+            (k[1][2], k[1][3], -uy_hi, -uy_lo, config.dt, e_max),  # moving right (mirrored)
+        )
+        self.e_max = e_max
+
+    def __call__(self, target: float, safe: float, tv_state: tuple[float, ...], ratchet: int) -> float:
+        """``target`` if holding it keeps the TV on the road, else the furthest safe value towards it.
+
+        ``safe`` is a reference known to be safe (the previous one, continued by the ratchet);
+        ``ratchet`` is the committed direction (+1/-1) or 0 for a plain held reference.
+        """
+        if target == safe or self.is_safe(target, tv_state, ratchet):
+            return target
+        lo, hi = safe, target
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if self.is_safe(mid, tv_state, ratchet):
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+    def is_safe(self, ref: float, tv_state: tuple[float, ...], ratchet: int) -> bool:
+        """Does the TV stay on the road holding ``ref``? The table's answer, or else the exact one."""
+        verdict = self.table_verdict(ref, tv_state)
+        return self.stays_on_road(ref, tv_state, ratchet) if verdict is None else verdict
+
+    def table_verdict(self, ref: float, tv_state: tuple[float, ...]) -> bool | None:
+        """Table look-up (~1 µs): safe with a margin? ``None`` if the state is outside the table."""
+        _, vx, y, vy = tv_state
+        if self.ky[0] != 0.0 and vx != self.vx_ref:
+            return None
+        way = 1.0 if ref > y or (ref == y and vy >= 0.0) else -1.0
+        lead, speed = (ref - y) * way, vy * way
+        if abs(speed) >= _TABLE_VMAX or lead >= self.e_max:
+            return None
+        past, back = _overshoot_table(*self.tables[0 if way > 0.0 else 1])
+        # The worst of the four corners of the table cell around (lead, speed).
+        i, j = int(lead / _TABLE_DE), int((speed + _TABLE_VMAX) / _TABLE_DV)
+        over = max(past[i][j], past[i][j + 1], past[i + 1][j], past[i + 1][j + 1])
+        under = max(back[i][j], back[i][j + 1], back[i + 1][j], back[i + 1][j + 1])
+        return (
+            ref * way + over + _TABLE_MARGIN <= self.limit and y * way - under - _TABLE_MARGIN >= -self.limit
+        )
+
+    def stays_on_road(self, ref: float, tv_state: tuple[float, ...], ratchet: int) -> bool:
+        """Exact prediction of the TV holding ``ref`` (ratcheting to its own ``y`` if ``ratchet``)."""
+        kx_v, kx_y, kx_vy = self.kx
+        ky_v, ky_y, ky_vy = self.ky
+        (ux_lo, uy_lo), (ux_hi, uy_hi) = self.u_lo, self.u_hi
+        dt, limit, vx_ref = self.dt, self.limit, self.vx_ref
+        half = 0.5 * dt * dt
+        _, vx, y, vy = tv_state
+        way = 1.0 if ref > y else -1.0 if ref < y else (1.0 if vy > 0.0 else -1.0 if vy < 0.0 else 0.0)
+        if way == 0.0:
+            return abs(y) <= limit  # at rest on its reference
+        for _ in range(_PREDICTION_STEPS):
+            if ratchet > 0 and y > ref or ratchet < 0 and y < ref:
+                ref = y
+            ev, ey = vx - vx_ref, y - ref
+            ux = min(max(kx_v * ev + kx_y * ey + kx_vy * vy, ux_lo), ux_hi)
+            uy = min(max(ky_v * ev + ky_y * ey + ky_vy * vy, uy_lo), uy_hi)
+            y += dt * vy + half * uy
+            vy += dt * uy
+            vx += dt * ux
+            if abs(y) > limit:
+                return False
+            # Past the reference and (nearly) stopped in the direction of travel: the first
+            # overshoot is the largest excursion; what is left to drift is below |vy| * 1 s.
+            if (y - ref) * way >= 0.0 and vy * way <= _SETTLED_SPEED:
+                return abs(y) + abs(vy) <= limit
+        return True
 
 
 class TVBehavior:
@@ -43,13 +189,17 @@ class TVBehavior:
         self.config = config
         self.vx_ref = config.tv_reference_speed
         self.y_limit = config.tv_y_limit
+        self.d_max = config.d_max
+        self.governed = LateralGovernor(config, self.vx_ref)
+        self.line = 0.0
         self.y_ref = 0.0
         self.step_count = 0
         self.passed = False
 
     def reset(self, tv_state: tuple[float, ...], ev_state: tuple[float, ...]) -> None:
         """Start of an episode (states as ``[x, vx, y, vy]`` and ``[s, d, phi, v]``)."""
-        self.y_ref = _clip(tv_state[2], self.y_limit)
+        self.line = _clip(tv_state[2], self.y_limit)  # the line it holds when not blocking
+        self.y_ref = self.line
         self.step_count = 0
         self.passed = False
 
@@ -90,7 +240,7 @@ class PaperBlocker(TVBehavior):
         y = tv_state[2]
         if self.passed or ev_state[0] >= tv_state[0]:
             self.passed = True
-            return _clip(y, self.config.d_max)  # drive straight: only damp the lateral speed
+            return _clip(y, self.d_max)  # drive straight: only damp the lateral speed
         if not self.blocking_active(ev_state, tv_state):
             return self.y_ref
         wanted = _clip(ev_d, self.y_limit)
@@ -99,15 +249,21 @@ class PaperBlocker(TVBehavior):
             if abs(wanted - y) <= threshold:
                 return self.y_ref
             self.direction = 1 if wanted > y else -1
-        elif (wanted - self.y_ref) * self.direction < -threshold and self.switches < self.max_switches:
+        elif (wanted - y) * self.direction < -threshold and self.switches < self.max_switches:
+            # The EV is now on the other side of the TV: change the blocking side.
             self.direction = -self.direction
             self.switches += 1
-            return wanted
         # The ratchet: never back towards the other side, neither of the last reference nor
         # of the TV's own position (the saturated feedback overshoots; following it back
         # would be a swing back). Past the reference limit it may only hold its own y.
-        ref = max(self.y_ref, wanted, y) if self.direction > 0 else min(self.y_ref, wanted, y)
-        return _clip(ref, max(self.y_limit, min(abs(y), self.config.d_max)))
+        bound = max(self.y_limit, min(abs(y), self.d_max))
+        if self.direction > 0:
+            hold = _clip(max(self.y_ref, y), bound)
+            ref = max(hold, wanted)
+        else:
+            hold = _clip(min(self.y_ref, y), bound)
+            ref = min(hold, wanted)
+        return self.governed(ref, hold, tv_state, self.direction)
 
 
 class MultiBlocker(PaperBlocker):
@@ -156,7 +312,7 @@ class Weaver(TVBehavior):
         cfg = self.config
         t = self.step_count * cfg.dt
         phase = 2.0 * math.pi * t / cfg.tv_weave_period + cfg.tv_weave_phase
-        return _clip(self.centre + self.amplitude * math.sin(phase), self.y_limit)
+        return self.governed(self.centre + self.amplitude * math.sin(phase), self.y_ref, tv_state, 0)
 
 
 class Passive(TVBehavior):

@@ -52,11 +52,12 @@ def relative_observation(obs: np.ndarray, config: OvertakeConfig) -> np.ndarray:
     return np.clip(features, -FEATURE_LIMIT, FEATURE_LIMIT)
 
 
-class RelativeObservation(gym.ObservationWrapper):
+class RelativeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Float32, translation-invariant, normalised observation (see the module table)."""
 
     def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self)  # lets env.spec re-create the wrapper stack
+        gym.ObservationWrapper.__init__(self, env)
         self.observation_space = spaces.Box(
             low=-FEATURE_LIMIT, high=FEATURE_LIMIT, shape=(len(FEATURE_NAMES),), dtype=np.float32
         )

@@ -1,0 +1,265 @@
+"""Run many episodes in parallel: a local process pool or a Ray cluster.
+
+    records = run_benchmark([("gp_smpc", {}), ("mpc", {})], ["blocking", "noisy"],
+                            episodes=100, seed=0, workers=8, backend="pool")
+
+Every (agent, family, seed) is one task; tasks are grouped in chunks of consecutive episodes
+of the same agent and family (a worker builds that env and agent once, see
+:mod:`agents.benchmark.rollout`). Each episode depends only on its (agent, options, family,
+seed), so the records are the same whatever the backend, worker count or chunking: they are
+returned sorted by (agent, family, seed); only the timing fields
+(:data:`~agents.benchmark.rollout.TIMING_FIELDS`) differ between runs.
+
+Workers pin BLAS/OpenMP (``threadpoolctl``) and torch to one thread and render headless
+(``SDL_VIDEODRIVER=offscreen``): the problems are small, and threads only compete with the
+other workers. The pool uses the ``spawn`` start method (no fork of a parent that may hold
+torch/OpenMP/Ray threads).
+
+Ray (``pip install -e ".[distributed]"``): ``address=None`` starts a local Ray with ``workers``
+CPUs; ``address="auto"`` (or ``"ray://host:10001"``) joins a running cluster, see
+``scripts/benchmark.py``. Each chunk is a ``@ray.remote`` task with one CPU.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any
+
+from agents.benchmark.families import episode_seeds, get_family
+from agents.benchmark.rollout import EpisodeRecord, options_key, run_episode
+
+BACKENDS = ("pool", "ray")
+WORKER_ENV = {
+    "SDL_VIDEODRIVER": "offscreen",
+    "PYGAME_HIDE_SUPPORT_PROMPT": "1",
+    "MPLBACKEND": "Agg",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+}
+"""Environment of the workers (set before they import numpy/torch)."""
+
+Task = tuple[str, str, dict[str, Any], str, str, int]
+"""``(label, agent_name, options, registry_target, family, seed)``."""
+
+
+# --- worker side ---------------------------------------------------------------------------
+def _init_worker() -> None:
+    for key, value in WORKER_ENV.items():
+        os.environ.setdefault(key, value)
+    _pin_threads()
+
+
+def _pin_threads() -> None:
+    try:
+        import threadpoolctl
+
+        threadpoolctl.threadpool_limits(limits=1)
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        pass
+    torch = sys.modules.get("torch")
+    if torch is not None and torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
+
+
+def run_chunk(tasks: Sequence[Task]) -> list[dict[str, Any]]:
+    """Run ``tasks`` in this process; the records as dicts (picklable everywhere)."""
+    import agents
+
+    _init_worker()
+    out = []
+    for label, name, options, target, family, seed in tasks:
+        if name not in agents.AGENTS and target:
+            agents.register(name, target)  # registered in the parent only (e.g. by a test)
+        out.append(run_episode(name, options, family, seed, label=label).to_dict())
+        _pin_threads()  # an agent may have imported torch or a BLAS library meanwhile
+    return out
+
+
+# --- parent side ---------------------------------------------------------------------------
+def agent_labels(agent_specs: Sequence[tuple[str, Mapping[str, Any]]]) -> list[str]:
+    """Record labels: the agent's name, or ``name{options}`` when a name is listed twice."""
+    names = [name for name, _ in agent_specs]
+    labels = []
+    for name, options in agent_specs:
+        labels.append(name if names.count(name) == 1 else f"{name}{options_key(options)}")
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"agents listed twice with the same options: {labels}")
+    return labels
+
+
+def check_agent(name: str, options: Mapping[str, Any] | None = None) -> None:
+    """Build the agent once on the paper scenario: raises if it is unknown, broken or misconfigured."""
+    import agents
+
+    env = get_family("paper").make_env()
+    try:
+        agents.make(name, env, **dict(options or {}))
+    finally:
+        env.close()
+
+
+def available_agents(names: Iterable[str] | None = None) -> tuple[list[str], dict[str, str]]:
+    """Registered agents that can be built (``names``: default all): ``(ok, {name: reason})``."""
+    import agents
+
+    ok, skipped = [], {}
+    for name in list(names) if names is not None else list(agents.AGENTS):
+        try:
+            check_agent(name)
+        except Exception as exc:
+            skipped[name] = f"{type(exc).__name__}: {exc}"
+        else:
+            ok.append(name)
+    return ok, skipped
+
+
+def make_tasks(
+    agent_specs: Sequence[tuple[str, Mapping[str, Any]]], families: Sequence[str], episodes: int, seed: int
+) -> list[Task]:
+    import agents
+
+    labels = agent_labels(agent_specs)
+    tasks: list[Task] = []
+    for (name, options), label in zip(agent_specs, labels, strict=True):
+        target = agents.AGENTS.get(name, "")
+        for family in families:
+            for s in episode_seeds(seed, family, episodes):
+                tasks.append((label, name, dict(options), target, get_family(family).name, s))
+    return tasks
+
+
+def _chunks(tasks: list[Task], workers: int, chunk_size: int | None) -> list[list[Task]]:
+    if chunk_size is None:
+        # ~4 chunks per worker for load balance, at most 25 episodes each (progress updates).
+        chunk_size = max(1, min(25, math.ceil(len(tasks) / (4 * max(workers, 1)))))
+    out: list[list[Task]] = []
+    for task in tasks:  # consecutive tasks of one (agent, family) share a chunk
+        if out and len(out[-1]) < chunk_size and out[-1][-1][0] == task[0] and out[-1][-1][4] == task[4]:
+            out[-1].append(task)
+        else:
+            out.append([task])
+    return out
+
+
+def _error_records(chunk: Sequence[Task], exc: BaseException) -> list[dict[str, Any]]:
+    text = f"{type(exc).__name__}: {exc}"
+    return [
+        EpisodeRecord(
+            agent=label, family=family, seed=seed, outcome="error", agent_name=name,
+            agent_options=dict(options), error=f"worker failed: {text}",
+        ).to_dict()
+        for label, name, options, _, family, seed in chunk
+    ]  # fmt: skip
+
+
+def run_benchmark(
+    agents: Sequence[tuple[str, Mapping[str, Any]] | str],
+    families: Sequence[str],
+    episodes: int,
+    seed: int = 0,
+    workers: int | None = None,
+    backend: str = "pool",
+    address: str | None = None,
+    progress: bool = True,
+    chunk_size: int | None = None,
+    check: bool = True,
+) -> list[EpisodeRecord]:
+    """Run ``episodes`` seeded episodes of every family for every agent; records sorted by (agent, family, seed).
+
+    ``agents``: ``(name, options)`` pairs (or bare names); ``workers``: processes (pool) or CPUs of a
+    local Ray (default ``os.cpu_count()``); ``workers=0`` runs in this process (no pool). With
+    ``check`` every agent is built once here first, so an unknown agent or option fails fast.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    specs = [(a, {}) if isinstance(a, str) else (a[0], dict(a[1] or {})) for a in agents]
+    families = [get_family(f).name for f in families]
+    if check:
+        for name, options in specs:
+            check_agent(name, options)
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    tasks = make_tasks(specs, families, episodes, seed)
+    chunks = _chunks(tasks, workers, chunk_size)
+
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress, dynamic_ncols=True)
+    try:
+        if not tasks:
+            dicts: list[dict[str, Any]] = []
+        elif backend == "ray":
+            dicts = _run_ray(chunks, workers, address, bar)
+        elif workers == 0:
+            dicts = []
+            for chunk in chunks:
+                dicts.extend(run_chunk(chunk))
+                bar.update(len(chunk))
+        else:
+            dicts = _run_pool(chunks, workers, bar)
+    finally:
+        bar.close()
+    records = [EpisodeRecord.from_dict(d) for d in dicts]
+    records.sort(key=lambda r: (r.agent, r.family, r.seed))
+    return records
+
+
+def _run_pool(chunks: list[list[Task]], workers: int, bar: Any) -> list[dict[str, Any]]:
+    import multiprocessing
+
+    out: list[dict[str, Any]] = []
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+        futures = {pool.submit(run_chunk, chunk): chunk for chunk in chunks}
+        for future in as_completed(futures):
+            chunk = futures[future]
+            try:
+                out.extend(future.result())
+            except Exception as exc:  # a worker died (e.g. a segfault): record, don't crash
+                out.extend(_error_records(chunk, exc))
+            bar.update(len(chunk))
+    return out
+
+
+def _run_ray(chunks: list[list[Task]], workers: int, address: str | None, bar: Any) -> list[dict[str, Any]]:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError(
+            "the Ray backend needs ray: pip install -e '.[distributed]' (or pip install 'ray>=2.30')"
+        ) from exc
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {
+            "runtime_env": {"env_vars": dict(WORKER_ENV)},
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "configure_logging": False,
+        }
+        if address is None:
+            kwargs["num_cpus"] = max(workers, 1)
+        else:
+            kwargs["address"] = address
+        ray.init(**kwargs)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(run_chunk)
+        pending = {remote.remote(chunk): chunk for chunk in chunks}
+        out: list[dict[str, Any]] = []
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                chunk = pending.pop(ref)
+                try:
+                    out.extend(ray.get(ref))
+                except Exception as exc:  # a task or its worker failed
+                    out.extend(_error_records(chunk, exc))
+                bar.update(len(chunk))
+        return out
+    finally:
+        if started:
+            ray.shutdown()

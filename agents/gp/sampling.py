@@ -1,0 +1,341 @@
+"""Sequential posterior sampling of TV trajectories (Capone & Hirche 2020).
+
+For every sample ``m`` and step ``k = 0..N-1``::
+
+    z_k    = features(ev_plan[k], tv_k)
+    f_k    ~ p(f(z_k) | data, (z_0, f_0), ..., (z_{k-1}, f_{k-1}))   # this sample's own draws
+    tv_k+1 = tv_k + prior_mean(ev_plan[k], tv_k) + f_k
+
+so each sample follows one consistent draw of the (residual) dynamics function. The draw
+uses the given standard normals: ``f_k = mean_k + sqrt(var_k) * eps[k, m, :]``, which makes
+the samples a deterministic function of ``eps``.
+
+Conditioning on a sample's own previous points: the drawn (latent) values are conditioned
+on *as if observed with the GP's noise*, i.e. the same diagonal ``noise_var + jitter * sf2``
+as the data points. The noise is tiny (1e-6 sf2 by default) so this equals noise-free
+conditioning up to a relative ``noise/var`` error, and it keeps the augmented covariance
+exactly as well conditioned as the data one (repeated or very close inputs, frequent along a
+slow horizon, cannot make it singular). ``"naive"`` is literally "a fresh GP on data plus
+the sample's points", ``"batched"`` computes the same numbers incrementally.
+
+Methods:
+  * ``"naive"``: reference; per sample, step and output a dense Cholesky of the augmented
+    ``(n + k)`` covariance from scratch. O(M N^2 n^3) per call. Tests and benchmarks only.
+  * ``"batched"`` (default): all M samples at once (float64; numpy, with torch/MKL for the
+    triangular solve), no Python loop over samples; the data factor from
+    the :class:`~agents.gp.online_gp.OnlineGP` cache is reused, each step only extends every
+    sample's <= N block: per step ``W = L^{-1} R(X, Z)`` (one batched ``trsm``,
+    O(M n^2)), the cross terms against the sample's earlier points (O(M n N)) and a
+    triangular update of the sample block (O(M N^2)). Same numbers as naive (~1e-9 abs.).
+  * ``"pathwise"``: Wilson et al. 2020 decoupled sampling, an *approximation*: a random
+    Fourier feature draw of the prior plus the exact pathwise data update
+    ``k(z, X) K^{-1} (y - f_prior(X) - e)``, ``e ~ N(0, noise)``; each sample is a function
+    evaluated along its trajectory (no per-step conditioning). Its error is the RFF error of
+    the prior, O(1/sqrt(n_features)) in the covariance. Uses ``rng``, ignores ``eps``.
+
+Why float64: the data covariance has condition numbers up to ~n/r ~ 1e8 with the default
+noise ratio r = 1e-6; float32 (eps 6e-8) would lose every digit of the posterior variance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from agents.gp.features import OUTPUT_DIM, PriorMean, gp_features
+from agents.gp.features import prior_mean as make_prior
+from agents.gp.kernels import HALF_SQDIST_MAX, se_ard
+from agents.gp.online_gp import GPCache, OnlineGP, solve_lower
+
+Features = Callable[[np.ndarray, np.ndarray], np.ndarray]
+METHODS = ("batched", "naive", "pathwise")
+
+
+def sample_tv_trajectories(
+    gp: OnlineGP,
+    tv0: np.ndarray,
+    ev_plan: np.ndarray,
+    eps: np.ndarray,
+    prior_mean: PriorMean | str = "constant_velocity",
+    dt: float = 0.2,
+    method: str = "batched",
+    *,
+    rng: np.random.Generator | None = None,
+    n_features: int = 512,
+    features: Features = gp_features,
+) -> np.ndarray:
+    """Sample M TV trajectories over N steps from the GP posterior.
+
+    Args:
+        gp: the online GP (targets = residuals w.r.t. ``prior_mean``).
+        tv0: current TV state ``[x, vx, y, vy]``, shape ``(4,)``.
+        ev_plan: ``(N, 4)``; ``ev_plan[k]`` is the EV state used in the GP input at step k
+            (the caller passes its previous plan shifted by one step).
+        eps: ``(N, M, 4)`` standard normals driving the draws (ignored by ``"pathwise"``).
+        prior_mean: callable ``(ev, tv) -> deltas (..., 4)`` or a name for
+            :func:`agents.gp.features.prior_mean` (then built with ``dt``).
+        dt: control period, only used when ``prior_mean`` is a name.
+        method: ``"batched"`` (default), ``"naive"`` or ``"pathwise"``.
+        rng: randomness of ``"pathwise"`` (required there).
+        n_features: number of random Fourier features of ``"pathwise"``.
+        features: ``(ev (4,), tv (M, 4)) -> (M, D)`` GP inputs; default :func:`gp_features`.
+
+    Returns:
+        ``(M, N + 1, 4)`` trajectories; ``[:, 0]`` is ``tv0``.
+    """
+    prior = make_prior(prior_mean, dt) if isinstance(prior_mean, str) else prior_mean
+    tv0 = np.asarray(tv0, dtype=np.float64)
+    ev_plan = np.asarray(ev_plan, dtype=np.float64)
+    eps = np.asarray(eps, dtype=np.float64)
+    if tv0.shape != (4,):
+        raise ValueError(f"tv0 must be (4,), got {tv0.shape}")
+    if eps.ndim != 3 or eps.shape[2] != OUTPUT_DIM:
+        raise ValueError(f"eps must be (N, M, 4), got {eps.shape}")
+    N, M = eps.shape[:2]
+    if ev_plan.shape != (N, 4):
+        raise ValueError(f"ev_plan must be ({N}, 4) to match eps, got {ev_plan.shape}")
+    if method == "batched":
+        return _sample_batched(gp.cache(), tv0, ev_plan, eps, prior, features)
+    if method == "naive":
+        return _sample_naive(gp, tv0, ev_plan, eps, prior, features)
+    if method == "pathwise":
+        if rng is None:
+            raise ValueError("method='pathwise' needs rng (a numpy Generator)")
+        funcs = draw_pathwise_functions(gp, M, rng, n_features)
+        return _rollout(tv0, ev_plan, M, prior, features, lambda k, z: funcs(z))
+    raise ValueError(f"unknown method {method!r}; choose from {METHODS}")
+
+
+def _rollout(
+    tv0: np.ndarray,
+    ev_plan: np.ndarray,
+    M: int,
+    prior: PriorMean,
+    features: Features,
+    draw: Callable[[int, np.ndarray], np.ndarray],
+) -> np.ndarray:
+    """Shared trajectory loop: ``draw(k, z (M, D)) -> f (M, 4)`` gives the residual at step k."""
+    N = ev_plan.shape[0]
+    out = np.empty((M, N + 1, 4))
+    tv = np.tile(tv0, (M, 1))
+    out[:, 0] = tv
+    for k in range(N):
+        z = features(ev_plan[k], tv)
+        tv = tv + prior(ev_plan[k], tv) + draw(k, z)
+        out[:, k + 1] = tv
+    return out
+
+
+# --------------------------------------------------------------------------- naive reference
+def _sample_naive(
+    gp: OnlineGP, tv0: np.ndarray, ev_plan: np.ndarray, eps: np.ndarray, prior: PriorMean, features: Features
+) -> np.ndarray:
+    """Reference: for every sample, step and output, factorise data + own points from scratch."""
+    h = gp.hyperparameters
+    diag = h.noise_var + gp.effective_jitter * h.signal_var  # (4,) same for data and own points
+    X, Y = np.asarray(gp.X), np.asarray(gp.Y)
+    N, M = eps.shape[:2]
+    out = np.empty((M, N + 1, 4))
+    for m in range(M):
+        tv = tv0.copy()
+        out[m, 0] = tv
+        Xa, Ya = X, Y  # augmented data: the GP's points, then this sample's (z_j, f_j)
+        for k in range(N):
+            z = np.asarray(features(ev_plan[k], tv[None, :]), dtype=np.float64).reshape(1, -1)
+            K = se_ard(Xa, Xa, h) + diag[:, None, None] * np.eye(Xa.shape[0])  # (4, n+k, n+k)
+            kz = se_ard(Xa, z, h)[:, :, 0]  # (4, n+k)
+            f = np.empty(4)
+            for d in range(4):
+                if Xa.shape[0] == 0:
+                    mean, var = 0.0, h.signal_var[d]
+                else:
+                    L = np.linalg.cholesky(K[d])
+                    v = np.linalg.solve(L, kz[d])
+                    mean = v @ np.linalg.solve(L, Ya[:, d])
+                    var = h.signal_var[d] - v @ v
+                f[d] = mean + np.sqrt(max(var, 0.0)) * eps[k, m, d]
+            Xa = np.vstack([Xa, z])
+            Ya = np.vstack([Ya, f[None, :]])
+            tv = tv + prior(ev_plan[k], tv) + f
+            out[m, k + 1] = tv
+    return out
+
+
+# --------------------------------------------------------------------------- batched, incremental
+def _sample_batched(
+    c: GPCache, tv0: np.ndarray, ev_plan: np.ndarray, eps: np.ndarray, prior: PriorMean, features: Features
+) -> np.ndarray:
+    """All samples at once, in the GP's unit space (see :mod:`agents.gp.online_gp`).
+
+    For group g (outputs sharing a unit kernel R, factor L, ratio r) and the M current
+    points Z, with Zp the sample's earlier points:
+      * ``W = L^{-1} R(X, Z)``; data-posterior unit covariance ``S(a, b) = R(a, b) - W_a.W_b``;
+      * the sample block ``Ls Ls^T = S(Zp, Zp) + r I`` is kept as its inverse ``Ls^{-1}``
+        (<= N x N per sample), ``c = Ls^{-1} S(Zp, z)``, unit variance ``v = S(z, z) - c.c``;
+      * per output d: ``mean = R(z, X) alpha_d + sf_d c.w_d`` with the whitened residuals
+        ``w_d = Ls^{-1} (F_d - mu_d(Zp)) / sf_d``; ``var = sf2_d v``.
+    Extending by the new point: ``Ls^{-1}`` gets the row ``[-c^T Ls^{-1}, 1] / delta`` with
+    ``delta = sqrt(v + r)``, and ``w`` the entry ``sqrt(v) eps / delta``.
+
+    Implementation notes (measured, this is the controller's hot path):
+      * kernels are one matmul each: with ``a = [x, -|x|^2/2, -1/2]`` (stored points) and
+        ``b = [z, 1, |z|^2]`` (current points; inputs centred and scaled by 1/ell),
+        ``a.b = -|x - z|^2 / 2``;
+      * per-sample quantities are stacked ``(G, M, ...)`` so that every small product is one
+        stacked numpy matmul (measured 2-4x faster than torch.bmm at these sizes: per-op
+        overhead dominates); ``Ls^{-1}`` and ``w`` share one buffer so that
+        ``c^T [Ls^{-1} | w]`` is a single matmul. Torch (MKL) is used for the kernel matmul
+        and the triangular solve, ~3x faster than OpenBLAS' trsm, through zero-copy views;
+      * ``R(X, Z)`` is produced as ``(G, M, n)``, i.e. column-major ``(G, n, M)``, which is
+        the layout MKL's ``trsm`` works in (no copy).
+    """
+    G, P = c.outputs.shape
+    n = c.n
+    N, M = eps.shape[:2]
+    D = c.inv_ell.shape[1]
+    T = torch.from_numpy
+    XaT = T(np.concatenate([c.Xs, -0.5 * c.xsq[..., None], np.full((G, n, 1), -0.5)], axis=2)).mT
+    L = T(c.L)  # (G, n, n)
+    alphaT = c.alpha.transpose(0, 2, 1)  # (G, n, P)
+    inv_ell, centre = c.inv_ell[:, None, :], c.centre  # (G, 1, D), (D,)
+    r = c.ratio[:, None]  # (G, 1)
+    sf = np.sqrt(c.signal_var_gp)[:, None, :]  # (G, 1, P)
+    # eps[k] is (M, 4) and outputs flatten (G, P) -> 0..3: arrange as (N, G, M, P)
+    eps_a = np.ascontiguousarray(eps.reshape(N, M, G, P).transpose(0, 2, 1, 3))
+    Ah = np.empty((G, M, N, D + 2))  # a-vectors of the sample's earlier points
+    Ah[..., D + 1] = -0.5
+    Wh_np = np.empty((G, M, N, n))  # W rows: Wh[:, :, j] = (L^{-1} R(X, z_j))^T
+    # Cw[..., j, :N] = row j of Ls^{-1}; Cw[..., j, N:] = w_j (whitened residual of draw j)
+    Cw = np.zeros((G, M, N, N + P))
+    b = torch.ones(G, M, D + 2, dtype=torch.float64)  # b-vectors of the current points
+    b_np = b.numpy()
+    fbuf = np.empty((G, M, P))
+
+    def draw(k: int, z: np.ndarray) -> np.ndarray:
+        Zs = (np.asarray(z, dtype=np.float64) - centre) * inv_ell  # (G, M, D)
+        zz = np.vecdot(Zs, Zs)
+        b_np[..., :D] = Zs
+        b_np[..., D + 1] = zz
+        Ah[:, :, k, :D] = Zs
+        Ah[:, :, k, D] = -0.5 * zz
+        if n:
+            # a.b <= 0 up to rounding; exp(+1e-16) is harmless, so only the lower clamp
+            Rt = torch.bmm(b, XaT).clamp_min_(-HALF_SQDIST_MAX).exp_()  # (G, M, n) = R(X, Z)^T
+            W = torch.linalg.solve_triangular(L, Rt.mT, upper=False)  # the O(M n^2) part
+            Wk = Wh_np[:, :, k]  # (G, M, n)
+            Wk[...] = W.mT.numpy()
+            mean = Rt.numpy() @ alphaT  # (G, M, P)
+            v = 1.0 - np.vecdot(Wk, Wk)
+        else:
+            mean = np.zeros((G, M, P))
+            v = np.ones((G, M))
+        if k:
+            S = np.exp(np.clip(Ah[:, :, :k] @ b_np[..., None], -HALF_SQDIST_MAX, 0.0))  # (G, M, k, 1)
+            if n:
+                S -= Wh_np[:, :, :k] @ Wk[..., None]  # S(Zp, z) = R(Zp, z) - W_p . W_z
+            Ck = Cw[:, :, :k]  # (G, M, k, N + P)
+            cv = Ck[..., :k] @ S  # (G, M, k, 1)
+            cvT = cv.swapaxes(-1, -2)
+            proj = (cvT @ Ck)[:, :, 0]  # (G, M, N + P): [c^T Ls^{-1} | c^T w]
+            v = v - (cvT @ cv)[:, :, 0, 0]
+            mean = mean + sf * proj[..., N:]
+        v = np.maximum(v, 0.0)
+        sv = np.sqrt(v)
+        e = eps_a[k]  # (G, M, P)
+        np.multiply(sf * sv[..., None], e, out=fbuf)
+        np.add(fbuf, mean, out=fbuf)
+        inv_delta = 1.0 / np.sqrt(v + r)  # (G, M)
+        Cw[:, :, k, N:] = (sv * inv_delta)[..., None] * e
+        if k:
+            Cw[:, :, k, :k] = proj[..., :k] * (-inv_delta)[..., None]
+        Cw[:, :, k, k] = inv_delta
+        return fbuf.transpose(1, 0, 2).reshape(M, OUTPUT_DIM)
+
+    return _rollout(tv0, ev_plan, M, prior, features, draw)
+
+
+# --------------------------------------------------------------------------- pathwise (Wilson 2020)
+class PathwiseFunctions:
+    """M approximate posterior function draws ``f^m(z) = f_prior^m(z) + k(z, X) v^m``, all outputs.
+
+    ``f_prior^m`` is a random-Fourier-feature draw of the SE-ARD prior,
+    ``sf sqrt(2/F) cos(Omega z + b) . w^m`` with ``Omega ~ N(0, diag(1/ell^2))``,
+    ``b ~ U(0, 2 pi)``, ``w^m ~ N(0, I_F)`` (one basis per output group shared by the samples,
+    weights per sample and output), and ``v^m = K^{-1} (y - f_prior^m(X) - e^m)`` with
+    ``e^m ~ N(0, noise)``: the exact pathwise (Matheron) update of Wilson et al. 2020.
+    Computed in the GP's unit space (targets divided by sf, noise ratio r). Only the prior
+    part is approximate (RFF error ~ 1/sqrt(F) in the prior covariance); the mean is exact
+    in expectation. Evaluating a draw costs O(F + n) per point with no conditioning.
+    """
+
+    def __init__(self, c: GPCache, n_samples: int, rng: np.random.Generator, n_features: int = 512) -> None:
+        G, P = c.outputs.shape
+        F, M, n = int(n_features), int(n_samples), c.n
+        D = c.inv_ell.shape[1]
+        self._c, self._M = c, M
+        self._omegaT = (rng.standard_normal((G, F, D)) * c.inv_ell[:, None, :]).transpose(0, 2, 1)  # (G,D,F)
+        self._b = rng.uniform(0.0, 2.0 * np.pi, (G, 1, F))
+        self._scale = np.sqrt(2.0 / F)
+        w = rng.standard_normal((G, M, P, F))  # unit-space prior weights
+        self._w = w
+        self._v = None
+        if n:
+            phi_x = self._phi(c.X - c.centre)  # (G, n, F)
+            wmat = w.reshape(G, M * P, F).transpose(0, 2, 1)  # (G, F, M*P)
+            f_x = torch.from_numpy(phi_x) @ torch.from_numpy(wmat)  # (G, n, M*P): prior draws at the data
+            f_x = f_x.numpy()
+            e = rng.standard_normal((G, n, M * P)) * np.sqrt(c.ratio)[:, None, None]
+            y = (c.Y / np.sqrt(c.signal_var))[:, c.outputs]  # (n, G, P) unit-space targets
+            rhs = np.tile(y.transpose(1, 0, 2), (1, 1, M)) - f_x - e  # columns ordered (m, p)
+            v = solve_lower(c.L, solve_lower(c.L, rhs), transpose=True)  # (G, n, M*P)
+            self._v = np.ascontiguousarray(v.reshape(G, n, M, P).transpose(0, 2, 3, 1))  # (G, M, P, n)
+
+    def _phi(self, z: np.ndarray) -> np.ndarray:
+        """Centred inputs ``(B, D) -> (G, B, F)`` random Fourier features."""
+        arg = z @ self._omegaT + self._b
+        # torch's vectorised cos is ~15x faster than numpy's for float64 on this machine
+        torch.from_numpy(arg).cos_().mul_(self._scale)
+        return arg
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        """Evaluate sample m at its own point ``z[m]``: ``z (M, D) -> f (M, 4)``."""
+        c = self._c
+        G, P = c.outputs.shape
+        zc = np.asarray(z, dtype=np.float64) - c.centre
+        f = (self._w @ self._phi(zc)[..., None])[..., 0]  # (G, M, P)
+        if self._v is not None:
+            zs = zc[None] * c.inv_ell[:, None, :]  # (G, M, D)
+            d2 = np.vecdot(zs, zs)[:, :, None] + c.xsq[:, None, :] - 2.0 * zs @ c.Xs.transpose(0, 2, 1)
+            R = np.exp(-0.5 * np.clip(d2, 0.0, 2.0 * HALF_SQDIST_MAX))  # (G, M, n)
+            f = f + (self._v @ R[..., None])[..., 0]
+        f = f * np.sqrt(c.signal_var_gp)[:, None, :]
+        return f.transpose(1, 0, 2).reshape(-1, OUTPUT_DIM)
+
+
+def draw_pathwise_functions(
+    gp: OnlineGP, n_samples: int, rng: np.random.Generator, n_features: int = 512
+) -> PathwiseFunctions:
+    """Draw ``n_samples`` approximate posterior functions of ``gp`` (see :class:`PathwiseFunctions`)."""
+    return PathwiseFunctions(gp.cache(), n_samples, rng, n_features)
+
+
+# --------------------------------------------------------------------------- statistics
+def trajectory_statistics(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-step sample mean, variance and covariance of trajectories ``(M, N+1, 4)``.
+
+    Returns ``mean (N+1, 4)``, ``var (N+1, 4)`` and ``cov (N+1, 4, 4)`` with the covariance
+    the *outer* product ``sum_m (xi - mean)(xi - mean)^T / (M - 1)`` (the paper's formula
+    has the transposes swapped, which would give a scalar). ``var`` is the diagonal of
+    ``cov``; both use ddof = 1 (M >= 2 required).
+    """
+    samples = np.asarray(samples, dtype=np.float64)
+    M = samples.shape[0]
+    if samples.ndim != 3 or M < 2:
+        raise ValueError(f"samples must be (M >= 2, N+1, S), got {samples.shape}")
+    mean = samples.mean(axis=0)
+    dev = samples - mean
+    cov = np.einsum("mki,mkj->kij", dev, dev) / (M - 1)
+    var = np.einsum("kii->ki", cov).copy()
+    return mean, var, cov

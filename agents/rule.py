@@ -1,0 +1,255 @@
+"""Transparent rule-based baselines: ``rule`` (an overtaker) and ``idle`` (a follower).
+
+Both output the physical input ``[a, delta]``, clipped to ``ev_u_min/ev_u_max`` and to the rate
+bound ``ev_du_max`` relative to their previous output (zero at the start of an episode, as in
+the env and the MPC). They read the measured observation only (no prediction, no filter).
+
+Longitudinal: IDM (Treiber et al. 2000)
+---------------------------------------
+``a = a_max * (1 - (v / v0)^4 - (s* / g)^2)`` with ``s* = s0 + v T + v (v - vx) / (2 sqrt(a_max b))``,
+desired speed ``v0 = ev_v_ref``, net gap ``g = x - s - veh_length``, time gap ``T``
+(``time_gap``), minimum gap ``s0`` (``min_gap``), acceleration ``a_max`` (``max_accel``),
+comfortable deceleration ``b`` (``comfort_decel``). The interaction term ``(s*/g)^2`` is used
+only while the TV is ahead (``x > s``) and the EV overlaps the TV's lane band laterally,
+``|y - d| < veh_width + overlap_margin`` now or at any time until the EV would reach the TV's
+tail (``gap / (v - vx)``, at most ``lateral_lookahead``), extrapolating both lateral speeds
+(``vy`` and ``v sin(phi)``) as constant: a blocker moving into the EV's path counts before it
+gets there. Otherwise only the free-road term ``1 - (v/v0)^4``.
+A non-positive net gap while overlapping means the hardest braking. (``idle`` sets
+``follow_any_lane=True``: it follows the TV wherever it is, so it never passes.)
+
+Lateral: a PD controller on ``(d_target - d)`` and the heading ``phi``
+----------------------------------------------------------------------
+With the slip angle ``alpha = atan(l_r / (l_f + l_r) tan(delta))`` held over one period ``T``,
+the kinematic bicycle at speed ``v`` is, for small angles, the discrete double integrator
+``phi+ = phi + (v T / l_r) alpha``, ``d+ = d + v T phi + (v T + v^2 T^2 / (2 l_r)) alpha``.
+At 60 m/s the car is very agile (``delta = 0.2`` turns it by 0.6 rad in one step), so fixed
+gains would be either sluggish at low speed or unstable at high speed. The PD law
+
+    alpha = k_phi(v) * (phi_cmd - phi),   phi_cmd = clip(k_d(v) / k_phi(v) * (d_target - d), ±phi_max)
+
+uses gains scheduled with ``v`` that place both closed-loop poles of that discrete model at
+``pole`` (per step; real and equal: critically damped, no overshoot). With
+``c = v^2 T^2 / (2 l_r)``: ``k_d = (1 - pole)^2 / (2 c)``,
+``k_phi = (1 - pole^2 - (v T - c) k_d) / (v T / l_r)``. The heading command is clipped to
+``±phi_max`` so a large lateral error gives a bounded lateral speed ``v sin(phi_max)``; then
+``delta = atan((l_f + l_r) / l_r * tan(alpha))``.
+
+Overtaking rules (``rule``)
+---------------------------
+1. *Side*: the free road beside the TV is ``left = d_max - (y + w)`` and
+   ``right = (y - w) + d_max`` (``w = veh_width``). The first choice is the larger (ties: left).
+   Later the side switches only if the other side's room exceeds the current one by
+   ``switch_hysteresis`` metres, and never while the side is locked: once the gap ``x - s`` is
+   below ``lock_gap`` (alongside or about to be, a switch would cut across the TV).
+2. *Target*: beside the TV on that side, ``y ± (veh_width + clearance)``, clipped to
+   ``±(d_max - edge_margin)``. If the road is too narrow there, the EV cannot get clear of the
+   TV's lane band and the IDM term makes it follow until the room opens up.
+3. *Done*: once past the TV (``s - x > veh_length``) or with the TV behind, the target is
+   ``ev_d_ref``.
+
+``idle`` holds ``ev_d_ref`` and follows the TV with IDM (never overtakes; a lower bound).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.base import Agent
+
+
+@dataclass(frozen=True)
+class IDMOptions:
+    """Longitudinal (IDM) and lateral (PD) parameters shared by both baselines."""
+
+    time_gap: float = 0.8
+    """IDM desired time gap ``T`` [s]."""
+    min_gap: float = 2.0
+    """IDM minimum net gap ``s0`` [m]."""
+    max_accel: float = 3.0
+    """IDM acceleration ``a_max`` [m/s^2]."""
+    comfort_decel: float = 4.0
+    """IDM comfortable deceleration ``b`` [m/s^2]."""
+    overlap_margin: float = 0.5
+    """Lateral overlap band: follow the TV while ``|d - y| < veh_width + overlap_margin + ...`` [m]."""
+    lateral_lookahead: float = 1.5
+    """Extrapolate the lateral offset at most this far [s] when testing the overlap."""
+    pole: float = 0.6
+    """Closed-loop pole of the lateral loop per step (0 < pole < 1; larger = slower)."""
+    phi_max: float = 0.1
+    """Largest commanded heading [rad] (bounds the lateral speed to ``v sin(phi_max)``)."""
+    edge_margin: float = 0.3
+    """Lateral targets stay within ``±(d_max - edge_margin)`` [m]."""
+    min_gain_speed: float = 5.0
+    """The lateral gains are scheduled with ``max(v, min_gain_speed)`` [m/s]."""
+
+    def __post_init__(self) -> None:
+        for name in ("time_gap", "min_gap", "overlap_margin", "lateral_lookahead", "edge_margin"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("max_accel", "comfort_decel", "phi_max", "min_gain_speed"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 < self.pole < 1.0:
+            raise ValueError(f"pole must lie in (0, 1), got {self.pole}")
+
+
+@dataclass(frozen=True)
+class RuleOptions(IDMOptions):
+    clearance: float = 1.5
+    """Lateral target beside the TV: ``y ± (veh_width + clearance)`` [m]."""
+    switch_hysteresis: float = 1.0
+    """Switch sides only if the other side has this much more free road [m]."""
+    lock_gap: float = 10.0
+    """No side switch once the gap ``x - s`` is below this [m]."""
+
+
+@dataclass(frozen=True)
+class IdleOptions(IDMOptions):
+    follow_any_lane: bool = True
+    """Follow the TV wherever it is laterally (True: never pass); False: only in its lane band."""
+
+
+@dataclass
+class RuleDiagnostics:
+    """What one step of a rule-based agent did."""
+
+    step: int
+    action: np.ndarray
+    d_target: float
+    side: str | None
+    following: bool
+    """The IDM interaction term was active (the EV was in the TV's lane band, TV ahead)."""
+    idm_accel: float
+    counters: dict[str, int] = field(default_factory=dict)
+
+
+class _IDMLaneAgent(Agent):
+    """IDM longitudinally, pole-placement PD laterally; subclasses choose the lateral target."""
+
+    Options = IDMOptions
+    follow_any_lane = False
+
+    def __init__(self, env: gym.Env, **options: Any) -> None:
+        super().__init__(env, **options)
+        self._u_prev = np.zeros(2)
+        self._step = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self._u_prev = np.zeros(2)
+        self._step = 0
+
+    # --- the two loops ---------------------------------------------------------------------
+    def _idm(self, obs: np.ndarray, follow_any_lane: bool) -> tuple[float, bool]:
+        cfg, opt = self.config, self.options
+        s, d, phi, v, x, vx, y, vy = (float(z) for z in obs)
+        v0 = max(cfg.ev_v_ref, 1e-3)
+        free = 1.0 - (max(v, 0.0) / v0) ** 4
+        ahead = x > s
+        gap = x - s - cfg.veh_length
+        # Lateral offset TV - EV now and extrapolated (constant lateral speeds) to the time the
+        # EV would reach the TV's tail, at most lateral_lookahead ahead: the least |offset| on it.
+        offset, rate = y - d, vy - v * math.sin(phi)
+        horizon = min(max(gap, 0.0) / max(v - vx, 1e-3), opt.lateral_lookahead)
+        t_min = min(max(-offset * rate / (rate * rate), 0.0), horizon) if rate != 0.0 else 0.0
+        overlap = abs(offset + rate * t_min) < cfg.veh_width + opt.overlap_margin
+        following = ahead and (overlap or follow_any_lane)
+        if not following:
+            return opt.max_accel * free, False
+        if gap <= 0.0:
+            return cfg.ev_u_min[0], True
+        s_star = opt.min_gap + v * opt.time_gap + v * (v - vx) / (2.0 * math.sqrt(opt.max_accel * opt.comfort_decel))
+        s_star = max(s_star, 0.0)
+        return opt.max_accel * (free - (s_star / gap) ** 2), True
+
+    def _steer(self, obs: np.ndarray, d_target: float) -> float:
+        cfg, opt = self.config, self.options
+        _, d, phi, v = (float(z) for z in obs[:4])
+        v = max(v, opt.min_gain_speed)
+        dt, l_r, l_f = cfg.dt, cfg.l_r, cfg.l_f
+        gain_phi_alpha = v * dt / l_r  # phi+ = phi + (v T / l_r) alpha
+        c = v * v * dt * dt / (2.0 * l_r)
+        p = opt.pole
+        k_d = (1.0 - p) ** 2 / (2.0 * c)
+        k_phi = (1.0 - p * p - (v * dt - c) * k_d) / gain_phi_alpha
+        phi_cmd = float(np.clip(k_d / k_phi * (d_target - d), -opt.phi_max, opt.phi_max))
+        alpha = float(np.clip(k_phi * (phi_cmd - phi), -1.0, 1.0))
+        return math.atan((l_f + l_r) / l_r * math.tan(alpha))
+
+    def _target(self, obs: np.ndarray) -> tuple[float, str | None]:
+        return self.config.ev_d_ref, None
+
+    def act(self, obs: np.ndarray, info: Mapping[str, Any] | None = None) -> np.ndarray:
+        obs = np.asarray(obs, dtype=float)
+        if obs.shape != (8,) or not np.all(np.isfinite(obs)):
+            raise ValueError(f"observation must be a finite (8,) vector, got shape {obs.shape}")
+        cfg = self.config
+        d_target, side = self._target(obs)
+        accel, following = self._idm(obs, self.follow_any_lane)
+        delta = self._steer(obs, d_target)
+        u = np.array([accel, delta])
+        du = np.asarray(cfg.ev_du_max)
+        u = np.clip(u, self._u_prev - du, self._u_prev + du)
+        u = np.clip(u, cfg.ev_u_min, cfg.ev_u_max)
+        self._u_prev = u
+        self._step += 1
+        self.diagnostics = RuleDiagnostics(
+            step=self._step, action=u.copy(), d_target=d_target, side=side, following=following,
+            idm_accel=accel,
+        )  # fmt: skip
+        return u.copy()
+
+
+class IdleAgent(_IDMLaneAgent):
+    """Lane keeping at ``ev_d_ref`` and the reference speed, IDM-following the TV: never overtakes."""
+
+    name = "idle"
+    Options = IdleOptions
+
+    @property
+    def follow_any_lane(self) -> bool:  # type: ignore[override]
+        return self.options.follow_any_lane
+
+
+class RuleAgent(_IDMLaneAgent):
+    """Rule-based overtaker: pick the roomier side beside the TV, go there, pass, return (module doc)."""
+
+    name = "rule"
+    Options = RuleOptions
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self._side: str | None = None
+        self.counters = {"side_switches": 0}
+
+    def _target(self, obs: np.ndarray) -> tuple[float, str | None]:
+        cfg, opt = self.config, self.options
+        s, _, _, _, x, _, y, _ = (float(z) for z in obs)
+        if s - x > cfg.veh_length:
+            return cfg.ev_d_ref, self._side
+        w, d_max = cfg.veh_width, cfg.d_max
+        room = {"left": d_max - (y + w), "right": (y - w) + d_max}
+        if self._side is None:
+            self._side = "left" if room["left"] >= room["right"] else "right"
+        elif x - s >= opt.lock_gap:
+            other = "right" if self._side == "left" else "left"
+            if room[other] > room[self._side] + opt.switch_hysteresis:
+                self._side = other
+                self.counters["side_switches"] += 1
+        sign = 1.0 if self._side == "left" else -1.0
+        limit = d_max - opt.edge_margin
+        return float(np.clip(y + sign * (w + opt.clearance), -limit, limit)), self._side
+
+    def act(self, obs: np.ndarray, info: Mapping[str, Any] | None = None) -> np.ndarray:
+        if not hasattr(self, "counters"):
+            raise RuntimeError("call agent.reset() after env.reset() before agent.act()")
+        u = super().act(obs, info)
+        self.diagnostics.counters = dict(self.counters)
+        return u

@@ -1,0 +1,1 @@
+"""Stochastic MPC parts: the EV prediction model, constraint generation, the QP, the TV filter."""

@@ -1,0 +1,198 @@
+"""Collision-constraint generation: safety rectangle, cases A-E, chance-constraint tightening.
+
+For every prediction step ``k = 1..N`` one half-plane ``q_y d_k + q_x s_k + q_t <= 0`` on the
+EV's position, built from the EV's *current* state and the predicted TV mean and variance at
+step ``k`` (the paper's ``method.tex``, after Brüdigam et al. 2021b).
+
+Safety rectangle (about the predicted TV centre, for the EV's *centre*; half-dimensions):
+
+* rear extent ``a_r = l_veh + ã_r + e_x`` with ``ã_r = c_a max(v_EV^2 - v_TV^2, 0) / (2 b)``: a
+  share ``c_a`` of the difference of the two cars' braking distances at deceleration
+  ``b = 15`` (the EV's brake limit) — the faster the EV closes in, the earlier it must be
+  beside the TV;
+* front extent ``l_veh + e_x`` (past it, the EV is ahead and step ``k`` has no constraint);
+* half-width ``b_r = w_veh + eps_safe + e_y`` (so a satisfied constraint leaves ``eps_safe``
+  between the bodies).
+
+Tightening for the chance constraint ``Pr(no overlap) >= beta`` with the step's Gaussian
+TV position: ``e_x = sigma_x sqrt(eta)``, ``e_y = sigma_y sqrt(eta)``, ``eta = chi2.ppf(beta, 2)
+= -2 ln(1 - beta)`` (the ``beta``-ellipse of a 2-D Gaussian). The paper pairs ``e_x`` with the
+width; the width is lateral, so here it takes ``e_y``.
+
+Cases (``tab:constraint_cases``):
+
+====  ==========================================  =========================================
+case  EV w.r.t. TV                                constraint
+====  ==========================================  =========================================
+A     far away (gap > ``far_gap``) or passed      none (all-zero rows)
+B     left of the TV, passes left                 inclined (pos.) through the rear-left corner
+C     right of the TV, passes right               inclined (neg.) through the rear-right corner
+D     left of the TV, left blocked by road edge   inclined (neg.): plan to pass on the right
+E     right of the TV, right blocked              inclined (pos.): plan to pass on the left
+====  ==========================================  =========================================
+
+The inclined line passes through the rear corner on the pass side with slope at least
+``c_sd`` and steep enough that the EV's current position satisfies it with ``slope_margin``;
+at step ``k`` it is levelled to horizontal once the EV's predicted ``s_k`` reaches the corner
+(the EV is alongside). A side counts as blocked when the rectangle's edge on that side comes
+within ``block_margin`` of the road limit at any step. With ``side_memory`` the chosen pass
+side is kept until it is blocked and locked once the gap is below ``lock_gap`` (without
+memory B and D alternate and the QP keeps failing). Rows are normalised to ``|(q_y, q_x)| = 1``,
+so a row's value (and the QP slack) is a distance in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import chi2
+
+
+@dataclass(frozen=True)
+class ConstraintSettings:
+    """Parameters of constraint generation (defaults chosen on the paper scenario, see README)."""
+
+    beta: float = 0.95
+    eps_safe: float = 0.5
+    veh_length: float = 5.0
+    veh_width: float = 2.0
+    d_max: float = 5.0
+    c_a: float = 0.7
+    brake_decel: float = 15.0
+    far_gap: float = 60.0
+    c_sd: float = 0.05
+    slope_margin: float = 0.3
+    block_margin: float = 1.0
+    lock_gap: float = 7.0
+    side_memory: bool = True
+    tighten: bool = True
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.beta < 1.0:
+            raise ValueError(f"beta must lie in (0, 1), got {self.beta}")
+
+    @property
+    def eta(self) -> float:
+        """``chi2.ppf(beta, 2)``: squared radius of the ``beta``-ellipse of a 2-D Gaussian."""
+        return float(chi2.ppf(self.beta, 2))
+
+
+@dataclass(frozen=True)
+class SafetyRectangle:
+    """Per-step safety rectangles about the predicted TV centres (arrays of shape ``(N,)``)."""
+
+    center_x: np.ndarray
+    center_y: np.ndarray
+    rear: np.ndarray
+    front: np.ndarray
+    half_width: np.ndarray
+
+
+@dataclass
+class ConstraintSet:
+    """The rows for one QP plus what produced them."""
+
+    rows: np.ndarray
+    """``(N, 3)``: ``(q_y, q_x, q_t)`` for steps ``k = 1..N``; all-zero rows are inactive."""
+    case: str
+    side: str | None
+    rectangles: SafetyRectangle
+    levelled: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    """``(N,)`` whether step ``k``'s row is horizontal."""
+
+
+def tighten_constraints(var_x: np.ndarray, var_y: np.ndarray, eta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Chance-constraint tightening ``(e_x, e_y) = (sigma_x, sigma_y) sqrt(eta)``."""
+    root = math.sqrt(eta)
+    return np.sqrt(np.maximum(var_x, 0.0)) * root, np.sqrt(np.maximum(var_y, 0.0)) * root
+
+
+def safety_rectangle(
+    ev_speed: float, tv_mean: np.ndarray, tv_var: np.ndarray, settings: ConstraintSettings
+) -> SafetyRectangle:
+    """Safety rectangles for TV means/variances ``(N, 4)`` (see module docstring)."""
+    if settings.tighten:
+        e_x, e_y = tighten_constraints(tv_var[:, 0], tv_var[:, 2], settings.eta)
+    else:
+        e_x = e_y = np.zeros(len(tv_mean))
+    closing = np.maximum(ev_speed**2 - tv_mean[:, 1] ** 2, 0.0)
+    a_tilde = settings.c_a * closing / (2.0 * settings.brake_decel)
+    return SafetyRectangle(
+        center_x=tv_mean[:, 0].copy(),
+        center_y=tv_mean[:, 2].copy(),
+        rear=settings.veh_length + a_tilde + e_x,
+        front=settings.veh_length + e_x,
+        half_width=settings.veh_width + settings.eps_safe + e_y,
+    )
+
+
+class ConstraintGenerator:
+    """Turns TV predictions into one half-plane per step; remembers the pass side."""
+
+    def __init__(self, settings: ConstraintSettings) -> None:
+        self.settings = settings
+        self.side: str | None = None
+        self.locked = False
+
+    def reset(self) -> None:
+        self.side = None
+        self.locked = False
+
+    def generate(
+        self, ev_state: np.ndarray, ev_s_pred: np.ndarray, tv_mean: np.ndarray, tv_var: np.ndarray
+    ) -> ConstraintSet:
+        """Rows for steps ``1..N``.
+
+        ``ev_state``: current ``[s, d, phi, v]``; ``ev_s_pred (N,)``: the EV's predicted ``s`` at
+        steps ``1..N`` (its previous plan shifted), used only to decide where to level;
+        ``tv_mean, tv_var (N+1, 4)``: predicted TV mean and variance at steps ``0..N``.
+        """
+        st = self.settings
+        s0, d0, _, v0 = (float(z) for z in ev_state)
+        n = len(tv_mean) - 1
+        rect = safety_rectangle(v0, tv_mean[1:], tv_var[1:], st)
+        rows = np.zeros((n, 3))
+        levelled = np.zeros(n, dtype=bool)
+        x0, y0 = float(tv_mean[0, 0]), float(tv_mean[0, 2])
+        gap = x0 - s0
+
+        if gap > st.far_gap or s0 >= x0 + float(rect.front[0]):
+            self.locked = False
+            return ConstraintSet(rows, "A", self.side, rect, levelled)
+
+        ev_left = d0 >= y0
+        room_left = st.d_max - float(np.max(rect.center_y + rect.half_width))
+        room_right = st.d_max + float(np.min(rect.center_y - rect.half_width))
+        if self.side is None or not st.side_memory:
+            self.side = "left" if ev_left else "right"
+        self.locked = st.side_memory and gap < st.lock_gap
+        if not self.locked:
+            here, there = (room_left, room_right) if self.side == "left" else (room_right, room_left)
+            if here < st.block_margin and there > here:  # blocked by the road edge: the other side
+                self.side = "right" if self.side == "left" else "left"
+        side = self.side
+        case = {("left", True): "B", ("right", False): "C", ("right", True): "D", ("left", False): "E"}[
+            (side, ev_left)
+        ]
+
+        sign = 1.0 if side == "left" else -1.0  # +1: stay left of (above) the line
+        corner_s = rect.center_x - rect.rear
+        corner_d = rect.center_y + sign * rect.half_width
+        for k in range(n):
+            s_k = float(ev_s_pred[k])
+            if s_k >= rect.center_x[k] + rect.front[k]:
+                continue  # the EV is predicted ahead of the TV at step k: no constraint
+            if s_k >= corner_s[k] or s0 >= corner_s[k]:
+                # Alongside: horizontal, sign * (corner_d - d) <= 0.
+                levelled[k] = True
+                rows[k] = (-sign, 0.0, sign * corner_d[k])
+                continue
+            # Inclined through the corner; steep enough that (s0, d0) satisfies it with margin:
+            # sign * (corner_d - d) + slope * (s - corner_s) <= 0.
+            needed = (sign * (corner_d[k] - d0) + st.slope_margin) / (corner_s[k] - s0)
+            slope = max(st.c_sd, needed)
+            norm = math.hypot(1.0, slope)
+            rows[k] = (-sign / norm, slope / norm, (sign * corner_d[k] - slope * corner_s[k]) / norm)
+        return ConstraintSet(rows, case, side, rect, levelled)

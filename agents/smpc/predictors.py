@@ -1,0 +1,150 @@
+"""TV predictors for the MPC: what the EV believes the TV will do over the horizon.
+
+All share one interface so the same SMPC can run with a learned, a fixed or no uncertainty
+model (the GP-SMPC and its baselines differ only here):
+
+* :class:`GPPredictor` — the paper: an online GP of the TV's state delta, ``M`` sampled
+  trajectories by sequential posterior sampling, their mean and variance.
+* :class:`FixedGaussianPredictor` — constant-velocity mean, covariance grown by a fixed
+  white-acceleration model (not learned).
+* :class:`ConstantVelocityPredictor` — deterministic constant velocity, zero variance.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from gp_overtake_env.dynamics import tv_matrices
+
+
+@dataclass
+class TVPrediction:
+    """Predicted TV mean and variance ``(N+1, 4)`` at steps ``0..N`` (and samples if any)."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    samples: np.ndarray | None = None
+    """``(M, N+1, 4)`` sampled trajectories, for predictors that sample."""
+
+
+class TVPredictor(ABC):
+    """``reset`` per episode, ``observe`` once per step, ``predict`` over the horizon."""
+
+    def __init__(self, dt: float, horizon: int) -> None:
+        self.dt = dt
+        self.horizon = horizon
+        self.timings: dict[str, float] = {}
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def observe(self, ev_state: np.ndarray, tv_state: np.ndarray) -> None:
+        """The current EV state and TV estimate (learning predictors add a data point)."""
+
+    @abstractmethod
+    def predict(self, tv_state: np.ndarray, ev_plan: np.ndarray) -> TVPrediction:
+        """Prediction from ``tv_state``; ``ev_plan (N, 4)``: the EV's expected states at steps 0..N-1."""
+
+    def _cv_mean(self, tv_state: np.ndarray) -> np.ndarray:
+        a, _ = tv_matrices(self.dt)
+        out = [np.asarray(tv_state, dtype=float)]
+        for _ in range(self.horizon):
+            out.append(a @ out[-1])
+        return np.array(out)
+
+
+class ConstantVelocityPredictor(TVPredictor):
+    """Deterministic constant-velocity TV prediction (variance 0)."""
+
+    def predict(self, tv_state: np.ndarray, ev_plan: np.ndarray) -> TVPrediction:
+        mean = self._cv_mean(tv_state)
+        self.timings = {"gp_update": 0.0, "sampling": 0.0}
+        return TVPrediction(mean=mean, var=np.zeros_like(mean))
+
+
+class FixedGaussianPredictor(TVPredictor):
+    """Constant-velocity mean; covariance ``P_{k+1} = A P_k A' + B W B'`` with fixed ``W``."""
+
+    def __init__(self, dt: float, horizon: int, accel_std: tuple[float, float]) -> None:
+        super().__init__(dt, horizon)
+        a, b = tv_matrices(dt)
+        w = b @ np.diag(np.square(accel_std)) @ b.T
+        cov, var = np.zeros((4, 4)), [np.zeros(4)]
+        for _ in range(horizon):
+            cov = a @ cov @ a.T + w
+            var.append(np.diag(cov).copy())
+        self._var = np.array(var)
+
+    def predict(self, tv_state: np.ndarray, ev_plan: np.ndarray) -> TVPrediction:
+        self.timings = {"gp_update": 0.0, "sampling": 0.0}
+        return TVPrediction(mean=self._cv_mean(tv_state), var=self._var.copy())
+
+
+class GPPredictor(TVPredictor):
+    """The paper's learned predictor: online GP + sequential posterior sampling."""
+
+    def __init__(
+        self,
+        dt: float,
+        horizon: int,
+        n_samples: int,
+        capacity: int,
+        prior_mean: str,
+        sampler: str,
+        fit_every: int,
+        fit_iters: int,
+        hyperparameters: object | None = None,
+    ) -> None:
+        super().__init__(dt, horizon)
+        from agents.gp import GPHyperparameters, OnlineGP, gp_features
+        from agents.gp import prior_mean as make_prior_mean
+
+        self._features = gp_features
+        self.prior = make_prior_mean(prior_mean, dt)
+        self.initial_hyperparameters = hyperparameters or GPHyperparameters()
+        self._make_gp = lambda: OnlineGP(self.initial_hyperparameters, capacity=capacity)
+        self.gp = self._make_gp()
+        self.n_samples = n_samples
+        self.sampler = sampler
+        self.fit_every = fit_every
+        self.fit_iters = fit_iters
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None
+        self._steps = 0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        super().reset(rng)
+        self.gp = self._make_gp()
+        self._previous = None
+        self._steps = 0
+
+    def observe(self, ev_state: np.ndarray, tv_state: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        if self._previous is not None:
+            ev_prev, tv_prev = self._previous
+            residual = tv_state - tv_prev - self.prior(ev_prev, tv_prev)
+            self.gp.add(self._features(ev_prev, tv_prev), residual)
+        self._previous = (np.array(ev_state, dtype=float), np.array(tv_state, dtype=float))
+        self._steps += 1
+        if self.fit_every > 0 and self._steps % self.fit_every == 0 and self.gp.n >= 10:
+            from agents.gp import fit_hyperparameters
+
+            fitted = fit_hyperparameters(self.gp.X, self.gp.Y, self.gp.hyperparameters, iters=self.fit_iters)
+            self.gp.set_hyperparameters(fitted)
+        self.timings = {"gp_update": (time.perf_counter() - t0) * 1e3}
+
+    def predict(self, tv_state: np.ndarray, ev_plan: np.ndarray) -> TVPrediction:
+        from agents.gp import sample_tv_trajectories, trajectory_statistics
+
+        t0 = time.perf_counter()
+        eps = self.rng.standard_normal((self.horizon, self.n_samples, 4))
+        samples = sample_tv_trajectories(
+            self.gp, np.asarray(tv_state, float), ev_plan, eps, self.prior, dt=self.dt,
+            method=self.sampler, rng=self.rng,
+        )  # fmt: skip
+        mean, var, _ = trajectory_statistics(samples)
+        self.timings["sampling"] = (time.perf_counter() - t0) * 1e3
+        return TVPrediction(mean=mean, var=var, samples=samples)

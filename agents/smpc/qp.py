@@ -1,0 +1,315 @@
+"""The paper's optimal control problem as a sparse QP, solved with OSQP.
+
+Decision vector ``z = [xi_1 .. xi_N, u_0 .. u_{N-1}, eps_1 .. eps_N]`` (states ``[s, d, phi, v]``,
+inputs ``[a, delta]``, one collision slack per step). Cost (``results.tex``)::
+
+    sum_{k=1}^{N} ||xi_k - xi_ref||_Q^2 + ||u_{k-1}||_R^2 + ||u_{k-1} - u_{k-2}||_S^2
+                  + rho_1 eps_k + rho_2 eps_k^2            (u_{-1}: the input applied last step)
+
+subject to the linearised, exactly discretised EV model
+(:mod:`agents.smpc.prediction_model`), input bounds, input-rate bounds, the road
+``|d_k| <= d_max``, ``v_k >= 0`` and one collision half-plane per step
+``q_y d_k + q_x s_k + q_t <= eps_k``. With ``soft_collision=False`` the slack is fixed at 0
+(the paper's hard constraint); otherwise it is an exact penalty (``rho_1`` larger than any
+multiplier the hard problem needs, so the soft QP returns the hard solution whenever that
+is feasible).
+
+OSQP is set up once (:meth:`OvertakeQP.reset`) and then only updated: the sparsity pattern
+is fixed, with every entry that can ever be non-zero stored explicitly (an entry that is 0
+at one linearisation, e.g. ``-v sin(phi)`` at ``phi = 0``, must not vanish from the pattern,
+or ``update(Ax=...)`` would write into the wrong slots). Every solve is warm-started and its
+status checked: only ``solved`` returns an input; anything else is reported as a failure and
+the caller decides the fallback.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
+
+NX, NU = 4, 2
+
+
+@dataclass(frozen=True)
+class QPSettings:
+    """Weights, bounds and solver settings of the MPC (defaults: the paper, ``results.tex``)."""
+
+    horizon: int = 10
+    dt: float = 0.2
+    q_weights: tuple[float, float, float, float] = (0.0, 0.25, 0.2, 10.0)
+    r_weights: tuple[float, float] = (0.33, 5.0)
+    s_weights: tuple[float, float] = (0.33, 15.0)
+    u_min: tuple[float, float] = (-15.0, -0.2)
+    u_max: tuple[float, float] = (10.0, 0.2)
+    du_max: tuple[float, float] = (5.0, 0.1)
+    d_max: float = 5.0
+    reference: tuple[float, float, float] = (0.0, 0.0, 60.0)
+    """``(d_ref, phi_ref, v_ref)``."""
+    l_f: float = 2.0
+    l_r: float = 2.0
+    soft_collision: bool = True
+    slack_linear: float = 100.0
+    slack_quadratic: float = 100.0
+    eps_abs: float = 1e-6
+    eps_rel: float = 1e-6
+    max_iter: int = 10000
+    polish: bool = True
+
+
+@dataclass
+class QPResult:
+    """Outcome of one solve. ``inputs``/``states`` are only meaningful when ``solved``."""
+
+    solved: bool
+    status: str
+    inputs: np.ndarray = field(default_factory=lambda: np.zeros((0, NU)))
+    """``(N, 2)`` optimal ``u_0 .. u_{N-1}``."""
+    states: np.ndarray = field(default_factory=lambda: np.zeros((0, NX)))
+    """``(N+1, 4)`` predicted ``xi_0 .. xi_N`` (linearised model)."""
+    slack: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """``(N,)`` collision-row slack (0 in hard mode)."""
+    iterations: int = 0
+    objective: float = float("nan")
+
+
+class _Pattern:
+    """Collects (row, col) entries block by block; knows where each lands in CSC ``data``."""
+
+    def __init__(self) -> None:
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+        self.count = 0
+
+    def block(self, row0: int, col0: int, n_rows: int, n_cols: int) -> slice:
+        r, c = np.meshgrid(np.arange(n_rows), np.arange(n_cols), indexing="ij")
+        return self.entries(row0 + r.ravel(), col0 + c.ravel())
+
+    def entries(self, rows: np.ndarray, cols: np.ndarray) -> slice:
+        self.rows.append(np.asarray(rows))
+        self.cols.append(np.asarray(cols))
+        start = self.count
+        self.count += len(rows)
+        return slice(start, self.count)
+
+    def build(self, shape: tuple[int, int]) -> tuple[sp.csc_matrix, np.ndarray]:
+        """The CSC matrix (all placeholders 1) and ``perm`` with ``csc.data = values[perm]``."""
+        rows, cols = np.concatenate(self.rows), np.concatenate(self.cols)
+        # Distinct non-zero tags survive the conversion and reveal the CSC order.
+        tags = np.arange(1, self.count + 1, dtype=float)
+        mat = sp.coo_matrix((tags, (rows, cols)), shape=shape).tocsc()
+        if mat.nnz != self.count:
+            raise RuntimeError("duplicate entries in the QP sparsity pattern")
+        perm = mat.data.astype(np.int64) - 1
+        mat.data = np.ones(self.count)
+        return mat, perm
+
+
+class OvertakeQP:
+    """The MPC QP of one episode: :meth:`reset` sets OSQP up, :meth:`solve` updates and solves."""
+
+    def __init__(self, settings: QPSettings) -> None:
+        self.settings = settings
+        n = settings.horizon
+        self.n_x, self.n_u, self.n_e = NX * n, NU * n, n
+        self.n_var = self.n_x + self.n_u + self.n_e
+        self._build_cost()
+        self._build_constraint_pattern()
+        self._solver: osqp.OSQP | None = None
+        self.solve_count = 0
+
+    # --- indices ---------------------------------------------------------------------------
+    def ix(self, k: int) -> int:
+        """Column of ``xi_k`` (``k = 1..N``)."""
+        return NX * (k - 1)
+
+    def iu(self, k: int) -> int:
+        """Column of ``u_k`` (``k = 0..N-1``)."""
+        return self.n_x + NU * k
+
+    def ie(self, k: int) -> int:
+        """Column of ``eps_k`` (``k = 1..N``)."""
+        return self.n_x + self.n_u + (k - 1)
+
+    # --- cost ------------------------------------------------------------------------------
+    def _build_cost(self) -> None:
+        st, n = self.settings, self.settings.horizon
+        q, r, s = np.diag(st.q_weights), np.diag(st.r_weights), np.diag(st.s_weights)
+        p = np.zeros((self.n_var, self.n_var))
+        for k in range(1, n + 1):
+            i = self.ix(k)
+            p[i : i + NX, i : i + NX] += 2.0 * q
+        for k in range(n):
+            i = self.iu(k)
+            p[i : i + NU, i : i + NU] += 2.0 * (r + s)
+            if k > 0:  # rate term (u_k - u_{k-1})' S (u_k - u_{k-1})
+                j = self.iu(k - 1)
+                p[j : j + NU, j : j + NU] += 2.0 * s
+                p[i : i + NU, j : j + NU] -= 2.0 * s
+                p[j : j + NU, i : i + NU] -= 2.0 * s
+        for k in range(1, n + 1):
+            p[self.ie(k), self.ie(k)] = max(st.slack_quadratic, 1e-6) * 2.0
+        self.p_matrix = sp.triu(sp.csc_matrix(p), format="csc")
+        ref = np.array([0.0, *st.reference])
+        self._q_state = -2.0 * (q @ ref)
+        self._s_matrix = s
+
+    def _linear_cost(self, u_prev: np.ndarray) -> np.ndarray:
+        st, n = self.settings, self.settings.horizon
+        q = np.zeros(self.n_var)
+        for k in range(1, n + 1):
+            q[self.ix(k) : self.ix(k) + NX] = self._q_state
+        q[self.iu(0) : self.iu(0) + NU] = -2.0 * (self._s_matrix @ u_prev)
+        q[self.n_x + self.n_u :] = st.slack_linear if st.soft_collision else 0.0
+        return q
+
+    # --- constraints -----------------------------------------------------------------------
+    def _build_constraint_pattern(self) -> None:
+        n = self.settings.horizon
+        pat = _Pattern()
+        row = 0
+        self._dyn_rows = row
+        self._slot_dyn_a: list[slice] = []
+        self._slot_dyn_b: list[slice] = []
+        self._slot_fixed: list[tuple[slice, np.ndarray]] = []
+        for k in range(n):
+            ident = pat.entries(row + np.arange(NX), self.ix(k + 1) + np.arange(NX))
+            self._slot_fixed.append((ident, np.ones(NX)))
+            if k > 0:
+                self._slot_dyn_a.append(pat.block(row, self.ix(k), NX, NX))
+            self._slot_dyn_b.append(pat.block(row, self.iu(k), NX, NU))
+            row += NX
+        # Box constraints on every state, input and slack (identity rows).
+        self._box_rows = row
+        box = pat.entries(row + np.arange(self.n_var), np.arange(self.n_var))
+        self._slot_fixed.append((box, np.ones(self.n_var)))
+        row += self.n_var
+        # Input rates: u_0 alone (u_{-1} is data), then u_k - u_{k-1}.
+        self._rate_rows = row
+        for k in range(n):
+            cur = pat.entries(row + np.arange(NU), self.iu(k) + np.arange(NU))
+            self._slot_fixed.append((cur, np.ones(NU)))
+            if k > 0:
+                prev = pat.entries(row + np.arange(NU), self.iu(k - 1) + np.arange(NU))
+                self._slot_fixed.append((prev, -np.ones(NU)))
+            row += NU
+        # Collision rows: q_y d_k + q_x s_k - eps_k <= -q_t.
+        self._col_rows = row
+        self._slot_col: list[slice] = []
+        for k in range(1, n + 1):
+            self._slot_col.append(pat.entries(np.array([row, row]), np.array([self.ix(k) + 1, self.ix(k)])))
+            eps = pat.entries(np.array([row]), np.array([self.ie(k)]))
+            self._slot_fixed.append((eps, -np.ones(1)))
+            row += 1
+        self.n_con = row
+        self.a_matrix, self._perm = pat.build((self.n_con, self.n_var))
+        self._values = np.zeros(pat.count)
+        for slot, vals in self._slot_fixed:
+            self._values[slot] = vals
+
+    def _constraint_values(self, model: DiscreteModel, rows: np.ndarray) -> np.ndarray:
+        vals = self._values
+        neg_a, neg_b = (-model.a_d).ravel(), (-model.b_d).ravel()
+        for slot in self._slot_dyn_a:
+            vals[slot] = neg_a
+        for slot in self._slot_dyn_b:
+            vals[slot] = neg_b
+        for k, slot in enumerate(self._slot_col):
+            vals[slot] = (rows[k, 0], rows[k, 1])
+        return vals[self._perm]
+
+    def _bounds(
+        self, model: DiscreteModel, u_prev: np.ndarray, rows: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        st, n = self.settings, self.settings.horizon
+        lo, hi = np.empty(self.n_con), np.empty(self.n_con)
+        c_first = model.xi0 + model.g_d
+        c_rest = model.xi0 + model.g_d - model.a_d @ model.xi0
+        for k in range(n):
+            r = self._dyn_rows + NX * k
+            lo[r : r + NX] = hi[r : r + NX] = c_first if k == 0 else c_rest
+        b = self._box_rows
+        inf = np.inf
+        state_lo = np.array([-inf, -st.d_max, -inf, 0.0])
+        state_hi = np.array([inf, st.d_max, inf, inf])
+        lo[b : b + self.n_x] = np.tile(state_lo, n)
+        hi[b : b + self.n_x] = np.tile(state_hi, n)
+        lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(st.u_min, n)
+        hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(st.u_max, n)
+        lo[b + self.n_x + self.n_u : b + self.n_var] = 0.0
+        hi[b + self.n_x + self.n_u : b + self.n_var] = inf if st.soft_collision else 0.0
+        du = np.asarray(st.du_max)
+        r = self._rate_rows
+        lo[r : r + NU], hi[r : r + NU] = u_prev - du, u_prev + du
+        lo[r + NU : r + NU * n] = np.tile(-du, n - 1)
+        hi[r + NU : r + NU * n] = np.tile(du, n - 1)
+        c = self._col_rows
+        lo[c : c + n] = -inf
+        hi[c : c + n] = -rows[:, 2]
+        return lo, hi
+
+    # --- solving -------------------------------------------------------------------------
+    def reset(self, xi0: np.ndarray, u_prev: np.ndarray | None = None) -> None:
+        """Set OSQP up for a new episode at ``xi0`` (pattern and ``P`` are fixed from here on)."""
+        st = self.settings
+        u_prev = np.zeros(NU) if u_prev is None else np.asarray(u_prev, float)
+        model = linearize_discretize(xi0, st.dt, st.l_f, st.l_r)
+        rows = np.zeros((st.horizon, 3))
+        a = self.a_matrix.copy()
+        a.data = self._constraint_values(model, rows)
+        lo, hi = self._bounds(model, u_prev, rows)
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            self.p_matrix, self._linear_cost(u_prev), a, lo, hi,
+            eps_abs=st.eps_abs, eps_rel=st.eps_rel, max_iter=st.max_iter, polishing=st.polish,
+            warm_starting=True, verbose=False,
+        )  # fmt: skip
+        self.solve_count = 0
+
+    def solve(self, xi0: np.ndarray, u_prev: np.ndarray, collision_rows: np.ndarray) -> QPResult:
+        """Solve about the current state ``xi0`` given the last applied input and ``(N, 3)`` rows.
+
+        ``collision_rows[k-1] = (q_y, q_x, q_t)`` for step ``k``; an all-zero row is inactive.
+        """
+        if self._solver is None:
+            self.reset(xi0, u_prev)
+        st = self.settings
+        xi0 = np.asarray(xi0, dtype=float)
+        u_prev = np.asarray(u_prev, dtype=float)
+        rows = np.asarray(collision_rows, dtype=float)
+        if rows.shape != (st.horizon, 3) or not np.all(np.isfinite(rows)):
+            raise ValueError(f"collision_rows must be finite with shape ({st.horizon}, 3), got {rows.shape}")
+        # Solve in coordinates where the EV is at s = 0: absolute s grows by ~12 m per step and
+        # would leave the collision rows' intercepts in the hundreds, badly scaled for OSQP.
+        s0 = float(xi0[0])
+        xi_rel = xi0.copy()
+        xi_rel[0] = 0.0
+        rows = rows.copy()
+        rows[:, 2] += rows[:, 1] * s0
+        model = linearize_discretize(xi_rel, st.dt, st.l_f, st.l_r)
+        lo, hi = self._bounds(model, u_prev, rows)
+        self._solver.update(q=self._linear_cost(u_prev), Ax=self._constraint_values(model, rows), l=lo, u=hi)
+        res = self._solver.solve(raise_error=False)
+        self.solve_count += 1
+        status = str(res.info.status)
+        solved = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED and res.x is not None
+        if solved and not np.all(np.isfinite(res.x)):
+            solved, status = False, "non-finite solution"
+        if not solved:
+            return QPResult(solved=False, status=status, iterations=int(res.info.iter))
+        z = res.x
+        n = st.horizon
+        inputs = z[self.n_x : self.n_x + self.n_u].reshape(n, NU)
+        # The box rows hold the inputs only to OSQP's tolerance: clip the tiny violations.
+        inputs = np.clip(inputs, st.u_min, st.u_max)
+        states = np.vstack([xi_rel, z[: self.n_x].reshape(n, NX)])
+        states[:, 0] += s0
+        slack = np.maximum(z[self.n_x + self.n_u :], 0.0)
+        return QPResult(
+            solved=True, status=status, inputs=inputs, states=states, slack=slack,
+            iterations=int(res.info.iter), objective=float(res.info.obj_val),
+        )  # fmt: skip

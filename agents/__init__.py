@@ -10,5 +10,7 @@ register("mpc", "agents.smpc_agent:MPCAgent")
 register("smpc_fixed", "agents.smpc_agent:FixedSMPCAgent")
 register("rule", "agents.rule:RuleAgent")
 register("idle", "agents.rule:IdleAgent")
+register("ppo", "agents.rl:PPOAgent")
+register("sac", "agents.rl:SACAgent")
 
 __all__ = ["AGENTS", "Agent", "agent_class", "make", "register"]

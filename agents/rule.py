@@ -10,12 +10,14 @@ Longitudinal: IDM (Treiber et al. 2000)
 desired speed ``v0 = ev_v_ref``, net gap ``g = x - s - veh_length``, time gap ``T``
 (``time_gap``), minimum gap ``s0`` (``min_gap``), acceleration ``a_max`` (``max_accel``),
 comfortable deceleration ``b`` (``comfort_decel``). The interaction term ``(s*/g)^2`` is used
-only while the TV is ahead (``x > s``) and the EV overlaps the TV's lane band laterally,
-``|y - d| < veh_width + overlap_margin`` now or at any time until the EV would reach the TV's
-tail (``gap / (v - vx)``, at most ``lateral_lookahead``), extrapolating both lateral speeds
-(``vy`` and ``v sin(phi)``) as constant: a blocker moving into the EV's path counts before it
-gets there. Otherwise only the free-road term ``1 - (v/v0)^4``.
-A non-positive net gap while overlapping means the hardest braking. (``idle`` sets
+only while the EV is behind the TV (``s < x``) and *in conflict* with it laterally:
+``|y - d| < veh_width + overlap_margin`` now or at any time until the EV would be fully past
+(``(veh_length - (s - x)) / (v - vx)``, at most ``lateral_lookahead``), extrapolating both
+lateral speeds (``vy`` and ``v sin(phi)``) as constant: a blocker moving into the EV's path
+counts before it gets there. Otherwise only the free-road term ``1 - (v/v0)^4``. In conflict
+with a non-positive net gap (alongside, nose behind the TV's centre): the hardest braking.
+In conflict with the nose ahead of the TV's centre but not yet past (``0 <= s - x < veh_length``,
+a blocker squeezing the EV): ``a_max`` to complete the pass. (``idle`` sets
 ``follow_any_lane=True``: it follows the TV wherever it is, so it never passes.)
 
 Lateral: a PD controller on ``(d_target - d)`` and the heading ``phi``
@@ -77,9 +79,9 @@ class IDMOptions:
     comfort_decel: float = 4.0
     """IDM comfortable deceleration ``b`` [m/s^2]."""
     overlap_margin: float = 0.5
-    """Lateral overlap band: follow the TV while ``|d - y| < veh_width + overlap_margin + ...`` [m]."""
+    """Lateral conflict: ``|y - d| < veh_width + overlap_margin`` (now or extrapolated) [m]."""
     lateral_lookahead: float = 1.5
-    """Extrapolate the lateral offset at most this far [s] when testing the overlap."""
+    """Extrapolate the lateral offset at most this far [s] when testing for a conflict."""
     pole: float = 0.6
     """Closed-loop pole of the lateral loop per step (0 < pole < 1; larger = slower)."""
     phi_max: float = 0.1
@@ -125,7 +127,7 @@ class RuleDiagnostics:
     d_target: float
     side: str | None
     following: bool
-    """The IDM interaction term was active (the EV was in the TV's lane band, TV ahead)."""
+    """The IDM interaction term was active (TV ahead and in lateral conflict, or ``follow_any_lane``)."""
     idm_accel: float
     counters: dict[str, int] = field(default_factory=dict)
 
@@ -152,20 +154,26 @@ class _IDMLaneAgent(Agent):
         s, d, phi, v, x, vx, y, vy = (float(z) for z in obs)
         v0 = max(cfg.ev_v_ref, 1e-3)
         free = 1.0 - (max(v, 0.0) / v0) ** 4
-        ahead = x > s
         gap = x - s - cfg.veh_length
-        # Lateral offset TV - EV now and extrapolated (constant lateral speeds) to the time the
-        # EV would reach the TV's tail, at most lateral_lookahead ahead: the least |offset| on it.
+        rel = s - x
+        # Lateral offset TV - EV now and extrapolated (constant lateral speeds) until the EV is
+        # fully past (s - x = veh_length), at most lateral_lookahead ahead: the least |offset|.
         offset, rate = y - d, vy - v * math.sin(phi)
-        horizon = min(max(gap, 0.0) / max(v - vx, 1e-3), opt.lateral_lookahead)
+        horizon = min(max(cfg.veh_length - rel, 0.0) / max(v - vx, 1e-3), opt.lateral_lookahead)
         t_min = min(max(-offset * rate / (rate * rate), 0.0), horizon) if rate != 0.0 else 0.0
         overlap = abs(offset + rate * t_min) < cfg.veh_width + opt.overlap_margin
-        following = ahead and (overlap or follow_any_lane)
+        if overlap and 0.0 <= rel < cfg.veh_length and not follow_any_lane:
+            return opt.max_accel, False  # alongside and squeezed: complete the pass
+        following = rel < 0.0 and (overlap or follow_any_lane)
         if not following:
             return opt.max_accel * free, False
         if gap <= 0.0:
             return cfg.ev_u_min[0], True
-        s_star = opt.min_gap + v * opt.time_gap + v * (v - vx) / (2.0 * math.sqrt(opt.max_accel * opt.comfort_decel))
+        s_star = (
+            opt.min_gap
+            + v * opt.time_gap
+            + v * (v - vx) / (2.0 * math.sqrt(opt.max_accel * opt.comfort_decel))
+        )
         s_star = max(s_star, 0.0)
         return opt.max_accel * (free - (s_star / gap) ** 2), True
 

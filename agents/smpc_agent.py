@@ -54,6 +54,7 @@ class SMPCOptions:
     eps_safe: float = 0.5
     c_a: float = 0.7
     far_gap: float = 60.0
+    front_margin: float = 1.0
     c_sd: float = 0.05
     slope_margin: float = 0.3
     block_margin: float = 1.0
@@ -198,7 +199,7 @@ class SMPCAgent(Agent):
             ConstraintSettings(
                 beta=opt.beta, eps_safe=opt.eps_safe, veh_length=cfg.veh_length,
                 veh_width=cfg.veh_width, d_max=cfg.d_max, c_a=opt.c_a,
-                brake_decel=-cfg.ev_u_min[0], far_gap=opt.far_gap, c_sd=opt.c_sd,
+                brake_decel=-cfg.ev_u_min[0], far_gap=opt.far_gap, front_margin=opt.front_margin, c_sd=opt.c_sd,
                 slope_margin=opt.slope_margin, block_margin=opt.block_margin,
                 lock_gap=opt.lock_gap, side_memory=opt.side_memory, tighten=opt.tighten,
             )

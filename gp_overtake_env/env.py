@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from gp_overtake_env.config import OvertakeConfig
+from gp_overtake_env.config import ConfigError, OvertakeConfig
 from gp_overtake_env.dynamics import ev_advance, tv_advance, wrap_angle
 from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap
 from gp_overtake_env.opponents import TVBehavior, make_behavior
@@ -94,8 +94,9 @@ class OvertakeEnv(gym.Env):
 
     ## Episode end
 
-    Terminated on: ``collision`` (the EV's and TV's oriented 5 x 2 m rectangles overlap; the
-    TV's heading is that of its velocity), ``off_road`` (``|d| > road_width/2 - veh_width/2``),
+    Terminated on: ``collision`` (the EV's and TV's oriented 5 x 2 m rectangles overlap at the
+    end of the step, or at a pose in between when the closing speed is high enough to drive
+    through the TV within one step; the TV's heading is that of its velocity), ``off_road`` (``|d| > road_width/2 - veh_width/2``),
     ``overtaken`` (the EV is fully ahead: ``s - x >= veh_length``). Each can be disabled with
     ``terminate_on_*``. Truncated by the registered step limit (150 steps = 30 s).
 
@@ -124,9 +125,15 @@ class OvertakeEnv(gym.Env):
     ) -> None:
         self.scenario: Scenario = get_scenario(scenario)
         if isinstance(config, OvertakeConfig):
-            user = {k: v for k, v in config.to_dict().items() if v != getattr(OvertakeConfig(), k)}
-        else:
+            # The fields that differ from the defaults count as set by the user.
+            defaults = OvertakeConfig().to_dict()
+            user = {k: v for k, v in config.to_dict().items() if v != defaults[k]}
+        elif config is None or isinstance(config, Mapping):
             user = dict(config or {})
+        else:
+            raise ConfigError(
+                f"config must be a mapping of OvertakeConfig fields, got {type(config).__name__}"
+            )
         # Validates the user's keys and values now, at construction.
         self.base_config = OvertakeConfig.from_dict({**self.scenario.overrides, **user})
         self._user_keys = frozenset(user)
@@ -210,8 +217,9 @@ class OvertakeEnv(gym.Env):
         self._step += 1
         self._history.append((self._ev, self._tv))
 
-        # Collision: the oriented rectangles overlap at the end of the step, or the EV went
-        # through the TV within it (only possible at a closing speed above ~2 * veh_width / dt).
+        # Collision: the oriented rectangles overlap at the end of the step, or the EV drove
+        # through the TV within it (possible once the relative motion per step exceeds the
+        # cars' combined extent, e.g. 2 * veh_length = 10 m, a closing speed of 50 m/s, in line).
         ev_pose, tv_pose = (s, d, phi), self._tv_pose(self._tv)
         collision = rectangles_overlap(ev_pose, tv_pose, cfg.veh_length, cfg.veh_width) or (
             swept_rectangles_overlap(

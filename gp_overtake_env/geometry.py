@@ -60,10 +60,11 @@ def swept_rectangles_overlap(
 ) -> bool:
     """Do the rectangles overlap at a pose strictly between ``0`` and ``1`` (both moving linearly)?
 
-    A check at the end of a step only misses a car that drives *through* the other one within
-    the step, which takes a relative displacement of more than ``2 * width``. The relative
-    motion is therefore sampled so that consecutive samples are at most ``width`` apart (no
-    sample at all in normal driving); the end poses are the caller's to check.
+    A check at the end of a step misses a car that drives *through* the other one within the
+    step, which takes a relative displacement of more than ``2 * width`` (sideways) or
+    ``2 * length`` (in line). The relative motion is therefore sampled so that consecutive
+    samples are at most ``width`` apart; unless the centres come within two half-diagonals of
+    each other no sample is taken. The end poses are the caller's to check.
     """
     p_s, p_d = a0[0] - b0[0], a0[1] - b0[1]  # relative position at the start ...
     rel_s, rel_d = (a1[0] - b1[0]) - p_s, (a1[1] - b1[1]) - p_d  # ... and its change

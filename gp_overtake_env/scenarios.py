@@ -13,7 +13,8 @@ scenario             what it is
 ``multi_blocker``    Random starts; a blocker that may switch side 1-3 times, reaction
                      delay 1-5 steps.
 ``late_blocker``     Random starts; starts blocking at a gap of 10-30 m.
-``weaver``           Random starts; seeded sinusoidal weaving that ignores the EV.
+``weaver``           Random starts; seeded sinusoidal weaving (amplitude 1-3 m, period
+                     12-20 s) that ignores the EV.
 ``passive``          Random starts; the TV holds its line and speed.
 ``noisy``            ``random`` with 0.2 (SI units) sensor noise on the observed TV state.
 ===================  ====================================================================
@@ -73,8 +74,10 @@ def _late_blocker(rng: np.random.Generator) -> dict[str, Any]:
 
 def _weaver(rng: np.random.Generator) -> dict[str, Any]:
     out = random_start(rng)
-    out["tv_weave_amplitude"] = float(rng.uniform(1.0, 4.0))
-    out["tv_weave_period"] = float(rng.uniform(3.0, 8.0))
+    # The TV's lateral acceleration is capped at 0.4 m/s^2: a sinusoid of amplitude A and
+    # period P needs A (2 pi / P)^2 of it, so these stay followable (A <= 3 m needs P >= 17 s).
+    out["tv_weave_amplitude"] = float(rng.uniform(1.0, 3.0))
+    out["tv_weave_period"] = float(rng.uniform(12.0, 20.0))
     out["tv_weave_phase"] = float(rng.uniform(0.0, 2.0 * math.pi))
     return out
 

@@ -53,15 +53,35 @@ def _csv_list(text: str) -> list[str]:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--agents", type=_csv_list, default=None, help="comma-separated agent names (default: all buildable)")
-    p.add_argument("--families", type=_csv_list, default=None, help=f"comma-separated families (default: all: {','.join(FAMILIES)})")
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "--agents", type=_csv_list, default=None, help="comma-separated agent names (default: all buildable)"
+    )
+    p.add_argument(
+        "--families",
+        type=_csv_list,
+        default=None,
+        help=f"comma-separated families (default: all: {','.join(FAMILIES)})",
+    )
     p.add_argument("--episodes", type=int, default=100, help="episodes per agent and family (default 100)")
-    p.add_argument("--seed", type=int, default=0, help="benchmark seed: the episode seeds derive from it (default 0)")
-    p.add_argument("--workers", type=int, default=None, help="worker processes / local Ray CPUs (default: cpu count; 0: in-process)")
+    p.add_argument(
+        "--seed", type=int, default=0, help="benchmark seed: the episode seeds derive from it (default 0)"
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes / local Ray CPUs (default: cpu count; 0: in-process)",
+    )
     p.add_argument("--backend", choices=BACKENDS, default="pool", help="pool (local processes) or ray")
-    p.add_argument("--address", default=None, help="Ray cluster address (e.g. auto); default: start a local Ray")
-    p.add_argument("--out", type=Path, default=Path("outputs/bench"), help="output directory (default outputs/bench)")
+    p.add_argument(
+        "--address", default=None, help="Ray cluster address (e.g. auto); default: start a local Ray"
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("outputs/bench"), help="output directory (default outputs/bench)"
+    )
     p.add_argument("--agent-options", type=json.loads, default={}, help='JSON: {"agent": {"option": value}}')
     p.add_argument("--chunk-size", type=int, default=None, help="episodes per task (default: automatic)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -73,7 +93,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--seed must be >= 0")
     if args.workers is not None and args.workers < 0:
         p.error("--workers must be >= 0")
-    if not isinstance(args.agent_options, dict) or not all(isinstance(v, dict) for v in args.agent_options.values()):
+    if not isinstance(args.agent_options, dict) or not all(
+        isinstance(v, dict) for v in args.agent_options.values()
+    ):
         p.error('--agent-options must be a JSON object of objects, e.g. \'{"gp_smpc": {"beta": 0.99}}\'')
     return args
 
@@ -82,7 +104,9 @@ def select_agents(args: argparse.Namespace) -> list[str]:
     """The agents to run: explicit ones must build; the default skips unbuildable ones with a note."""
     unknown = [n for n in args.agent_options if n not in agents.AGENTS]
     if unknown:
-        raise SystemExit(f"error: --agent-options names unknown agent(s) {unknown}; registered: {', '.join(agents.AGENTS)}")
+        raise SystemExit(
+            f"error: --agent-options names unknown agent(s) {unknown}; registered: {', '.join(agents.AGENTS)}"
+        )
     if args.agents is None:
         names, skipped = available_agents()
         for name, reason in skipped.items():
@@ -93,7 +117,9 @@ def select_agents(args: argparse.Namespace) -> list[str]:
         names = args.agents
         for name in names:
             if name not in agents.AGENTS:
-                raise SystemExit(f"error: unknown agent {name!r}; registered agents are: {', '.join(agents.AGENTS)}")
+                raise SystemExit(
+                    f"error: unknown agent {name!r}; registered agents are: {', '.join(agents.AGENTS)}"
+                )
     for name in names:
         try:
             check_agent(name, args.agent_options.get(name, {}))
@@ -129,7 +155,9 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed, "backend": args.backend, "workers": workers, "wall_s": round(wall, 1),
         "agent_options": json.dumps(args.agent_options, sort_keys=True),
     }  # fmt: skip
-    paths = write_report(records, args.out, meta=meta, plots=not args.no_plots, agents=names, families=families)
+    paths = write_report(
+        records, args.out, meta=meta, plots=not args.no_plots, agents=names, families=families
+    )
     summaries = summarize(records, pool_families=len(families) > 1, agents=names, families=families)
     for family in [*families, "all"]:
         rows = [summary_row(s) for s in summaries if s.family == family]
@@ -137,7 +165,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"\n## {family}\n")
             print(markdown_table(rows))
     errors = sum(r.outcome == "error" for r in records)
-    print(f"\n{len(records)} episodes in {wall:.1f} s ({errors} errors); wrote {', '.join(str(p) for p in paths.values())}")
+    print(
+        f"\n{len(records)} episodes in {wall:.1f} s ({errors} errors); wrote {', '.join(str(p) for p in paths.values())}"
+    )
     return 0
 
 

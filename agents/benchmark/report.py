@@ -116,7 +116,12 @@ def summary_markdown(summaries: Sequence[Summary], meta: Mapping[str, Any] | Non
         if s.family not in families:
             families.append(s.family)
     for family in families:
-        out += [f"## {family}", "", markdown_table([summary_row(s) for s in summaries if s.family == family]), ""]
+        out += [
+            f"## {family}",
+            "",
+            markdown_table([summary_row(s) for s in summaries if s.family == family]),
+            "",
+        ]
     out += [
         "Rates over all n episodes with 95 % intervals (Wilson; 0 of n: rule of three, ≤ 3/n). "
         "collision / off-road: k/n (≤ 95 % upper bound). TTO: time to overtake over the successes. "
@@ -161,7 +166,9 @@ def plot_rates(summaries: Sequence[Summary], path: str | Path) -> Path:
     table = {(s.agent, s.family): s for s in summaries}
     fig, axes = _figure(max(6.0, 1.2 * len(families) * max(len(agents), 1) * 0.45 + 2), 6.0, rows=2)
     width = 0.8 / max(len(agents), 1)
-    for ax, metric, title in zip(axes, ("success", "collision"), ("success rate", "collision rate"), strict=True):
+    for ax, metric, title in zip(
+        axes, ("success", "collision"), ("success rate", "collision rate"), strict=True
+    ):
         for i, agent in enumerate(agents):
             xs, ys, lo, hi = [], [], [], []
             for j, family in enumerate(families):
@@ -178,8 +185,9 @@ def plot_rates(summaries: Sequence[Summary], path: str | Path) -> Path:
         ax.set_ylim(0.0, 1.05)
         ax.set_ylabel(title)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(ncols=min(len(agents), 6), fontsize="small", loc="lower right")
-    axes[0].set_title("95 % intervals: Wilson; 0 or n events: rule of three")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside upper center", ncols=min(len(agents), 6), fontsize="small")
+    axes[1].set_xlabel("family (error bars: 95 % intervals; Wilson, 0 or n events: rule of three)")
     fig.savefig(path, dpi=110)
     return Path(path)
 

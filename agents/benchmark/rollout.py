@@ -8,7 +8,8 @@ then ``act``/``step`` until the episode ends) and measures, on the *true* states
   or the env raised; ``error`` holds ``"ExceptionType: message"``);
 * ``time_to_overtake`` [s]: ``steps * dt`` at the overtaking step (None unless overtaken);
 * ``min_clearance`` [m]: the least body distance (:func:`gp_overtake_env.geometry.rectangle_clearance`,
-  0 on overlap) over the initial state and every step; the TV's heading is ``atan2(vy, vx)``;
+  0 on overlap) over the initial state and the state after every step; the TV's heading is
+  ``atan2(vy, vx)``; 0 on a collision (the env may detect one between two steps);
 * ``fallbacks`` / ``qp_failures``: from ``agent.diagnostics.counters`` at the last step (episode
   totals; ``fallbacks`` sums every counter whose name starts with ``fallback``); 0 without;
 * ``mean_abs_da`` / ``mean_abs_ddelta``: mean ``|u_t - u_{t-1}|`` per step of the applied input,
@@ -31,6 +32,7 @@ once and only resets it per episode. An agent that raised is dropped from the ca
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -121,10 +123,8 @@ def _cached(agent_name: str, options: Mapping[str, Any], family: Family) -> tupl
 def _drop(agent_name: str, options: Mapping[str, Any], family: Family) -> None:
     entry = _CACHE.pop((agent_name, options_key(options), family.name), None)
     if entry is not None:
-        try:
+        with contextlib.suppress(Exception):  # closing a broken env
             entry[0].close()
-        except Exception:  # pragma: no cover - closing a broken env
-            pass
 
 
 def clear_cache() -> None:
@@ -245,7 +245,8 @@ def _episode(env: Any, agent: Any, seed: int, record: EpisodeRecord) -> None:
     speed_sum, reward, steps, diag = 0.0, 0.0, 0, None
     outcome: str | None = None
     beta = None
-    limit = getattr(env, "_max_episode_steps", None) or MAX_STEPS_WITHOUT_LIMIT
+    spec = getattr(env, "spec", None)
+    limit = getattr(spec, "max_episode_steps", None) or MAX_STEPS_WITHOUT_LIMIT
 
     while steps < limit + 1:
         t0 = time.perf_counter()
@@ -270,11 +271,10 @@ def _episode(env: Any, agent: Any, seed: int, record: EpisodeRecord) -> None:
         ev, tv = np.asarray(info["ev_state"], float), np.asarray(info["tv_state"], float)
         tv_true.append(tv.copy())
         speed_sum += float(ev[3])
-        clearance = min(
-            clearance, rectangle_clearance((ev[0], ev[1], ev[2]), _pose_tv(tv), length, width)
-        )
+        clearance = min(clearance, rectangle_clearance((ev[0], ev[1], ev[2]), _pose_tv(tv), length, width))
         if info.get("collision"):
             outcome = "collision"
+            clearance = 0.0  # also when the env found the overlap between two steps (swept test)
         elif info.get("off_road"):
             outcome = "off_road"
         elif info.get("overtaken"):

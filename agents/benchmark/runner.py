@@ -13,7 +13,9 @@ returned sorted by (agent, family, seed); only the timing fields
 Workers pin BLAS/OpenMP (``threadpoolctl``) and torch to one thread and render headless
 (``SDL_VIDEODRIVER=offscreen``): the problems are small, and threads only compete with the
 other workers. The pool uses the ``spawn`` start method (no fork of a parent that may hold
-torch/OpenMP/Ray threads).
+torch/OpenMP/Ray threads): a script that calls :func:`run_benchmark` must do so under
+``if __name__ == "__main__":``. A worker that dies (or a task that cannot start) turns its
+episodes into ``error`` records with a warning; it does not stop the sweep.
 
 Ray (``pip install -e ".[distributed]"``): ``address=None`` starts a local Ray with ``workers``
 CPUs; ``address="auto"`` (or ``"ray://host:10001"``) joins a running cluster, see
@@ -25,6 +27,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
@@ -148,6 +151,12 @@ def _chunks(tasks: list[Task], workers: int, chunk_size: int | None) -> list[lis
 
 def _error_records(chunk: Sequence[Task], exc: BaseException) -> list[dict[str, Any]]:
     text = f"{type(exc).__name__}: {exc}"
+    warnings.warn(
+        f"benchmark worker failed on {len(chunk)} episodes ({text}); recorded as errors. With the pool "
+        "backend, call run_benchmark from a script under `if __name__ == '__main__':` (spawn start method).",
+        RuntimeWarning,
+        stacklevel=3,
+    )
     return [
         EpisodeRecord(
             agent=label, family=family, seed=seed, outcome="error", agent_name=name,
@@ -209,19 +218,37 @@ def run_benchmark(
 
 
 def _run_pool(chunks: list[list[Task]], workers: int, bar: Any) -> list[dict[str, Any]]:
-    import multiprocessing
+    """Run the chunks in a spawn pool; chunks lost to a dying worker are retried in isolation.
 
-    out: list[dict[str, Any]] = []
+    A worker that dies (segfault, ``os._exit``) breaks the whole pool: every unfinished chunk
+    fails. Those are rerun one at a time, each in a fresh single-process pool, so only the
+    chunk that really kills its worker ends up as ``error`` records.
+    """
+    import multiprocessing
+    from concurrent.futures.process import BrokenProcessPool
+
     ctx = multiprocessing.get_context("spawn")
+    out: list[dict[str, Any]] = []
+    broken: list[list[Task]] = []
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
         futures = {pool.submit(run_chunk, chunk): chunk for chunk in chunks}
         for future in as_completed(futures):
             chunk = futures[future]
             try:
                 out.extend(future.result())
-            except Exception as exc:  # a worker died (e.g. a segfault): record, don't crash
+            except BrokenProcessPool:
+                broken.append(chunk)
+                continue
+            except Exception as exc:  # e.g. a task that cannot be pickled: record, don't crash
                 out.extend(_error_records(chunk, exc))
             bar.update(len(chunk))
+    for chunk in broken:
+        with ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_init_worker) as pool:
+            try:
+                out.extend(pool.submit(run_chunk, chunk).result())
+            except Exception as exc:  # this chunk kills its worker
+                out.extend(_error_records(chunk, exc))
+        bar.update(len(chunk))
     return out
 
 

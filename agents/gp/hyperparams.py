@@ -15,6 +15,11 @@ outputs (signal variances stay per output). The result keeps the OnlineGP in its
 mode (one Cholesky factor for all outputs), which makes adding points and sampling ~3-4x
 cheaper; see the benchmark. The fit itself is cheaper too (one factorisation per step).
 
+Cost (n = 200, one thread, warm-started): ~30 ms (tied, 10 L-BFGS iterations) to ~100 ms
+(tied, 30) and ~90-260 ms per output; each objective evaluation is one batched Cholesky plus
+a closed-form gradient (see :class:`_GaussianNLL`). The very first call in a process pays
+~1 s of torch/autograd start-up. ``max_points`` bounds the cubic cost.
+
 Threads: this module never changes torch's global thread count; the caller pins it.
 """
 
@@ -191,14 +196,12 @@ def fit_hyperparameters(
             np.log(init.signal_var),
             np.array(np.log(init.noise_var / init.signal_var).mean()),
         ]
-        widths = [math.log(b.ell_factor), math.log(b.signal_factor), math.log(b.noise_factor)]
-        stds = [b.ell_prior_std, b.signal_prior_std, b.noise_prior_std]
         nll = _neg_lml_tied
     else:
         centres = [np.log(init.lengthscales), np.log(init.signal_var), np.log(init.noise_var)]
-        widths = [math.log(b.ell_factor), math.log(b.signal_factor), math.log(b.noise_factor)]
-        stds = [b.ell_prior_std, b.signal_prior_std, b.noise_prior_std]
         nll = _neg_lml_independent
+    widths = [math.log(b.ell_factor), math.log(b.signal_factor), math.log(b.noise_factor)]
+    stds = [b.ell_prior_std, b.signal_prior_std, b.noise_prior_std]
     c_t = [torch.from_numpy(np.asarray(c, dtype=np.float64)) for c in centres]
     # unconstrained u; log p = centre + width * tanh(u / width) (identity near the centre)
     us = [torch.zeros_like(c, dtype=f64, requires_grad=True) for c in c_t]

@@ -221,12 +221,14 @@ def _sample_batched(
         Ah[:, :, k, :D] = Zs
         Ah[:, :, k, D] = -0.5 * zz
         if n:
+            # At k = 0 every sample starts from tv0: one column serves all (saves 1/N of the work)
+            bk = b[:, :1] if k == 0 and (z == z[:1]).all() else b
             # a.b <= 0 up to rounding; exp(+1e-16) is harmless, so only the lower clamp
-            Rt = torch.bmm(b, XaT).clamp_min_(-HALF_SQDIST_MAX).exp_()  # (G, M, n) = R(X, Z)^T
+            Rt = torch.bmm(bk, XaT).clamp_min_(-HALF_SQDIST_MAX).exp_()  # (G, M, n) = R(X, Z)^T
             W = torch.linalg.solve_triangular(L, Rt.mT, upper=False)  # the O(M n^2) part
             Wk = Wh_np[:, :, k]  # (G, M, n)
-            Wk[...] = W.mT.numpy()
-            mean = Rt.numpy() @ alphaT  # (G, M, P)
+            Wk[...] = W.mT.numpy()  # broadcasts the single column at k = 0
+            mean = np.broadcast_to(Rt.numpy() @ alphaT, (G, M, P))
             v = 1.0 - np.vecdot(Wk, Wk)
         else:
             mean = np.zeros((G, M, P))

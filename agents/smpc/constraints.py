@@ -10,7 +10,8 @@ Safety rectangle (about the predicted TV centre, for the EV's *centre*; half-dim
   share ``c_a`` of the difference of the two cars' braking distances at deceleration
   ``b = 15`` (the EV's brake limit) — the faster the EV closes in, the earlier it must be
   beside the TV;
-* front extent ``l_veh + e_x`` (past it, the EV is ahead and step ``k`` has no constraint);
+* front extent ``l_veh + e_x + front_margin`` (past it, the EV is ahead and step ``k`` has no
+  constraint; the margin keeps the EV from swinging back while its tail is still beside the TV);
 * half-width ``b_r = w_veh + eps_safe + e_y`` (so a satisfied constraint leaves ``eps_safe``
   between the bodies).
 
@@ -62,6 +63,7 @@ class ConstraintSettings:
     c_a: float = 0.7
     brake_decel: float = 15.0
     far_gap: float = 60.0
+    front_margin: float = 1.0
     c_sd: float = 0.05
     slope_margin: float = 0.3
     block_margin: float = 1.0
@@ -123,7 +125,7 @@ def safety_rectangle(
         center_x=tv_mean[:, 0].copy(),
         center_y=tv_mean[:, 2].copy(),
         rear=settings.veh_length + a_tilde + e_x,
-        front=settings.veh_length + e_x,
+        front=settings.veh_length + e_x + settings.front_margin,
         half_width=settings.veh_width + settings.eps_safe + e_y,
     )
 

@@ -44,6 +44,7 @@ class TVPredictor(ABC):
 
     def observe(self, ev_state: np.ndarray, tv_state: np.ndarray) -> None:
         """The current EV state and TV estimate (learning predictors add a data point)."""
+        return None  # the fixed predictors learn nothing
 
     @abstractmethod
     def predict(self, tv_state: np.ndarray, ev_plan: np.ndarray) -> TVPrediction:
@@ -132,7 +133,10 @@ class GPPredictor(TVPredictor):
         if self.fit_every > 0 and self._steps % self.fit_every == 0 and self.gp.n >= 10:
             from agents.gp import fit_hyperparameters
 
-            fitted = fit_hyperparameters(self.gp.X, self.gp.Y, self.gp.hyperparameters, iters=self.fit_iters)
+            # Tied outputs keep one shared Cholesky factor for the four GPs (4x cheaper sampling).
+            fitted = fit_hyperparameters(
+                self.gp.X, self.gp.Y, self.gp.hyperparameters, iters=self.fit_iters, tie_outputs=True
+            )
             self.gp.set_hyperparameters(fitted)
         self.timings = {"gp_update": (time.perf_counter() - t0) * 1e3}
 

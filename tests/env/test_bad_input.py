@@ -35,7 +35,11 @@ def test_wrongly_shaped_action_is_rejected(env, action):
         env.step(action)
 
 
-@pytest.mark.parametrize("action", [["a", "b"], "ab", [object(), 1.0], {"a": 1.0, "delta": 0.0}], ids=str)
+@pytest.mark.parametrize(
+    "action",
+    [["a", "b"], "ab", [object(), 1.0], {"a": 1.0, "delta": 0.0}],
+    ids=["strings", "string", "object", "dict"],
+)
 def test_non_numeric_action_is_rejected(env, action):
     with pytest.raises(ValueError, match="numeric|shape"):
         env.step(action)
@@ -72,7 +76,9 @@ def test_int_and_float32_actions_are_accepted():
     _, _, _, _, info = env.step(np.array([1, 0]))
     np.testing.assert_array_equal(info["action_applied"], [1.0, 0.0])
     _, _, _, _, info = env.step(np.array([0.5, 0.1], dtype=np.float32))
-    np.testing.assert_array_equal(info["action_applied"], np.array([0.5, 0.1], dtype=np.float32).astype(float))
+    np.testing.assert_array_equal(
+        info["action_applied"], np.array([0.5, 0.1], dtype=np.float32).astype(float)
+    )
 
 
 def test_enforce_input_rate_limits_the_change():
@@ -82,7 +88,9 @@ def test_enforce_input_rate_limits_the_change():
     for action in ([10.0, 0.2], [10.0, 0.2], [-15.0, -0.2], [-15.0, -0.2], [0.0, 0.0]):
         _, _, _, _, info = env.step(action)
         applied.append(info["action_applied"])
-    np.testing.assert_allclose(applied, [[5.0, 0.1], [10.0, 0.2], [5.0, 0.1], [0.0, 0.0], [0.0, 0.0]], atol=1e-15)
+    np.testing.assert_allclose(
+        applied, [[5.0, 0.1], [10.0, 0.2], [5.0, 0.1], [0.0, 0.0], [0.0, 0.0]], atol=1e-15
+    )
     # The raw action is reported unchanged.
     np.testing.assert_array_equal(info["action_raw"], [0.0, 0.0])
 

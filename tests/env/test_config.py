@@ -97,7 +97,9 @@ BAD_VALUES = [
 ]
 
 
-@pytest.mark.parametrize(("key", "value", "fragment"), BAD_VALUES, ids=[f"{k}-{v!r}"[:40] for k, v, _ in BAD_VALUES])
+@pytest.mark.parametrize(
+    ("key", "value", "fragment"), BAD_VALUES, ids=[f"{k}-{v!r}"[:40] for k, v, _ in BAD_VALUES]
+)
 def test_invalid_value_raises_valueerror_naming_the_field(key, value, fragment):
     with pytest.raises(ValueError) as exc:
         OvertakeConfig.from_dict({key: value})
@@ -148,7 +150,9 @@ def test_values_are_normalised_to_float_tuples():
     assert cfg.ev_init == (0.0, 1.0, 0.0, 50.0)
     assert all(type(v) is float for v in cfg.ev_init)
     assert cfg.tv_gain == ((0.0,) * 4,) * 2
-    assert OvertakeConfig.from_dict({"ev_init": [0, 1, 0, 50]}) == cfg.replace(tv_gain=OvertakeConfig().tv_gain)
+    assert OvertakeConfig.from_dict({"ev_init": [0, 1, 0, 50]}) == cfg.replace(
+        tv_gain=OvertakeConfig().tv_gain
+    )
 
 
 def test_round_trip_through_dict():

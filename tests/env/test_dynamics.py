@@ -121,7 +121,11 @@ def _reference_step(state, u, dt, l_f=L_F, l_r=L_R):
 
 @pytest.mark.parametrize(
     ("state", "u"),
-    [([0.0, 0.0, 0.0, 60.0], [0.0, 0.2]), ([10.0, 1.0, 0.3, 30.0], [8.0, -0.15]), ([0.0, -2.0, -0.5, 45.0], [-6.0, 0.1])],
+    [
+        ([0.0, 0.0, 0.0, 60.0], [0.0, 0.2]),
+        ([10.0, 1.0, 0.3, 30.0], [8.0, -0.15]),
+        ([0.0, -2.0, -0.5, 45.0], [-6.0, 0.1]),
+    ],
 )
 def test_rk4_matches_a_tight_reference_and_converges_at_fourth_order(state, u):
     dt = 0.4  # two control periods: a larger error makes the order visible above round-off
@@ -163,13 +167,15 @@ def test_jacobians_match_finite_differences(seed):
     eps = 1e-6
     num_a = np.column_stack(
         [
-            (ev_derivative(state + eps * e, u, l_f, l_r) - ev_derivative(state - eps * e, u, l_f, l_r)) / (2 * eps)
+            (ev_derivative(state + eps * e, u, l_f, l_r) - ev_derivative(state - eps * e, u, l_f, l_r))
+            / (2 * eps)
             for e in np.eye(4)
         ]
     )
     num_b = np.column_stack(
         [
-            (ev_derivative(state, u + eps * e, l_f, l_r) - ev_derivative(state, u - eps * e, l_f, l_r)) / (2 * eps)
+            (ev_derivative(state, u + eps * e, l_f, l_r) - ev_derivative(state, u - eps * e, l_f, l_r))
+            / (2 * eps)
             for e in np.eye(2)
         ]
     )

@@ -17,7 +17,16 @@ import gp_overtake_env
 from gp_overtake_env.env import OBS_NAMES, REWARD_TERMS, OvertakeEnv
 from gp_overtake_env.scenarios import SCENARIOS
 
-INFO_KEYS = {"ev_state", "tv_state", "collision", "off_road", "overtaken", "rewards", "action_raw", "action_applied"}
+INFO_KEYS = {
+    "ev_state",
+    "tv_state",
+    "collision",
+    "off_road",
+    "overtaken",
+    "rewards",
+    "action_raw",
+    "action_applied",
+}
 
 # Warnings gymnasium's checker gives for the *physical* spaces the SPEC prescribes: the action
 # is [a, delta] in physical units and the positions are unbounded. Nothing else is allowed.
@@ -46,6 +55,14 @@ def test_gymnasium_check_env(scenario):
     assert _unexpected(caught, KNOWN_GYM_WARNINGS) == []
 
 
+def test_gymnasium_check_env_with_render_modes():
+    env = gym.make("Overtake-v0", scenario="paper")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)  # also re-creates the env in every render mode
+    assert _unexpected(caught, KNOWN_GYM_WARNINGS) == []
+
+
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_sb3_check_env(scenario):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -66,7 +83,9 @@ def test_make_by_module_path_in_a_fresh_interpreter():
         "obs2, *_ = env.step([0.0, 0.0])\n"
         "print(json.dumps([obs.tolist(), env.spec.max_episode_steps, type(env.unwrapped).__name__]))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
     obs, limit, name = json.loads(out.stdout.strip().splitlines()[-1])
     assert obs == [0.0, 0.0, 0.0, 60.0, 80.0, 50.0, -2.5, 0.0]
     assert limit == 150 and name == "OvertakeEnv"
@@ -77,7 +96,7 @@ def test_paper_initial_observation_is_exact():
     obs, info = env.reset(seed=123)
     assert obs.dtype == np.float64 and obs.shape == (8,) and len(OBS_NAMES) == 8
     np.testing.assert_array_equal(obs, [0.0, 0.0, 0.0, 60.0, 80.0, 50.0, -2.5, 0.0])
-    assert INFO_KEYS <= set(info)
+    assert set(info) >= INFO_KEYS
     np.testing.assert_array_equal(info["ev_state"], [0, 0, 0, 60])
     np.testing.assert_array_equal(info["tv_state"], [80, 50, -2.5, 0])
     assert set(info["rewards"]) == set(REWARD_TERMS)
@@ -99,7 +118,7 @@ def test_step_info_and_reward_terms():
     env = gym.make("Overtake-v0", scenario="random")
     env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step([2.0, 0.01])
-    assert INFO_KEYS <= set(info)
+    assert set(info) >= INFO_KEYS
     assert set(info["rewards"]) == set(REWARD_TERMS)
     assert reward == sum(info["rewards"].values())
     assert all(isinstance(v, float) for v in info["rewards"].values())
@@ -213,7 +232,11 @@ def test_no_global_rng_use():
     assert _same(a, b)
     after_np = np.random.get_state()
     assert random.getstate() == before_py
-    assert before_np[0] == after_np[0] and np.array_equal(before_np[1], after_np[1]) and before_np[2:] == after_np[2:]
+    assert (
+        before_np[0] == after_np[0]
+        and np.array_equal(before_np[1], after_np[1])
+        and before_np[2:] == after_np[2:]
+    )
 
 
 # --- vectorised -----------------------------------------------------------------------------------
@@ -380,7 +403,12 @@ def test_user_override_of_scenario_behaviour():
 
 
 def test_every_scenario_sets_its_behaviour():
-    expected = {"paper": "paper_blocker", "random": "paper_blocker", "blocking": "paper_blocker", "noisy": "paper_blocker"}
+    expected = {
+        "paper": "paper_blocker",
+        "random": "paper_blocker",
+        "blocking": "paper_blocker",
+        "noisy": "paper_blocker",
+    }
     for name in SCENARIOS:
         env = gym.make("Overtake-v0", scenario=name)
         env.reset(seed=0)
@@ -402,6 +430,8 @@ def test_config_errors_at_make():
         gym.make("Overtake-v0", config={"tv_init": [80, 50, -2.5]})
     with pytest.raises(ValueError, match="reward"):
         gym.make("Overtake-v0", config={"reward": {"speeed": 1.0}})
+    with pytest.raises(ValueError, match="mapping"):
+        gym.make("Overtake-v0", config=[("dt", 0.1)])
 
 
 @pytest.mark.filterwarnings("ignore:.*render_mode='ascii'")
@@ -411,10 +441,13 @@ def test_unknown_render_mode():
 
 
 def test_config_object_is_accepted():
+    """Its non-default fields count as the user's: they beat the preset's draws."""
     cfg = gp_overtake_env.OvertakeConfig(tv_init=(60.0, 45.0, 1.0, 0.0))
-    env = gym.make("Overtake-v0", config=cfg)
-    obs, _ = env.reset(seed=0)
-    np.testing.assert_array_equal(obs[4:], [60.0, 45.0, 1.0, 0.0])
+    env = gym.make("Overtake-v0", scenario="passive", config=cfg)
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        np.testing.assert_array_equal(obs[4:], [60.0, 45.0, 1.0, 0.0])
+    assert env.unwrapped.config.tv_behavior == "passive"
 
 
 def test_action_space_follows_the_config():

@@ -201,7 +201,9 @@ def test_multi_blocker_switches_side_up_to_its_limit():
     cfg = OvertakeConfig(
         tv_behavior="multi_blocker", tv_init=(80.0, 50.0, 0.0, 0.0), tv_max_switches=2, tv_reaction_delay=0
     )
-    ev_d = ramp([(0, 3.0), (40, 3.0), (45, -3.0), (90, -3.0), (95, 3.0), (140, 3.0), (145, -3.0), (200, -3.0)], 200)
+    ev_d = ramp(
+        [(0, 3.0), (40, 3.0), (45, -3.0), (90, -3.0), (95, 3.0), (140, 3.0), (145, -3.0), (200, -3.0)], 200
+    )
     res = simulate(cfg, ev_d)
     y = res["y"]
     assert y[39] > 2.5  # left

@@ -45,7 +45,9 @@ def test_relative_observation_is_translation_invariant(shift):
         obs = rng.normal(size=8) * [100, 3, 0.1, 10, 100, 10, 3, 1] + [0, 0, 0, 60, 50, 50, 0, 0]
         moved = obs.copy()
         moved[[0, 4]] += shift
-        np.testing.assert_allclose(relative_observation(moved, cfg), relative_observation(obs, cfg), atol=1e-6)
+        np.testing.assert_allclose(
+            relative_observation(moved, cfg), relative_observation(obs, cfg), atol=1e-6
+        )
 
 
 def test_relative_observation_uses_the_episode_config():
@@ -61,7 +63,9 @@ def test_make_rl_env_passes_gymnasium_check_env():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env, skip_render_check=True)
-    unexpected = [str(w.message) for w in caught if "is different from the unwrapped version" not in str(w.message)]
+    unexpected = [
+        str(w.message) for w in caught if "is different from the unwrapped version" not in str(w.message)
+    ]
     assert unexpected == []
 
 

@@ -15,7 +15,12 @@ def tv_step(tv: np.ndarray, ev: np.ndarray, i: int) -> np.ndarray:
     ux = np.clip(-0.55 * (tv[1] - 58.0) + 0.5 * np.sin(i / 4), -15, 10)
     uy = np.clip(-0.63 * (tv[2] - 3.0 * np.sin(i / 9)) - 1.15 * tv[3], -0.4, 0.4)
     return np.array(
-        [tv[0] + DT * tv[1] + 0.5 * DT**2 * ux, tv[1] + DT * ux, tv[2] + DT * tv[3] + 0.5 * DT**2 * uy, tv[3] + DT * uy]
+        [
+            tv[0] + DT * tv[1] + 0.5 * DT**2 * ux,
+            tv[1] + DT * ux,
+            tv[2] + DT * tv[3] + 0.5 * DT**2 * uy,
+            tv[3] + DT * uy,
+        ]
     )
 
 

@@ -46,7 +46,11 @@ def test_priors():
 
 def test_training_pair_reconstructs_next_state():
     prior = prior_mean()
-    ev, tv, tv_next = np.array([0.0, 0, 0, 60]), np.array([20.0, 58, 1, 0.2]), np.array([31.7, 58.1, 1.05, 0.25])
+    ev, tv, tv_next = (
+        np.array([0.0, 0, 0, 60]),
+        np.array([20.0, 58, 1, 0.2]),
+        np.array([31.7, 58.1, 1.05, 0.25]),
+    )
     x, y = training_pair(ev, tv, tv_next, prior)
     np.testing.assert_allclose(x, gp_features(ev, tv))
     np.testing.assert_allclose(tv + prior(ev, tv) + y, tv_next)

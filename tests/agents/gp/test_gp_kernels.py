@@ -26,7 +26,9 @@ def test_defaults_shapes_and_validation():
 def test_se_ard_matches_direct_formula():
     rng = np.random.default_rng(0)
     h = GPHyperparameters(
-        lengthscales=rng.uniform(0.5, 3.0, (4, 3)), signal_var=rng.uniform(0.1, 2, 4), noise_var=np.full(4, 1e-3)
+        lengthscales=rng.uniform(0.5, 3.0, (4, 3)),
+        signal_var=rng.uniform(0.1, 2, 4),
+        noise_var=np.full(4, 1e-3),
     )
     a, b = rng.normal(size=(5, 3)), rng.normal(size=(6, 3))
     K = se_ard(a, b, h)

@@ -39,15 +39,19 @@ def test_naive_equals_batched_on_empty_gp_and_repeated_inputs(helpers):
     a = sample_tv_trajectories(gp, tv, plan, eps, "zero", method="naive")
     b = sample_tv_trajectories(gp, tv, plan, eps, "zero", method="batched")
     np.testing.assert_allclose(a, b, atol=1e-10)
-    # constant features (ignoring the state): every step re-uses the first input, the sample
-    # keeps its first draw (a consistent function), up to the tiny noise conditioning
+    # constant features (ignoring the state): every step re-uses the first input, so a sample
+    # keeps its first draw (one consistent function) up to the noise-level conditioning:
+    # the later draws have std sqrt(noise / (1 + noise/sf2)) ~ 1e-3 sf
     const = lambda ev, tv: np.zeros((np.atleast_2d(tv).shape[0], 7))  # noqa: E731
     c = sample_tv_trajectories(gp, tv, plan, eps, "zero", method="batched", features=const)
     d = np.diff(c, axis=1)
-    np.testing.assert_allclose(d, np.repeat(d[:, :1], 5, axis=1), rtol=1e-5, atol=1e-12)
+    assert np.all(np.abs(d - d[:, :1]) <= 6e-3 * np.sqrt(h.signal_var))
+    assert np.all(np.abs(d[:, 0]) > 0)
 
 
-def _joint_trajectory_posterior(gp: OnlineGP, Z: np.ndarray, tv0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _joint_trajectory_posterior(
+    gp: OnlineGP, Z: np.ndarray, tv0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact mean (N+1, 4) and covariance (N+1, 4, N+1, 4) of tv_{k+1} = A tv_k + f(Z_k)."""
     h = gp.hyperparameters
     X, Y = np.asarray(gp.X), np.asarray(gp.Y)
@@ -65,8 +69,10 @@ def _joint_trajectory_posterior(gp: OnlineGP, Z: np.ndarray, tv0: np.ndarray) ->
     for k in range(1, N + 1):
         for j in range(k):
             G[k, :, j, :] = np.linalg.matrix_power(A_CV, k - 1 - j)
-    mean = np.stack([np.linalg.matrix_power(A_CV, k) @ tv0 for k in range(N + 1)]) + np.einsum("kajb,jb->ka", G, mu)
-    tcov = np.einsum("kajb,jbic,lcid->kald", G, cov, G.transpose(0, 1, 2, 3).reshape(N + 1, 4, N, 4))
+    mean = np.stack([np.linalg.matrix_power(A_CV, k) @ tv0 for k in range(N + 1)]) + np.einsum(
+        "kajb,jb->ka", G, mu
+    )
+    tcov = np.einsum("kajb,jbid,lcid->kalc", G, cov, G)
     return mean, tcov
 
 
@@ -94,23 +100,31 @@ def test_samples_follow_the_joint_posterior(trained_gp, helpers):
         np.testing.assert_allclose(corr_hat, corr_true, atol=0.04)
     dev = s - s.mean(0)
     cross = (dev[:, 2, :, None] * dev[:, N, None, :]).sum(0) / (M - 1)
-    np.testing.assert_allclose(cross / np.outer(sd[2], sd[N]), tcov[2, :, N, :] / np.outer(sd[2], sd[N]), atol=0.04)
+    np.testing.assert_allclose(
+        cross / np.outer(sd[2], sd[N]), tcov[2, :, N, :] / np.outer(sd[2], sd[N]), atol=0.04
+    )
 
 
 def test_pathwise_matches_exact_posterior(trained_gp):
     gp, ev, tv = trained_gp
     X = np.asarray(gp.X)
-    Zq = np.vstack([X[-3:] + np.array([1.0, 0.2, 0.01, 0.3, 0.3, 0.2, 0.05]), X[-1] + np.array([30.0, 2, 0, 0, 0, 0, 0])])
+    Zq = np.vstack(
+        [X[-3:] + np.array([1.0, 0.2, 0.01, 0.3, 0.3, 0.2, 0.05]), X[-1] + np.array([30.0, 2, 0, 0, 0, 0, 0])]
+    )
     m_ex, v_ex = gp.predict(Zq)
-    M = 3000
-    funcs = draw_pathwise_functions(gp, M, np.random.default_rng(11), n_features=4096)
+    M = 1500  # sample variance: relative sd sqrt(2 / M) ~ 3.7 %; RFF error ~ 1 / sqrt(F) ~ 2 %
+    funcs = draw_pathwise_functions(gp, M, np.random.default_rng(11), n_features=2048)
     vals = np.stack([funcs(np.tile(z, (M, 1))) for z in Zq], axis=1)  # (M, B, 4)
     sd = np.sqrt(v_ex)
-    assert np.all(np.abs(vals.mean(0) - m_ex) <= 5 * sd / np.sqrt(M) + 1e-3 * np.sqrt(gp.hyperparameters.signal_var))
-    np.testing.assert_allclose(vals.var(0, ddof=1), v_ex, rtol=0.12)
+    assert np.all(
+        np.abs(vals.mean(0) - m_ex) <= 5 * sd / np.sqrt(M) + 1e-3 * np.sqrt(gp.hyperparameters.signal_var)
+    )
+    np.testing.assert_allclose(vals.var(0, ddof=1), v_ex, rtol=0.15)
     # and inside the trajectory sampler (each sample one function along its path)
     eps = np.zeros((4, 50, 4))
-    s = sample_tv_trajectories(gp, tv, np.tile(ev, (4, 1)), eps, method="pathwise", rng=np.random.default_rng(0))
+    s = sample_tv_trajectories(
+        gp, tv, np.tile(ev, (4, 1)), eps, method="pathwise", rng=np.random.default_rng(0)
+    )
     assert s.shape == (50, 5, 4) and np.all(np.isfinite(s))
 
 

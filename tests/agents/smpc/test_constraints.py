@@ -142,7 +142,7 @@ def test_zero_variance_gives_the_untightened_rectangle():
     tv = _tv(45.0, 0.0)[1:]
     rect = safety_rectangle(60.0, tv, np.zeros_like(tv), ConstraintSettings())
     np.testing.assert_allclose(rect.half_width, 2.0 + 0.5)
-    np.testing.assert_allclose(rect.front, 5.0)
+    np.testing.assert_allclose(rect.front, 5.0 + 1.0)
     a_tilde = 0.7 * (60.0**2 - 50.0**2) / 30.0
     np.testing.assert_allclose(rect.rear, 5.0 + a_tilde)
 
@@ -158,4 +158,4 @@ def test_tightening_grows_with_beta_and_sigma():
     eta = chi2.ppf(0.95, 2)
     # Lateral tightening uses sigma_y, longitudinal sigma_x (the brief's correction of the paper).
     np.testing.assert_allclose(rect.half_width - 2.5, 0.3 * np.sqrt(eta))
-    np.testing.assert_allclose(rect.front - 5.0, np.sqrt(0.4) * np.sqrt(eta))
+    np.testing.assert_allclose(rect.front - 6.0, np.sqrt(0.4) * np.sqrt(eta))

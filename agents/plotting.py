@@ -39,9 +39,13 @@ def pick_shot_steps(summary: dict[str, Any], n_steps: int, count: int = 6) -> li
     return steps[:count]
 
 
-def _box(ax, s: float, d: float, heading: float, cfg: Any, color: str, alpha: float, fill: bool = True) -> None:
+def _box(
+    ax, s: float, d: float, heading: float, cfg: Any, color: str, alpha: float, fill: bool = True
+) -> None:
     corners = rectangle_corners(s, d, heading, cfg.veh_length, cfg.veh_width)
-    ax.add_patch(Polygon(corners, closed=True, facecolor=color if fill else "none", edgecolor=color, alpha=alpha, lw=1))
+    ax.add_patch(
+        Polygon(corners, closed=True, facecolor=color if fill else "none", edgecolor=color, alpha=alpha, lw=1)
+    )
 
 
 def _draw_road(ax, cfg: Any, s_lo: float, s_hi: float) -> None:
@@ -77,12 +81,29 @@ def plot_shots(log: Any, cfg: Any, steps: list[int], path: Path, fade: int = 6) 
         _draw_road(ax, cfg, s_lo, s_hi)
         # 2-sigma band of the TV's lateral motion along its predicted mean.
         mean, sigma = diag.tv_mean, np.sqrt(np.maximum(diag.tv_var, 0.0))
-        ax.fill_between(mean[:, 0], mean[:, 2] - 2 * sigma[:, 2], mean[:, 2] + 2 * sigma[:, 2], color="0.55", alpha=0.45, lw=0, label="TV 2σ (lateral)")
+        ax.fill_between(
+            mean[:, 0],
+            mean[:, 2] - 2 * sigma[:, 2],
+            mean[:, 2] + 2 * sigma[:, 2],
+            color="0.55",
+            alpha=0.45,
+            lw=0,
+            label="TV 2σ (lateral)",
+        )
         if diag.tv_samples is not None:
             for sample in diag.tv_samples[:20]:
                 ax.plot(sample[:, 0], sample[:, 2], color=TV_COLOR, lw=0.4, alpha=0.35)
         ax.plot(mean[:, 0], mean[:, 2], color=TV_COLOR, ls="--", lw=1.2, label="TV prediction")
-        ax.plot(diag.plan_states[:, 0], diag.plan_states[:, 1], color=EV_COLOR, ls="--", lw=1.2, marker=".", ms=3, label="EV plan")
+        ax.plot(
+            diag.plan_states[:, 0],
+            diag.plan_states[:, 1],
+            color=EV_COLOR,
+            ls="--",
+            lw=1.2,
+            marker=".",
+            ms=3,
+            label="EV plan",
+        )
         active = np.flatnonzero(np.any(diag.constraint_rows != 0, axis=1))
         if len(active):
             _draw_constraint(ax, diag.constraint_rows[active[0]], s_lo, s_hi)
@@ -118,7 +139,9 @@ def plot_states(log: Any, cfg: Any, shot_steps: list[int], path: Path) -> None:
     for ax, (label, x, y) in zip(axes, panels, strict=True):
         for k in shot_steps:
             ax.axvspan(k - 0.5, k + 0.5, color="0.85", lw=0)
-        ax.step(x, y, where="post", color=EV_COLOR) if label.startswith(("a", "δ")) else ax.plot(x, y, color=EV_COLOR)
+        ax.step(x, y, where="post", color=EV_COLOR) if label.startswith(("a", "δ")) else ax.plot(
+            x, y, color=EV_COLOR
+        )
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].plot(steps, tv[:, 2], color=TV_COLOR, lw=1, ls="--", label="TV y")

@@ -19,6 +19,7 @@ Each control step (:meth:`SMPCAgent.act`):
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -54,11 +55,13 @@ class SMPCOptions:
     eps_safe: float = 0.5
     c_a: float = 0.7
     far_gap: float = 60.0
-    front_margin: float = 1.0
+    front_margin: float = 3.0
     c_sd: float = 0.05
     slope_margin: float = 0.3
     block_margin: float = 1.0
     lock_gap: float = 7.0
+    lateral_reach: float = 1.0
+    switch_dwell: int = 5
     side_memory: bool = True
     state_estimator: str = "auto"
     """``auto``: a Kalman filter when the env's ``sensor_noise_std`` > 0; ``kalman``; ``none``."""
@@ -154,7 +157,7 @@ class SMPCDiagnostics:
 
 
 def pin_threads(n: int | None) -> None:
-    """Pin torch and the BLAS libraries to ``n`` threads (small problems: threads only cost)."""
+    """Pin the BLAS libraries (and torch, if loaded) to ``n`` threads: at these sizes threads only cost."""
     if n is None:
         return
     try:
@@ -163,9 +166,8 @@ def pin_threads(n: int | None) -> None:
         threadpoolctl.threadpool_limits(limits=n)
     except ImportError:  # pragma: no cover - threadpoolctl is a dependency
         pass
-    import torch
-
-    if torch.get_num_threads() != n:
+    torch = sys.modules.get("torch")  # only if a part of the agent uses it (the GP does)
+    if torch is not None and torch.get_num_threads() != n:
         torch.set_num_threads(n)
 
 
@@ -177,9 +179,9 @@ class SMPCAgent(Agent):
 
     def __init__(self, env: gym.Env, **options: Any) -> None:
         super().__init__(env, **options)
-        pin_threads(self.options.threads)
         self._rng = np.random.default_rng()
         self._setup()
+        pin_threads(self.options.threads)
 
     # --- construction from the env's config (re-done when the episode's config changes) ---
     def _setup(self) -> None:
@@ -201,13 +203,13 @@ class SMPCAgent(Agent):
                 veh_width=cfg.veh_width, d_max=cfg.d_max, c_a=opt.c_a,
                 brake_decel=-cfg.ev_u_min[0], far_gap=opt.far_gap, front_margin=opt.front_margin, c_sd=opt.c_sd,
                 slope_margin=opt.slope_margin, block_margin=opt.block_margin,
-                lock_gap=opt.lock_gap, side_memory=opt.side_memory, tighten=opt.tighten,
+                lock_gap=opt.lock_gap, lateral_reach=opt.lateral_reach, switch_dwell=opt.switch_dwell, side_memory=opt.side_memory, tighten=opt.tighten,
             )
         )  # fmt: skip
-        self.predictor = self._make_predictor()
         noise = cfg.tv_noise_std
         use_filter = opt.state_estimator == "kalman" or (opt.state_estimator == "auto" and np.any(noise > 0))
         self.tv_filter = TVKalmanFilter(cfg.dt, opt.filter_accel_std, noise) if use_filter else None
+        self.predictor = self._make_predictor()
 
     def _make_predictor(self) -> TVPredictor:
         return ConstantVelocityPredictor(self.config.dt, self.options.horizon)
@@ -373,10 +375,31 @@ class GPSMPCAgent(SMPCAgent):
 
     def _make_predictor(self) -> TVPredictor:
         opt = self.options
+        hyperparameters = opt.hyperparameters
+        if hyperparameters is None and self.tv_filter is not None:
+            hyperparameters = noise_aware_hyperparameters(self.tv_filter)
         return GPPredictor(
             self.config.dt, opt.horizon, opt.n_samples, opt.capacity, opt.prior_mean, opt.sampler,
-            opt.fit_every, opt.fit_iters, opt.hyperparameters,
+            opt.fit_every, opt.fit_iters, hyperparameters,
         )  # fmt: skip
+
+
+def noise_aware_hyperparameters(tv_filter: TVKalmanFilter) -> Any:
+    """Default GP hyperparameters whose noise covers the filtered estimate's error.
+
+    The GP learns from deltas of consecutive *estimates*; each carries the filter's error, so a
+    target's noise variance is about ``2 diag(P)`` (steady state). With the near-noise-free
+    default the GP would interpolate that noise and extrapolate wildly along the horizon. One
+    noise/signal ratio for all four outputs (the largest) keeps them sharing one Cholesky factor.
+    """
+    from agents.gp import GPHyperparameters
+
+    default = GPHyperparameters()
+    target_noise = 2.0 * np.diag(tv_filter.steady_state_covariance())
+    ratio = max(float(np.max((default.noise_var + target_noise) / default.signal_var)), 1e-12)
+    return GPHyperparameters(
+        lengthscales=default.lengthscales, signal_var=default.signal_var, noise_var=ratio * default.signal_var
+    )
 
     def _predictor_ev_plan(self, ev: np.ndarray, expected: np.ndarray) -> np.ndarray:
         if self.options.ev_input == "constant":  # the ablation: hold the current EV state

@@ -104,7 +104,9 @@ def bench(n: int, m: int, data: tuple[np.ndarray, np.ndarray], episodes: int, na
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--naive-steps", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="3 episodes per configuration")
@@ -118,12 +120,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, 1 thread")  # fmt: skip
     print(f"GP-SMPC per control step on the paper scenario, N = 10, {episodes} episodes per row [ms]\n")
-    header = "| n | M | " + " | ".join(f"{p} med / p95 / p99" for p in PHASES) + " | naive / batched sampler |"
+    header = (
+        "| n | M | " + " | ".join(f"{p} med / p95 / p99" for p in PHASES) + " | naive / batched sampler |"
+    )
     print(header)
     print("|" + "---|" * (len(PHASES) + 3))
     for r in results:
-        cells = [f"{r['phases'][p]['median']:.2f} / {r['phases'][p]['p95']:.2f} / {r['phases'][p]['p99']:.2f}" for p in PHASES]
-        print(f"| {r['n']} | {r['M']} | " + " | ".join(cells) + f" | {r['naive_ms']:.0f} / {r['batched_ms']:.2f} = {r['speedup']:.0f}x |")
+        cells = [
+            f"{r['phases'][p]['median']:.2f} / {r['phases'][p]['p95']:.2f} / {r['phases'][p]['p99']:.2f}"
+            for p in PHASES
+        ]
+        print(
+            f"| {r['n']} | {r['M']} | "
+            + " | ".join(cells)
+            + f" | {r['naive_ms']:.0f} / {r['batched_ms']:.2f} = {r['speedup']:.0f}x |"
+        )
     target = next(r for r in results if (r["n"], r["M"]) == (200, 50))
     ok = target["phases"]["total"]["median"] <= 5.0 and target["phases"]["total"]["p99"] <= 10.0
     print(f"\ntarget n=200, M=50: median <= 5 ms and p99 <= 10 ms: {'met' if ok else 'NOT met'}; "

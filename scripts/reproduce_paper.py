@@ -95,9 +95,7 @@ def summarize(log: EpisodeLog, config: Any) -> dict[str, Any]:
         for e, p in zip(ev, poses_tv, strict=True)
     ]
     last = log.diagnostics[-1]
-    timings = {
-        phase: np.array([d.timings_ms.get(phase, 0.0) for d in log.diagnostics]) for phase in PHASES
-    }
+    timings = {phase: np.array([d.timings_ms.get(phase, 0.0) for d in log.diagnostics]) for phase in PHASES}
     return {
         "outcome": log.outcome,
         "steps": len(log.actions),
@@ -114,7 +112,9 @@ def summarize(log: EpisodeLog, config: Any) -> dict[str, Any]:
         "qp_failures": last.counters["qp_failures"],
         "fallback_shifted": last.counters["fallback_shifted"],
         "fallback_safe": last.counters["fallback_safe"],
-        "max_slack_m": float(np.nanmax([np.nanmax(d.slack) if np.any(np.isfinite(d.slack)) else 0.0 for d in log.diagnostics])),
+        "max_slack_m": float(
+            np.nanmax([np.nanmax(d.slack) if np.any(np.isfinite(d.slack)) else 0.0 for d in log.diagnostics])
+        ),
         "cases": "".join(d.case for d in log.diagnostics),
         "timing_ms": {
             phase: {
@@ -151,12 +151,16 @@ def summary_markdown(summary: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--out", type=Path, default=Path("outputs/paper"))
     parser.add_argument("--agent", default="gp_smpc")
     parser.add_argument("--options", default="{}", help="agent options as JSON, e.g. '{\"beta\": 0.99}'")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--shots", default="auto", help="comma-separated steps for the shots figure, or 'auto'")
+    parser.add_argument(
+        "--shots", default="auto", help="comma-separated steps for the shots figure, or 'auto'"
+    )
     parser.add_argument("--no-video", action="store_true", help="skip the mp4 even if moviepy is installed")
     args = parser.parse_args(argv)
 
@@ -166,11 +170,19 @@ def main(argv: list[str] | None = None) -> int:
     render = not args.no_video
     log, config = run_episode(args.agent, json.loads(args.options), args.seed, render=render)
     summary = summarize(log, config)
-    shots = pick_shot_steps(summary, len(log.actions)) if args.shots == "auto" else [int(s) for s in args.shots.split(",")]
+    shots = (
+        pick_shot_steps(summary, len(log.actions))
+        if args.shots == "auto"
+        else [int(s) for s in args.shots.split(",")]
+    )
     plot_shots(log, config, shots, args.out / "shots.png")
     plot_states(log, config, shots, args.out / "states.png")
     video = save_video(log.frames, config, args.out) if render else None
-    summary["figures"] = {"shots": str(args.out / "shots.png"), "states": str(args.out / "states.png"), "video": video}
+    summary["figures"] = {
+        "shots": str(args.out / "shots.png"),
+        "states": str(args.out / "states.png"),
+        "video": video,
+    }
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     (args.out / "summary.md").write_text(summary_markdown(summary))
     print(f"GP-SMPC on the paper scenario ({args.agent}, seed {args.seed})")

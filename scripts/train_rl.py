@@ -92,7 +92,9 @@ def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
 
 def evaluate_all(args: argparse.Namespace) -> list[dict]:
     specs = [(algo, {"model_path": str(args.out / f"{algo}.zip")}) for algo in args.algo]
-    rows = rl.evaluate(specs, families=args.families, episodes=args.episodes, seed=args.seed, workers=args.workers)
+    rows = rl.evaluate(
+        specs, families=args.families, episodes=args.episodes, seed=args.seed, workers=args.workers
+    )
     table = rl.markdown_table(rows)
     args.docs_dir.mkdir(parents=True, exist_ok=True)
     (args.docs_dir / "evaluation.md").write_text(

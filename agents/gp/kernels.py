@@ -26,12 +26,16 @@ DEFAULT_LENGTHSCALES = np.array([20.0, 2.0, 0.2, 10.0, 10.0, 2.0, 1.0])
 # feedback keeps |ux| small): dx ~ 0.5 T^2 ux ~ 0.02 m, dvx ~ T ux ~ 0.1 m/s,
 # dy ~ 0.5 T^2 uy ~ 0.02 m (conservative; 0.008 at the uy bound), dvy ~ T uy ~ 0.08 m/s.
 DEFAULT_SIGNAL_STD = np.array([0.02, 0.1, 0.02, 0.08])
-# The simulated transitions are noise-free (a state estimator removes sensor noise first), so
-# the noise is only a small regulariser: 1e-3 x the signal std (1e-6 in variance) keeps K
-# well conditioned (cond <~ n * 1e6) while interpolating the data to ~0.1 % of the signal.
-# The same ratio for every output also lets OnlineGP share one Cholesky factor across the 4
-# outputs (with equal lengthscales), which is 4x cheaper to sample from.
-DEFAULT_NOISE_RATIO = 1e-3
+# The simulated transitions are noise-free, but the TV's behaviour is not a function of the 7
+# features alone (its side commitment, ratchet and reaction delay depend on its history), so
+# the data carry model-mismatch "noise". A noise std of 0.1 x the signal std (1 % in
+# variance) stops the GP from extrapolating a trend out of two or three new points (with
+# 1e-3 it predicted lateral accelerations far beyond the TV's limit right after a blocker
+# started moving) and calibrates it: the true TV stays inside the 95 % prediction ellipse
+# 90-98 % of the time on the blocking families, against 68-83 % with 1e-3 (README,
+# "calibration"). The same ratio for every output also lets OnlineGP share one Cholesky
+# factor across the 4 outputs (with equal lengthscales), which is 4x cheaper to sample from.
+DEFAULT_NOISE_RATIO = 0.1
 
 
 # Kernel values are floored at exp(-HALF_SQDIST_MAX) ~ 5e-131 (distances capped): otherwise

@@ -10,13 +10,12 @@ so each sample follows one consistent draw of the (residual) dynamics function. 
 uses the given standard normals: ``f_k = mean_k + sqrt(var_k) * eps[k, m, :]``, which makes
 the samples a deterministic function of ``eps``.
 
-Conditioning on a sample's own previous points: the drawn (latent) values are conditioned
-on *as if observed with the GP's noise*, i.e. the same diagonal ``noise_var + jitter * sf2``
-as the data points. The noise is tiny (1e-6 sf2 by default) so this equals noise-free
-conditioning up to a relative ``noise/var`` error, and it keeps the augmented covariance
-exactly as well conditioned as the data one (repeated or very close inputs, frequent along a
-slow horizon, cannot make it singular). ``"naive"`` is literally "a fresh GP on data plus
-the sample's points", ``"batched"`` computes the same numbers incrementally.
+Conditioning on a sample's own previous points: the drawn values are latent function values,
+so they are conditioned on (almost) exactly: with the nugget ``OWN_POINT_NUGGET x sf2``
+(1e-6), not with the data's noise. Each sample is thus one consistent function — the same
+input twice gives the same value — while the nugget keeps the sample block positive definite
+when a slow horizon repeats nearly the same input. ``"naive"`` is literally "a fresh GP on
+data plus the sample's points", ``"batched"`` computes the same numbers incrementally.
 
 Methods:
   * ``"naive"``: reference; per sample, step and output a dense Cholesky of the augmented
@@ -50,6 +49,8 @@ from agents.gp.kernels import HALF_SQDIST_MAX, se_ard
 from agents.gp.online_gp import GPCache, OnlineGP, solve_lower
 
 Features = Callable[[np.ndarray, np.ndarray], np.ndarray]
+OWN_POINT_NUGGET = 1e-6
+"""Diagonal (relative to sf2) on a sample's own drawn points: conditioning is noise-free up to it."""
 METHODS = ("batched", "naive", "pathwise")
 
 
@@ -134,7 +135,8 @@ def _sample_naive(
 ) -> np.ndarray:
     """Reference: for every sample, step and output, factorise data + own points from scratch."""
     h = gp.hyperparameters
-    diag = h.noise_var + gp.effective_jitter * h.signal_var  # (4,) same for data and own points
+    diag = h.noise_var + gp.effective_jitter * h.signal_var  # (4,) on the data points
+    own_diag = (OWN_POINT_NUGGET + gp.effective_jitter) * h.signal_var  # (4,) on the sample's points
     X, Y = np.asarray(gp.X), np.asarray(gp.Y)
     N, M = eps.shape[:2]
     out = np.empty((M, N + 1, 4))
@@ -144,7 +146,11 @@ def _sample_naive(
         Xa, Ya = X, Y  # augmented data: the GP's points, then this sample's (z_j, f_j)
         for k in range(N):
             z = np.asarray(features(ev_plan[k], tv[None, :]), dtype=np.float64).reshape(1, -1)
-            K = se_ard(Xa, Xa, h) + diag[:, None, None] * np.eye(Xa.shape[0])  # (4, n+k, n+k)
+            nugget = np.concatenate(
+                [np.broadcast_to(diag[:, None], (4, len(X))), np.broadcast_to(own_diag[:, None], (4, k))],
+                axis=1,
+            )
+            K = se_ard(Xa, Xa, h) + nugget[:, :, None] * np.eye(Xa.shape[0])  # (4, n+k, n+k)
             kz = se_ard(Xa, z, h)[:, :, 0]  # (4, n+k)
             f = np.empty(4)
             for d in range(4):
@@ -172,12 +178,12 @@ def _sample_batched(
     For group g (outputs sharing a unit kernel R, factor L, ratio r) and the M current
     points Z, with Zp the sample's earlier points:
       * ``W = L^{-1} R(X, Z)``; data-posterior unit covariance ``S(a, b) = R(a, b) - W_a.W_b``;
-      * the sample block ``Ls Ls^T = S(Zp, Zp) + r I`` is kept as its inverse ``Ls^{-1}``
+      * the sample block ``Ls Ls^T = S(Zp, Zp) + r_own I`` is kept as its inverse ``Ls^{-1}``
         (<= N x N per sample), ``c = Ls^{-1} S(Zp, z)``, unit variance ``v = S(z, z) - c.c``;
       * per output d: ``mean = R(z, X) alpha_d + sf_d c.w_d`` with the whitened residuals
         ``w_d = Ls^{-1} (F_d - mu_d(Zp)) / sf_d``; ``var = sf2_d v``.
     Extending by the new point: ``Ls^{-1}`` gets the row ``[-c^T Ls^{-1}, 1] / delta`` with
-    ``delta = sqrt(v + r)``, and ``w`` the entry ``sqrt(v) eps / delta``.
+    ``delta = sqrt(v + r_own)``, and ``w`` the entry ``sqrt(v) eps / delta``.
 
     Implementation notes (measured, this is the controller's hot path):
       * kernels are one matmul each: with ``a = [x, -|x|^2/2, -1/2]`` (stored points) and
@@ -200,7 +206,8 @@ def _sample_batched(
     L = T(c.L)  # (G, n, n)
     alphaT = c.alpha.transpose(0, 2, 1)  # (G, n, P)
     inv_ell, centre = c.inv_ell[:, None, :], c.centre  # (G, 1, D), (D,)
-    r = c.ratio[:, None]  # (G, 1)
+    jitter = c.ratio - (c.noise_var / c.signal_var)[c.outputs[:, 0]]  # (G,) the GP's own jitter
+    r_own = (OWN_POINT_NUGGET + jitter)[:, None]  # (G, 1)
     sf = np.sqrt(c.signal_var_gp)[:, None, :]  # (G, 1, P)
     # eps[k] is (M, 4) and outputs flatten (G, P) -> 0..3: arrange as (N, G, M, P)
     eps_a = np.ascontiguousarray(eps.reshape(N, M, G, P).transpose(0, 2, 1, 3))
@@ -248,7 +255,7 @@ def _sample_batched(
         e = eps_a[k]  # (G, M, P)
         np.multiply(sf * sv[..., None], e, out=fbuf)
         np.add(fbuf, mean, out=fbuf)
-        inv_delta = 1.0 / np.sqrt(v + r)  # (G, M)
+        inv_delta = 1.0 / np.sqrt(v + r_own)  # (G, M)
         Cw[:, :, k, N:] = (sv * inv_delta)[..., None] * e
         if k:
             Cw[:, :, k, :k] = proj[..., :k] * (-inv_delta)[..., None]

@@ -37,8 +37,12 @@ The inclined line passes through the rear corner on the pass side with slope at 
 at step ``k`` it is levelled to horizontal once the EV's predicted ``s_k`` reaches the corner
 (the EV is alongside). A side counts as blocked when the rectangle's edge on that side comes
 within ``block_margin`` of the road limit at any step. With ``side_memory`` the chosen pass
-side is kept until it is blocked and locked once the gap is below ``lock_gap`` (without
-memory B and D alternate and the QP keeps failing). Rows are normalised to ``|(q_y, q_x)| = 1``,
+side is kept until it is blocked while the other side is open (and for at least
+``switch_dwell`` steps after a switch), and locked once the gap is
+below ``lock_gap`` or the EV is inside the rectangle's rear extent (without memory B and D
+alternate and the QP keeps failing). A row is levelled only if the EV can be beside the corner
+by that step (``lateral_reach`` per step); otherwise it inclines through the corner of the
+TV's *body* (``x - front``): get beside the TV or stay behind it. Rows are normalised to ``|(q_y, q_x)| = 1``,
 so a row's value (and the QP slack) is a distance in metres.
 """
 
@@ -49,6 +53,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.stats import chi2
+
+NEVER = 1 << 30
+"""Steps since the last switch before any switch."""
 
 
 @dataclass(frozen=True)
@@ -63,11 +70,15 @@ class ConstraintSettings:
     c_a: float = 0.7
     brake_decel: float = 15.0
     far_gap: float = 60.0
-    front_margin: float = 1.0
+    front_margin: float = 3.0
     c_sd: float = 0.05
     slope_margin: float = 0.3
     block_margin: float = 1.0
     lock_gap: float = 7.0
+    lateral_reach: float = 1.0
+    """[m per step] How far sideways the EV is assumed to get per step when deciding to level."""
+    switch_dwell: int = 5
+    """Steps after a side switch during which the side is kept (no flip-flopping on a noisy prediction)."""
     side_memory: bool = True
     tighten: bool = True
 
@@ -137,10 +148,12 @@ class ConstraintGenerator:
         self.settings = settings
         self.side: str | None = None
         self.locked = False
+        self.steps_since_switch = NEVER
 
     def reset(self) -> None:
         self.side = None
         self.locked = False
+        self.steps_since_switch = NEVER
 
     def generate(
         self, ev_state: np.ndarray, ev_s_pred: np.ndarray, tv_mean: np.ndarray, tv_var: np.ndarray
@@ -169,11 +182,18 @@ class ConstraintGenerator:
         room_right = st.d_max + float(np.min(rect.center_y - rect.half_width))
         if self.side is None or not st.side_memory:
             self.side = "left" if ev_left else "right"
-        self.locked = st.side_memory and gap < st.lock_gap
-        if not self.locked:
+        # Locked once close, or once inside the rectangle's rear extent: switching sides there
+        # means crossing right behind the TV.
+        inside = s0 >= float(rect.center_x[0] - rect.rear[0])
+        self.locked = st.side_memory and (gap < st.lock_gap or inside)
+        self.steps_since_switch += 1
+        if not self.locked and self.steps_since_switch > st.switch_dwell:
             here, there = (room_left, room_right) if self.side == "left" else (room_right, room_left)
-            if here < st.block_margin and there > here:  # blocked by the road edge: the other side
+            # Blocked by the road edge: pass on the other side, if that one is open. When both
+            # are blocked, keep the side: flipping between two blocked sides only swerves.
+            if here < st.block_margin <= there:
                 self.side = "right" if self.side == "left" else "left"
+                self.steps_since_switch = 0
         side = self.side
         case = {("left", True): "B", ("right", False): "C", ("right", True): "D", ("left", False): "E"}[
             (side, ev_left)
@@ -181,20 +201,30 @@ class ConstraintGenerator:
 
         sign = 1.0 if side == "left" else -1.0  # +1: stay left of (above) the line
         corner_s = rect.center_x - rect.rear
+        body_corner_s = rect.center_x - rect.front  # the short rear extent: the TV's body
         corner_d = rect.center_y + sign * rect.half_width
         for k in range(n):
             s_k = float(ev_s_pred[k])
             if s_k >= rect.center_x[k] + rect.front[k]:
                 continue  # the EV is predicted ahead of the TV at step k: no constraint
+            through_s = corner_s[k]
             if s_k >= corner_s[k] or s0 >= corner_s[k]:
-                # Alongside: horizontal, sign * (corner_d - d) <= 0.
-                levelled[k] = True
-                rows[k] = (-sign, 0.0, sign * corner_d[k])
-                continue
+                # Alongside the rectangle at step k. Level the row (sign * (corner_d - d) <= 0)
+                # if the EV can be laterally clear of the corner by then; otherwise (a late
+                # switch, a TV moving into the pass side) that would demand a jump, so incline
+                # through the corner of the TV's *body* instead: get beside it, or stay behind
+                # it (the QP may brake for that).
+                still_to_go = sign * (corner_d[k] - d0)
+                reachable = still_to_go <= st.lateral_reach * (k + 1)
+                if reachable or s_k >= body_corner_s[k] or s0 >= body_corner_s[k]:
+                    levelled[k] = True
+                    rows[k] = (-sign, 0.0, sign * corner_d[k])
+                    continue
+                through_s = body_corner_s[k]
             # Inclined through the corner; steep enough that (s0, d0) satisfies it with margin:
-            # sign * (corner_d - d) + slope * (s - corner_s) <= 0.
-            needed = (sign * (corner_d[k] - d0) + st.slope_margin) / (corner_s[k] - s0)
+            # sign * (corner_d - d) + slope * (s - through_s) <= 0.
+            needed = (sign * (corner_d[k] - d0) + st.slope_margin) / (through_s - s0)
             slope = max(st.c_sd, needed)
             norm = math.hypot(1.0, slope)
-            rows[k] = (-sign / norm, slope / norm, (sign * corner_d[k] - slope * corner_s[k]) / norm)
+            rows[k] = (-sign / norm, slope / norm, (sign * corner_d[k] - slope * through_s) / norm)
         return ConstraintSet(rows, case, side, rect, levelled)

@@ -45,6 +45,15 @@ class TVKalmanFilter:
         self.cov = 0.5 * (self.cov + self.cov.T)
         return self.mean.copy(), self.cov.copy()
 
+    def steady_state_covariance(self, iterations: int = 500) -> np.ndarray:
+        """The filtered covariance the filter converges to (Riccati recursion from ``r``)."""
+        cov = self.r.copy()
+        for _ in range(iterations):
+            pred = self.a @ cov @ self.a.T + self.q
+            gain = np.linalg.solve(pred + self.r, pred).T
+            cov = (np.eye(4) - gain) @ pred
+        return 0.5 * (cov + cov.T)
+
     def propagate_variance(self, horizon: int) -> np.ndarray:
         """Diagonal of ``A^k P A^k'`` for ``k = 0..horizon``: the estimate's own error carried forward."""
         out = np.empty((horizon + 1, 4))

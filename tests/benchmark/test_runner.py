@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import importlib.util
+import sys
 import time
 
 import pytest
@@ -128,3 +129,9 @@ def test_same_agent_twice_gets_option_labels():
     records = run_benchmark([("rule", {"pole": 0.5}), ("rule", {})], ["paper"], 1, workers=0, progress=False)
     assert {r.agent for r in records} == set(labels)
     assert {r.agent_name for r in records} == {"rule"}
+
+
+def test_ray_backend_without_ray_says_how_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` fail
+    with pytest.raises(ImportError, match=r"\.\[distributed\]"):
+        run_benchmark([("rule", {})], ["paper"], 1, backend="ray", progress=False)

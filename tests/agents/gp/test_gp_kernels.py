@@ -2,13 +2,13 @@ import numpy as np
 import pytest
 
 from agents.gp import GPHyperparameters, se_ard, unit_se_ard
-from agents.gp.kernels import sq_dist
+from agents.gp.kernels import DEFAULT_NOISE_RATIO, sq_dist
 
 
 def test_defaults_shapes_and_validation():
     h = GPHyperparameters()
     assert h.lengthscales.shape == (4, 7) and h.signal_var.shape == (4,) and h.noise_var.shape == (4,)
-    np.testing.assert_allclose(np.sqrt(h.noise_var / h.signal_var), 1e-3)
+    np.testing.assert_allclose(np.sqrt(h.noise_var / h.signal_var), DEFAULT_NOISE_RATIO)
     with pytest.raises(ValueError):
         h.lengthscales[0, 0] = 1.0  # read-only
     with pytest.raises(ValueError):

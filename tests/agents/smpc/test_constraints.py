@@ -52,7 +52,9 @@ def test_case_b_left_of_tv_keeps_the_ev_left_of_the_rear_left_corner():
         assert _value(row, corner_s, corner_d) == pytest.approx(0.0, abs=1e-9), "through the corner"
         assert _value(row, corner_s, corner_d - 0.5) > 0, "right of the corner: forbidden"
         if not cs.levelled[k]:
-            assert _value(row, ev[0], ev[1]) <= -0.3 / np.hypot(1.0, row[1] / row[0]) + 1e-9, "EV inside, with margin"
+            assert _value(row, ev[0], ev[1]) <= -0.3 / np.hypot(1.0, row[1] / row[0]) + 1e-9, (
+                "EV inside, with margin"
+            )
     assert not cs.levelled[0] and cs.levelled[-1]
 
 
@@ -77,7 +79,9 @@ def test_case_d_left_side_blocked_by_the_road_edge_plans_to_pass_right():
     assert row[0] > 0, "an upper bound on d: pass on the right"
     assert _value(row, ev[0], ev[1]) < 0, "the current EV still satisfies it (steep enough)"
     rect = cs.rectangles
-    assert _value(row, rect.center_x[0] - rect.rear[0], rect.center_y[0]) > 0, "behind the TV on its line: forbidden"
+    assert _value(row, rect.center_x[0] - rect.rear[0], rect.center_y[0]) > 0, (
+        "behind the TV on its line: forbidden"
+    )
 
 
 def test_case_e_right_side_blocked_plans_to_pass_left():
@@ -142,7 +146,7 @@ def test_zero_variance_gives_the_untightened_rectangle():
     tv = _tv(45.0, 0.0)[1:]
     rect = safety_rectangle(60.0, tv, np.zeros_like(tv), ConstraintSettings())
     np.testing.assert_allclose(rect.half_width, 2.0 + 0.5)
-    np.testing.assert_allclose(rect.front, 5.0 + 1.0)
+    np.testing.assert_allclose(rect.front, 5.0 + 3.0)
     a_tilde = 0.7 * (60.0**2 - 50.0**2) / 30.0
     np.testing.assert_allclose(rect.rear, 5.0 + a_tilde)
 
@@ -150,7 +154,9 @@ def test_zero_variance_gives_the_untightened_rectangle():
 def test_tightening_grows_with_beta_and_sigma():
     tv = _tv(45.0, 0.0)[1:]
     var = np.tile([0.4, 0.0, 0.09, 0.0], (N, 1))
-    widths = [safety_rectangle(60.0, tv, var, ConstraintSettings(beta=b)).half_width[0] for b in (0.5, 0.9, 0.99)]
+    widths = [
+        safety_rectangle(60.0, tv, var, ConstraintSettings(beta=b)).half_width[0] for b in (0.5, 0.9, 0.99)
+    ]
     assert widths[0] < widths[1] < widths[2]
     lengths = [safety_rectangle(60.0, tv, var * s, ConstraintSettings()).front[0] for s in (0.0, 1.0, 4.0)]
     assert lengths[0] < lengths[1] < lengths[2]
@@ -158,4 +164,4 @@ def test_tightening_grows_with_beta_and_sigma():
     eta = chi2.ppf(0.95, 2)
     # Lateral tightening uses sigma_y, longitudinal sigma_x (the brief's correction of the paper).
     np.testing.assert_allclose(rect.half_width - 2.5, 0.3 * np.sqrt(eta))
-    np.testing.assert_allclose(rect.front - 6.0, np.sqrt(0.4) * np.sqrt(eta))
+    np.testing.assert_allclose(rect.front - 8.0, np.sqrt(0.4) * np.sqrt(eta))

@@ -22,14 +22,19 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from agents.base import Agent
-from agents.smpc.constraints import ConstraintGenerator, ConstraintSettings, SafetyRectangle
+from agents.smpc.constraints import (
+    ConstraintGenerator,
+    ConstraintSettings,
+    ConstraintTuning,
+    SafetyRectangle,
+)
 from agents.smpc.estimation import TVKalmanFilter
 from agents.smpc.predictors import (
     ConstantVelocityPredictor,
@@ -37,52 +42,34 @@ from agents.smpc.predictors import (
     GPPredictor,
     TVPredictor,
 )
-from agents.smpc.qp import OvertakeQP, QPSettings
+from agents.smpc.qp import OvertakeQP, QPSettings, QPTuning
 
 STATE_ESTIMATORS = ("auto", "kalman", "none")
 
 
 @dataclass(frozen=True)
-class SMPCOptions:
-    """Options shared by all MPC agents (see the README's option table)."""
+class SMPCOptions(ConstraintTuning, QPTuning):
+    """Options shared by all MPC agents: the QP's and the constraint generator's tuning, plus these."""
 
-    horizon: int = 10
-    beta: float = 0.95
-    """Risk parameter of the chance constraint: the TV lies in the tightened rectangle's ellipse w.p. beta."""
-    tighten: bool = True
-    soft_collision: bool = True
-    """Collision rows with an exact-penalty slack; False: the paper's hard rows."""
-    eps_safe: float = 0.5
-    c_a: float = 0.7
-    far_gap: float = 60.0
-    front_margin: float = 3.0
-    c_sd: float = 0.05
-    slope_margin: float = 0.3
-    block_margin: float = 1.0
-    lock_gap: float = 7.0
-    lateral_reach: float = 1.0
-    switch_dwell: int = 5
-    side_memory: bool = True
     state_estimator: str = "auto"
     """``auto``: a Kalman filter when the env's ``sensor_noise_std`` > 0; ``kalman``; ``none``."""
     filter_accel_std: tuple[float, float] = (1.0, 0.4)
-    slack_linear: float = 100.0
-    slack_quadratic: float = 100.0
-    eps_abs: float = 1e-6
-    eps_rel: float = 1e-6
-    max_iter: int = 10000
+    """The filter's white TV acceleration ``(longitudinal, lateral)`` [m/s^2]."""
     threads: int | None = 1
-    """Pin torch and BLAS to this many threads (None: leave them alone)."""
+    """Pin BLAS (and torch) to this many threads (None: leave them alone)."""
 
     def __post_init__(self) -> None:
-        if self.horizon < 1:
-            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
-        if not 0.0 < self.beta < 1.0:
-            raise ValueError(f"beta must lie in (0, 1), got {self.beta}")
+        ConstraintTuning.__post_init__(self)
+        QPTuning.__post_init__(self)
         if self.state_estimator not in STATE_ESTIMATORS:
             raise ValueError(
                 f"state_estimator must be one of {STATE_ESTIMATORS}, got {self.state_estimator!r}"
             )
+
+
+def tuning_of(cls: type, options: Any) -> dict[str, Any]:
+    """The values of ``cls``'s fields taken from ``options`` (which extends ``cls``)."""
+    return {f.name: getattr(options, f.name) for f in fields(cls)}
 
 
 @dataclass(frozen=True)
@@ -118,6 +105,10 @@ class GPSMPCOptions(SMPCOptions):
         super().__post_init__()
         if self.n_samples < 2:
             raise ValueError(f"n_samples must be >= 2 (a sample variance needs two), got {self.n_samples}")
+        if self.sampler not in ("batched", "naive", "pathwise"):
+            raise ValueError(f"sampler must be 'batched', 'naive' or 'pathwise', got {self.sampler!r}")
+        if self.prior_mean not in ("constant_velocity", "zero"):
+            raise ValueError(f"prior_mean must be 'constant_velocity' or 'zero', got {self.prior_mean!r}")
         if self.ev_input not in ("shifted_plan", "constant"):
             raise ValueError(f"ev_input must be 'shifted_plan' or 'constant', got {self.ev_input!r}")
 
@@ -189,21 +180,15 @@ class SMPCAgent(Agent):
         self._built_for = cfg
         self.qp = OvertakeQP(
             QPSettings(
-                horizon=opt.horizon, dt=cfg.dt, u_min=cfg.ev_u_min, u_max=cfg.ev_u_max,
-                du_max=cfg.ev_du_max, d_max=cfg.d_max,
-                reference=(cfg.ev_d_ref, cfg.ev_phi_ref, cfg.ev_v_ref), l_f=cfg.l_f, l_r=cfg.l_r,
-                soft_collision=opt.soft_collision, slack_linear=opt.slack_linear,
-                slack_quadratic=opt.slack_quadratic, eps_abs=opt.eps_abs, eps_rel=opt.eps_rel,
-                max_iter=opt.max_iter,
+                **tuning_of(QPTuning, opt), dt=cfg.dt, u_min=cfg.ev_u_min, u_max=cfg.ev_u_max,
+                du_max=cfg.ev_du_max, d_max=cfg.d_max, l_f=cfg.l_f, l_r=cfg.l_r,
+                reference=(cfg.ev_d_ref, cfg.ev_phi_ref, cfg.ev_v_ref),
             )
         )  # fmt: skip
         self.constraints = ConstraintGenerator(
             ConstraintSettings(
-                beta=opt.beta, eps_safe=opt.eps_safe, veh_length=cfg.veh_length,
-                veh_width=cfg.veh_width, d_max=cfg.d_max, c_a=opt.c_a,
-                brake_decel=-cfg.ev_u_min[0], far_gap=opt.far_gap, front_margin=opt.front_margin, c_sd=opt.c_sd,
-                slope_margin=opt.slope_margin, block_margin=opt.block_margin,
-                lock_gap=opt.lock_gap, lateral_reach=opt.lateral_reach, switch_dwell=opt.switch_dwell, side_memory=opt.side_memory, tighten=opt.tighten,
+                **tuning_of(ConstraintTuning, opt), veh_length=cfg.veh_length, veh_width=cfg.veh_width,
+                d_max=cfg.d_max, brake_decel=-cfg.ev_u_min[0],
             )
         )  # fmt: skip
         noise = cfg.tv_noise_std

@@ -59,28 +59,35 @@ NEVER = 1 << 30
 
 
 @dataclass(frozen=True)
-class ConstraintSettings:
-    """Parameters of constraint generation (defaults chosen on the paper scenario, see README)."""
+class ConstraintTuning:
+    """The tunable part of constraint generation (agent options; defaults chosen on the paper scenario)."""
 
     beta: float = 0.95
+    """Risk parameter: the TV lies in the tightened rectangle's ellipse with probability ``beta``."""
+    tighten: bool = True
+    """Chance-constraint tightening on (False: the nominal rectangle, the deterministic MPC)."""
     eps_safe: float = 0.5
-    veh_length: float = 5.0
-    veh_width: float = 2.0
-    d_max: float = 5.0
+    """Lateral safety distance [m] between the bodies."""
     c_a: float = 0.7
-    brake_decel: float = 15.0
+    """Share of the braking-distance difference in the rectangle's rear extent ``ã_r``."""
     far_gap: float = 60.0
+    """Case A (no constraint) beyond this gap ``x - s`` [m]."""
     front_margin: float = 3.0
+    """Front extent beyond ``l_veh + e_x`` [m]: the EV does not swing back while its tail is beside the TV."""
     c_sd: float = 0.05
+    """Least slope of an inclined constraint."""
     slope_margin: float = 0.3
+    """The inclined line passes at least this far [m] from the EV's current position."""
     block_margin: float = 1.0
+    """A side is blocked when the rectangle comes this close [m] to the road limit (cases D/E)."""
     lock_gap: float = 7.0
+    """The pass side is locked below this gap [m]."""
     lateral_reach: float = 1.0
     """[m per step] How far sideways the EV is assumed to get per step when deciding to level."""
     switch_dwell: int = 5
     """Steps after a side switch during which the side is kept (no flip-flopping on a noisy prediction)."""
     side_memory: bool = True
-    tighten: bool = True
+    """Keep the chosen pass side until it is blocked (False: re-decide every step)."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.beta < 1.0:
@@ -90,6 +97,17 @@ class ConstraintSettings:
     def eta(self) -> float:
         """``chi2.ppf(beta, 2)``: squared radius of the ``beta``-ellipse of a 2-D Gaussian."""
         return float(chi2.ppf(self.beta, 2))
+
+
+@dataclass(frozen=True)
+class ConstraintSettings(ConstraintTuning):
+    """Tuning plus the geometry the env's config fixes."""
+
+    veh_length: float = 5.0
+    veh_width: float = 2.0
+    d_max: float = 5.0
+    brake_decel: float = 15.0
+    """The EV's brake limit [m/s^2] (the ``b`` of ``ã_r``)."""
 
 
 @dataclass(frozen=True)

@@ -36,10 +36,32 @@ NX, NU = 4, 2
 
 
 @dataclass(frozen=True)
-class QPSettings:
-    """Weights, bounds and solver settings of the MPC (defaults: the paper, ``results.tex``)."""
+class QPTuning:
+    """The tunable part of the QP (agent options)."""
 
     horizon: int = 10
+    """Prediction horizon ``N``."""
+    soft_collision: bool = True
+    """Collision rows with an exact-penalty slack; False: the paper's hard rows."""
+    slack_linear: float = 100.0
+    """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
+    hard problem seen on the benchmark was ~2, so the penalty is exact)."""
+    slack_quadratic: float = 100.0
+    """Quadratic slack penalty ``rho_2``."""
+    eps_abs: float = 1e-6
+    eps_rel: float = 1e-6
+    max_iter: int = 10000
+    polish: bool = True
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+
+
+@dataclass(frozen=True)
+class QPSettings(QPTuning):
+    """Tuning plus the paper's weights and the bounds the env's config fixes."""
+
     dt: float = 0.2
     q_weights: tuple[float, float, float, float] = (0.0, 0.25, 0.2, 10.0)
     r_weights: tuple[float, float] = (0.33, 5.0)
@@ -52,13 +74,6 @@ class QPSettings:
     """``(d_ref, phi_ref, v_ref)``."""
     l_f: float = 2.0
     l_r: float = 2.0
-    soft_collision: bool = True
-    slack_linear: float = 100.0
-    slack_quadratic: float = 100.0
-    eps_abs: float = 1e-6
-    eps_rel: float = 1e-6
-    max_iter: int = 10000
-    polish: bool = True
 
 
 @dataclass

@@ -166,11 +166,10 @@ def test_options_are_validated():
         agents.make("gp_smpc", env, bta=0.9)
     with pytest.raises(ValueError, match="beta"):
         agents.make("gp_smpc", env, beta=1.5)
-    with pytest.raises(ValueError, match="sampler|method"):
-        agent = agents.make("gp_smpc", env, sampler="bogus")
-        obs, info = env.reset(seed=0)
-        agent.reset(seed=0)
-        agent.act(obs, info)
+    with pytest.raises(ValueError, match="sampler"):
+        agents.make("gp_smpc", env, sampler="bogus")
+    with pytest.raises(ValueError, match="prior_mean"):
+        agents.make("gp_smpc", env, prior_mean="linear")
     with pytest.raises(ValueError, match="unknown agent"):
         agents.make("nope", env)
 

@@ -18,7 +18,7 @@ $(VENV)/bin/python:
 # torch first, pinned: 2.13.0 is a local CPU build here; an open range would pull CUDA.
 $(STAMP): $(VENV)/bin/python pyproject.toml
 	$(PIP) install --quiet torch==2.13.0
-	$(PIP) install --quiet -e .
+	$(PIP) install --quiet -e ".[rl,video]"
 	touch $@
 
 $(DEV_STAMP): $(STAMP)
@@ -29,8 +29,11 @@ venv: $(STAMP)
 
 dev: $(DEV_STAMP)
 
+# The paper scenario with GP-SMPC (figures, video, summary), then a short benchmark table.
 demo: $(STAMP)
 	$(PY) scripts/reproduce_paper.py --out outputs/paper
+	$(PY) scripts/benchmark.py --families paper,blocking,multi_blocker,noisy --episodes 20 \
+		--out outputs/demo_bench --no-progress
 
 test: $(DEV_STAMP)
 	$(PY) -m pytest -n 2 -q

@@ -34,7 +34,7 @@ def pick_shot_steps(summary: dict[str, Any], n_steps: int, count: int = 6) -> li
     first_active = next((k for k, c in enumerate(cases) if c != "A"), 0)
     switch = summary.get("switch_step") or (first_active + n_steps) // 2
     passing = summary.get("pass_step") or n_steps - 1
-    wanted = [first_active + 2, switch - 2, switch + 2, (switch + passing) // 2, passing - 2, n_steps - 1]
+    wanted = [first_active + 1, switch, switch + 3, (switch + passing) // 2, passing - 1, n_steps - 1]
     steps = sorted({int(np.clip(s, 0, n_steps - 1)) for s in wanted})
     return steps[:count]
 
@@ -144,10 +144,13 @@ def plot_states(log: Any, cfg: Any, shot_steps: list[int], path: Path) -> None:
         )
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="y", useOffset=False)
     axes[0].plot(steps, tv[:, 2], color=TV_COLOR, lw=1, ls="--", label="TV y")
     axes[0].axhline(cfg.d_max, color="k", lw=0.8)
     axes[0].axhline(-cfg.d_max, color="k", lw=0.8)
     axes[0].legend(fontsize=8, loc="best")
+    v_lo, v_hi = axes[2].get_ylim()  # a nearly constant speed should look constant
+    axes[2].set_ylim(min(v_lo, cfg.ev_v_ref - 5.0), max(v_hi, cfg.ev_v_ref + 5.0))
     axes[3].axhline(cfg.ev_u_min[0], color="0.4", lw=0.6, ls=":")
     axes[3].axhline(cfg.ev_u_max[0], color="0.4", lw=0.6, ls=":")
     axes[4].axhline(cfg.ev_u_min[1], color="0.4", lw=0.6, ls=":")

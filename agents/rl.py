@@ -18,15 +18,30 @@ Training (:func:`train`, CLI ``scripts/train_rl.py``)
 -----------------------------------------------------
 ``make_vec_env`` with ``DummyVecEnv`` (the env steps in tens of microseconds: subprocesses would
 only add IPC) of :class:`ScenarioMixture` envs, each wrapped in ``Monitor``: every episode draws
-its scenario from a fixed mixture (default 75 % ``blocking``, 25 % ``passive``) with the env's
+its scenario from a fixed mixture (default 50 % ``blocking``, 50 % ``passive``) with the env's
 seeded ``np_random``. SB3's CSV logger (``progress.csv``), an :class:`SeededEvalCallback` (SB3's
 ``EvalCallback`` that replays the same seeded evaluation episodes every time) and a learning-curve
 plot (:func:`plot_learning_curve`). The model is saved without a replay buffer, next to a JSON
 file with the hyperparameters, steps, wall time, seeds and library versions.
+
+Reward
+------
+The training envs use the env's reward with two weights changed, :data:`TRAIN_REWARD`
+(``config={"reward": {"speed": 1.0, "overtake": 100.0}}``; the env's defaults are 0.1 and 50 and
+stay as they are). With the defaults both PPO and SAC converge to *tailgating*: the progress term
+(``0.1`` per metre of gap closed) pays for closing up behind the TV and holding its speed, the
+speed term costs only ``0.1 * (15/60)^2 ≈ 0.006`` per step for following a car 15 m/s slower,
+and a pass attempt pays (+50) only if it collides (-100) less than a third of the time, so the
+policies learn to brake, follow at ~1 m and time out (PPO: 0 % success after 1.5M steps; SAC:
+0 % after 55k steps). A tenfold speed weight makes following a slow car cost about as much as the
+progress it earns, and a bonus equal to the collision penalty makes passing worth trying; PPO
+then reaches ~90 % success in 500k steps. The benchmark's metrics (success, collision, ...) do not
+depend on the reward.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import platform
@@ -43,6 +58,7 @@ import numpy as np
 from gymnasium.wrappers.utils import rescale_box
 
 from agents.base import Agent
+from gp_overtake_env.config import OvertakeConfig
 from gp_overtake_env.scenarios import SCENARIOS
 from gp_overtake_env.wrappers import make_rl_env, relative_observation
 
@@ -255,8 +271,11 @@ SAC_DEFAULTS: dict[str, Any] = {
     "policy_kwargs": {"net_arch": [256, 256]},
 }
 DEFAULTS = {"ppo": PPO_DEFAULTS, "sac": SAC_DEFAULTS}
-DEFAULT_TIMESTEPS = {"ppo": 1_500_000, "sac": 200_000}
+DEFAULT_TIMESTEPS = {"ppo": 2_000_000, "sac": 150_000}
 DEFAULT_N_ENVS = {"ppo": 8, "sac": 4}
+DEFAULT_EVAL_FREQ = {"ppo": 50_000, "sac": 10_000}
+TRAIN_REWARD: dict[str, float] = {"speed": 1.0, "overtake": 100.0}
+"""Reward weights of the training envs (the env's defaults otherwise): see the module doc, *Reward*."""
 
 
 @dataclass
@@ -270,12 +289,14 @@ class TrainConfig:
     n_envs: int | None = None
     """Parallel envs of the ``DummyVecEnv``; default :data:`DEFAULT_N_ENVS`."""
     scenario: str = "blocking"
-    passive_fraction: float = 0.25
+    passive_fraction: float = 0.5
     """Share of ``passive`` episodes mixed into ``scenario`` (0: none)."""
     hyperparams: dict[str, Any] = field(default_factory=dict)
     """Overrides of :data:`PPO_DEFAULTS` / :data:`SAC_DEFAULTS`."""
-    eval_freq: int = 25_000
-    """Evaluate every this many environment steps."""
+    env_config: dict[str, Any] = field(default_factory=lambda: {"reward": dict(TRAIN_REWARD)})
+    """``OvertakeConfig`` overrides of the training and evaluation envs; default the :data:`TRAIN_REWARD` weights."""
+    eval_freq: int | None = None
+    """Evaluate every this many environment steps; default :data:`DEFAULT_EVAL_FREQ`."""
     eval_episodes: int = 40
     eval_seed: int | None = None
     """Seed of the evaluation env; default ``seed + 10_000``."""
@@ -290,6 +311,7 @@ class TrainConfig:
             raise ValueError(f"ship must be 'best' or 'final', got {self.ship!r}")
         self.timesteps = int(self.timesteps or DEFAULT_TIMESTEPS[self.algo])
         self.n_envs = int(self.n_envs or DEFAULT_N_ENVS[self.algo])
+        self.eval_freq = int(self.eval_freq or DEFAULT_EVAL_FREQ[self.algo])
         if self.eval_seed is None:
             self.eval_seed = self.seed + 10_000
 
@@ -371,7 +393,7 @@ def train(
     log_dir.mkdir(parents=True, exist_ok=True)
     weights = cfg.weights
     hp = cfg.resolved_hyperparams()
-    env_kwargs = {"weights": weights}
+    env_kwargs = {"weights": weights, "config": dict(cfg.env_config)}
     monitor_kwargs = {"info_keywords": ("is_success", "scenario")}
 
     env = make_vec_env(
@@ -424,6 +446,8 @@ def train(
         "seed": cfg.seed,
         "eval_seed": cfg.eval_seed,
         "scenario_mix": weights,
+        "env_config": dict(cfg.env_config),
+        "reward_weights": dataclasses.asdict(OvertakeConfig.from_dict(cfg.env_config).reward),
         "observation": "gp_overtake_env.wrappers.RelativeObservation (float32, 8 features)",
         "action": "gymnasium.wrappers.RescaleAction(env, -1.0, 1.0) of the physical [a, delta]",
         "eval": {"freq_steps": cfg.eval_freq, "episodes": cfg.eval_episodes, "deterministic": True},

@@ -200,10 +200,10 @@ class OvertakeConfig:
     """``multi_blocker``: it reacts to the EV's lateral position this many steps ago."""
     tv_block_gap: float = 25.0
     """``late_blocker``: starts blocking once the gap ``x - s`` is below this [m]."""
-    tv_weave_amplitude: float = 3.0
+    tv_weave_amplitude: float = 2.0
     """``weaver``: amplitude of the lateral reference [m]."""
-    tv_weave_period: float = 6.0
-    """``weaver``: period of the lateral reference [s]."""
+    tv_weave_period: float = 15.0
+    """``weaver``: period of the lateral reference [s] (the TV follows it if amplitude x (2 pi / period)^2 <= 0.4 m/s^2)."""
     tv_weave_phase: float = 0.0
     """``weaver``: phase [rad] (the random presets draw it)."""
 

@@ -42,15 +42,24 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=rl.MODELS_DIR, help="where <algo>.zip / <algo>.json go")
     p.add_argument("--scenario", default="blocking", help="the training scenario preset")
     p.add_argument(
-        "--passive-fraction", type=float, default=0.25,
+        "--passive-fraction", type=float, default=0.5,
         help="share of 'passive' episodes mixed into --scenario (0 disables the mixture)",
     )  # fmt: skip
-    p.add_argument("--eval-freq", type=int, default=25_000, help="evaluate every N env steps")
+    p.add_argument(
+        "--eval-freq",
+        type=int,
+        default=None,
+        help=f"evaluate every N env steps (default {rl.DEFAULT_EVAL_FREQ})",
+    )
     p.add_argument("--eval-episodes", type=int, default=40)
     p.add_argument("--ship", choices=("best", "final"), default="best", help="checkpoint saved as <algo>.zip")
     p.add_argument(
         "--hyperparams", type=json.loads, default={},
         help='JSON overrides, e.g. \'{"ppo": {"n_steps": 2048}, "sac": {"batch_size": 512}}\'',
+    )  # fmt: skip
+    p.add_argument(
+        "--env-config", type=json.loads, default=None,
+        help=f"OvertakeConfig overrides of the training envs as JSON (default {json.dumps({'reward': rl.TRAIN_REWARD})})",
     )  # fmt: skip
     p.add_argument("--log-dir", type=Path, default=None, help="SB3 logs (default: a temporary directory)")
     p.add_argument("--docs-dir", type=Path, default=ROOT / "docs" / "rl", help="learning curves, evaluation")
@@ -78,6 +87,7 @@ def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
             algo=algo, timesteps=timesteps, seed=args.seed, n_envs=args.n_envs, scenario=args.scenario,
             passive_fraction=args.passive_fraction, hyperparams=hp, eval_freq=args.eval_freq,
             eval_episodes=args.eval_episodes, ship=args.ship, verbose=not args.quiet,
+            **({} if args.env_config is None else {"env_config": args.env_config}),
         )  # fmt: skip
         result = rl.train(cfg, out_dir=args.out, log_dir=log_root / algo, docs_dir=args.docs_dir)
         m = result.metadata

@@ -8,7 +8,6 @@ import pytest
 
 import agents
 import gp_overtake_env  # noqa: F401
-from agents.smpc.qp import QPResult
 from gp_overtake_env.geometry import rectangle_clearance
 
 
@@ -96,7 +95,11 @@ def test_the_filter_is_on_only_with_noise():
 
 
 class _FailingOnce:
-    """Wraps the agent's QP: the solve at ``fail_at`` reports infeasibility (garbage iterate)."""
+    """Wraps the agent's QP: at the given solves it gets a genuinely infeasible collision row.
+
+    ``d_k >= 20`` at every step lies beyond the road: with the paper's hard rows OSQP reports
+    the problem infeasible, and its iterate must never reach the env.
+    """
 
     def __init__(self, qp, fail_at: set[int]) -> None:
         self.qp, self.fail_at, self.calls = qp, fail_at, 0
@@ -104,17 +107,16 @@ class _FailingOnce:
     def reset(self, *args, **kwargs):
         return self.qp.reset(*args, **kwargs)
 
-    def solve(self, *args, **kwargs):
+    def solve(self, xi0, u_prev, rows):
         self.calls += 1
-        result = self.qp.solve(*args, **kwargs)
         if self.calls in self.fail_at:
-            return QPResult(solved=False, status="primal infeasible", iterations=1)
-        return result
+            rows = np.tile([-1.0, 0.0, 20.0], (len(rows), 1))
+        return self.qp.solve(xi0, u_prev, rows)
 
 
-def test_an_unsolved_qp_applies_the_shifted_previous_plan_then_solves_again():
+def test_an_infeasible_qp_applies_the_shifted_previous_plan_then_solves_again():
     env = gym.make("Overtake-v0", scenario="paper")
-    agent = agents.make("gp_smpc", env)
+    agent = agents.make("gp_smpc", env, soft_collision=False)
     obs, info = env.reset(seed=0)
     agent.reset(seed=0)
     agent.qp = _FailingOnce(agent.qp, {6})
@@ -125,6 +127,7 @@ def test_an_unsolved_qp_applies_the_shifted_previous_plan_then_solves_again():
             plan = diag.plan_inputs.copy()
         if step == 6:
             assert diag.fallback == "shifted_plan" and not diag.solved
+            assert "infeasible" in diag.solver_status
             np.testing.assert_array_equal(action, plan[1])
             assert diag.counters["qp_failures"] == 1 and diag.counters["fallback_shifted"] == 1
         if step == 7:
@@ -134,7 +137,7 @@ def test_an_unsolved_qp_applies_the_shifted_previous_plan_then_solves_again():
 
 def test_when_the_plan_runs_out_the_safe_fallback_brakes_and_holds_the_lane():
     env = gym.make("Overtake-v0", scenario="paper")
-    agent = agents.make("gp_smpc", env)
+    agent = agents.make("gp_smpc", env, soft_collision=False)
     obs, info = env.reset(seed=0)
     agent.reset(seed=0)
     agent.qp = _FailingOnce(agent.qp, set(range(2, 40)))

@@ -196,7 +196,9 @@ def test_tiny_training_run_end_to_end(tmp_path):
     for algo in rl.ALGOS:
         meta = json.loads((out / f"{algo}.json").read_text())
         assert meta["timesteps"] >= 256 and meta["seed"] == 3 and meta["n_envs"] == 2
-        assert meta["scenario_mix"] == {"blocking": 0.75, "passive": 0.25}
+        assert meta["scenario_mix"] == {"blocking": 0.5, "passive": 0.5}
+        assert meta["env_config"] == {"reward": rl.TRAIN_REWARD}
+        assert meta["reward_weights"]["speed"] == rl.TRAIN_REWARD["speed"]
         assert meta["versions"]["stable_baselines3"]
         assert meta["evaluations"]
         assert (docs / f"{algo}_learning_curve.png").stat().st_size > 0

@@ -523,12 +523,14 @@ def plot_learning_curve(log_dir: str | Path, path: str | Path, algo: str = "") -
         t = np.array([e["timesteps"] for e in evaluations])
         m = np.array([e["mean_reward"] for e in evaluations])
         s = np.array([e["std_reward"] for e in evaluations])
-        ax_r.plot(t, m, "o-", ms=3, label="evaluation (deterministic)")
+        ax_r.plot(t, m, "o-", ms=3, label="evaluation (deterministic, ±1 std)")
         ax_r.fill_between(t, m - s, m + s, alpha=0.2, color="C1")
+        best = int(np.argmax(m))  # the checkpoint EvalCallback keeps as best_model.zip (first maximum)
+        ax_r.plot(t[best], m[best], "*", ms=14, color="C3", label="best evaluation (shipped by default)")
         if "success_rate" in evaluations[0]:
-            ax_s.plot(
-                t, [e["success_rate"] for e in evaluations], "o-", ms=3, label="evaluation (deterministic)"
-            )
+            rate = np.array([e["success_rate"] for e in evaluations])
+            ax_s.plot(t, rate, "o-", ms=3, label="evaluation (deterministic)")
+            ax_s.plot(t[best], rate[best], "*", ms=14, color="C3", label="best evaluation")
     ax_r.set_ylabel("episode return")
     ax_s.set_ylabel("overtake success rate")
     ax_s.set_ylim(-0.02, 1.02)
@@ -576,22 +578,29 @@ def evaluate(
             "timeout_rate": s.timeout.rate, "error_rate": s.error.rate,
             "time_to_overtake_mean_s": s.time_to_overtake_mean,
             "min_clearance_median_m": s.min_clearance_median,
+            "mean_speed_mps": s.mean_speed,
         })  # fmt: skip
     return rows
+
+
+def _fmt(value: float | None, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
 
 
 def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
     """The :func:`evaluate` rows as a Markdown table."""
     lines = [
-        "| agent | family | n | success | collision (95 % upper bound) | off-road | timeout | mean time to overtake [s] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| agent | family | n | success | collision (95 % upper bound) | off-road | timeout "
+        "| mean time to overtake [s] | median min. clearance [m] | mean speed [m/s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         t = r["time_to_overtake_mean_s"]
         lines.append(
             f"| {r['agent']} | {r['family']} | {r['episodes']} | {r['success_rate']:.0%} | "
             f"{r['collision_rate']:.0%} (≤ {r['collision_upper95']:.1%}) | {r['off_road_rate']:.0%} | "
-            f"{r['timeout_rate']:.0%} | {'-' if t is None else f'{t:.1f}'} |"
+            f"{r['timeout_rate']:.0%} | {_fmt(t, 1)} | {_fmt(r['min_clearance_median_m'], 2)} | "
+            f"{_fmt(r['mean_speed_mps'], 1)} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -207,3 +207,19 @@ def test_tiny_training_run_end_to_end(tmp_path):
         agent = agents.make(algo, env, model_path=str(out / f"{algo}.zip"))
         actions, _ = _episode(env, agent, seed=0)
         assert np.all(np.isfinite(actions))
+
+
+def test_training_is_seeded(tmp_path):
+    import torch
+
+    params = []
+    for run in ("a", "b"):
+        cfg = rl.TrainConfig(
+            algo="ppo", timesteps=128, n_envs=2, seed=5, hyperparams=TINY["ppo"], eval_freq=128,
+            eval_episodes=1, verbose=False,
+        )  # fmt: skip
+        result = rl.train(cfg, out_dir=tmp_path / run, log_dir=tmp_path / f"logs_{run}")
+        params.append(rl.load_model("ppo", result.model_path).policy.state_dict())
+    assert params[0].keys() == params[1].keys()
+    for key in params[0]:
+        assert torch.equal(params[0][key], params[1][key]), key

@@ -26,17 +26,19 @@ file with the hyperparameters, steps, wall time, seeds and library versions.
 
 Reward
 ------
-The training envs use the env's reward with two weights changed, :data:`TRAIN_REWARD`
-(``config={"reward": {"speed": 1.0, "overtake": 100.0}}``; the env's defaults are 0.1 and 50 and
-stay as they are). With the defaults both PPO and SAC converge to *tailgating*: the progress term
-(``0.1`` per metre of gap closed) pays for closing up behind the TV and holding its speed, the
-speed term costs only ``0.1 * (15/60)^2 ≈ 0.006`` per step for following a car 15 m/s slower,
-and a pass attempt pays (+50) only if it collides (-100) less than a third of the time, so the
-policies learn to brake, follow at ~1 m and time out (PPO: 0 % success after 1.5M steps; SAC:
-0 % after 55k steps). A tenfold speed weight makes following a slow car cost about as much as the
-progress it earns, and a bonus equal to the collision penalty makes passing worth trying; PPO
-then reaches ~90 % success in 500k steps. The benchmark's metrics (success, collision, ...) do not
-depend on the reward.
+The training envs use the env's own reward. Its defaults were changed for this (``speed``
+0.1 -> 1.0, ``overtake`` 50 -> 100, see ``tests/env/test_reward.py``): with the old weights both
+PPO and SAC converged to *tailgating*: the progress term (``0.1`` per metre of gap closed) pays
+for closing up behind the TV and holding its speed, the speed term cost only
+``0.1 * (15/60)^2 ≈ 0.006`` per step for following a car 15 m/s slower, and a pass attempt paid
+(+50) only if it collided (-100) less than a third of the time, so the policies learned to brake,
+follow and time out (PPO: 0 % success after 1.1M steps; SAC: 0 % after 55k steps). A tenfold
+speed weight makes following a slow car cost about as much as the progress it earns, and a bonus
+equal to the collision penalty makes passing worth trying; PPO then reaches ~90 % success in
+500k steps. The benchmark's metrics (success, collision, ...) do not
+depend on the reward. SAC's ``target_entropy`` is -4 rather than SB3's -2: with -2 the entropy
+bonus outweighed the dense reward and the learning curve collapsed midway. The ablations and the
+results are in ``docs/rl/MODEL_CARD.md``.
 """
 
 from __future__ import annotations
@@ -88,15 +90,19 @@ def default_model_path(algo: str) -> Path:
     return MODELS_DIR / f"{algo}.zip"
 
 
+def _missing_model(algo: str, path: Path) -> FileNotFoundError:
+    return FileNotFoundError(
+        f"no {algo.upper()} model at {path}; train one with `{TRAIN_HINT.format(algo=algo)}` "
+        "(or pass model_path=...)"
+    )
+
+
 def load_model(algo: str, path: str | Path) -> Any:
     """Load an SB3 model for inference (CPU; schedules replaced, so other SB3 versions load it too)."""
     sb3 = import_sb3()
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(
-            f"no {algo.upper()} model at {path}; train one with `{TRAIN_HINT.format(algo=algo)}` "
-            "(or pass model_path=...)"
-        )
+        raise _missing_model(algo, path)
     custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
     cls = getattr(sb3, SB3_CLASSES[algo])
     return cls.load(path, device="cpu", custom_objects=custom_objects, print_system_info=False)
@@ -128,10 +134,7 @@ class SB3Agent(Agent):
             Path(self.options.model_path) if self.options.model_path else default_model_path(self.algo)
         )
         if not self.model_path.is_file():
-            raise FileNotFoundError(
-                f"no {self.algo.upper()} model at {self.model_path}; train one with "
-                f"`{TRAIN_HINT.format(algo=self.algo)}` (or pass model_path=...)"
-            )
+            raise _missing_model(self.algo, self.model_path)
         space = env.unwrapped.action_space
         if not isinstance(space, gym.spaces.Box) or space.shape != (2,):
             raise TypeError(f"{type(self).__name__} needs the raw env's Box(2,) action space, got {space}")
@@ -268,14 +271,13 @@ SAC_DEFAULTS: dict[str, Any] = {
     "gradient_steps": -1,
     "learning_starts": 10_000,
     "ent_coef": "auto",
+    "target_entropy": -4.0,  # SB3's default -dim(A) = -2 kept the steering too noisy (see the module doc)
     "policy_kwargs": {"net_arch": [256, 256]},
 }
 DEFAULTS = {"ppo": PPO_DEFAULTS, "sac": SAC_DEFAULTS}
 DEFAULT_TIMESTEPS = {"ppo": 2_000_000, "sac": 150_000}
 DEFAULT_N_ENVS = {"ppo": 8, "sac": 4}
 DEFAULT_EVAL_FREQ = {"ppo": 50_000, "sac": 10_000}
-TRAIN_REWARD: dict[str, float] = {"speed": 1.0, "overtake": 100.0}
-"""Reward weights of the training envs (the env's defaults otherwise): see the module doc, *Reward*."""
 
 
 @dataclass
@@ -293,8 +295,8 @@ class TrainConfig:
     """Share of ``passive`` episodes mixed into ``scenario`` (0: none)."""
     hyperparams: dict[str, Any] = field(default_factory=dict)
     """Overrides of :data:`PPO_DEFAULTS` / :data:`SAC_DEFAULTS`."""
-    env_config: dict[str, Any] = field(default_factory=lambda: {"reward": dict(TRAIN_REWARD)})
-    """``OvertakeConfig`` overrides of the training and evaluation envs; default the :data:`TRAIN_REWARD` weights."""
+    env_config: dict[str, Any] = field(default_factory=dict)
+    """``OvertakeConfig`` overrides of the training and evaluation envs (default: none)."""
     eval_freq: int | None = None
     """Evaluate every this many environment steps; default :data:`DEFAULT_EVAL_FREQ`."""
     eval_episodes: int = 40
@@ -332,7 +334,7 @@ class TrainResult:
     metadata: dict[str, Any]
 
 
-def _make_eval_callback_class(sb3: Any) -> type:
+def _make_eval_callback_class() -> type:
     from stable_baselines3.common.callbacks import EvalCallback
 
     class SeededEvalCallback(EvalCallback):
@@ -407,7 +409,7 @@ def train(
     model = cls("MlpPolicy", env, seed=cfg.seed, device="cpu", verbose=0, **_sb3_kwargs(hp))
     formats = ["csv", "stdout"] if cfg.verbose else ["csv"]
     model.set_logger(configure(str(log_dir), formats))
-    callback = _make_eval_callback_class(sb3)(
+    callback = _make_eval_callback_class()(
         eval_env,
         eval_seed=cfg.eval_seed,
         n_eval_episodes=cfg.eval_episodes,
@@ -499,7 +501,9 @@ def _evaluations(path: Path) -> list[dict[str, Any]]:
     return out
 
 
-def plot_learning_curve(log_dir: str | Path, path: str | Path, algo: str = "") -> Path:
+def plot_learning_curve(
+    log_dir: str | Path, path: str | Path, algo: str = "", title: str | None = None
+) -> Path:
     """Episode return and success rate vs environment steps: training (``progress.csv``) and evaluation."""
     import matplotlib
 
@@ -526,7 +530,7 @@ def plot_learning_curve(log_dir: str | Path, path: str | Path, algo: str = "") -
         ax_r.plot(t, m, "o-", ms=3, label="evaluation (deterministic, ±1 std)")
         ax_r.fill_between(t, m - s, m + s, alpha=0.2, color="C1")
         best = int(np.argmax(m))  # the checkpoint EvalCallback keeps as best_model.zip (first maximum)
-        ax_r.plot(t[best], m[best], "*", ms=14, color="C3", label="best evaluation (shipped by default)")
+        ax_r.plot(t[best], m[best], "*", ms=14, color="C3", label="best evaluation (best_model.zip)")
         if "success_rate" in evaluations[0]:
             rate = np.array([e["success_rate"] for e in evaluations])
             ax_s.plot(t, rate, "o-", ms=3, label="evaluation (deterministic)")
@@ -535,7 +539,7 @@ def plot_learning_curve(log_dir: str | Path, path: str | Path, algo: str = "") -
     ax_s.set_ylabel("overtake success rate")
     ax_s.set_ylim(-0.02, 1.02)
     ax_s.set_xlabel("environment steps")
-    ax_r.set_title(f"{algo.upper()} on Overtake-v0".strip())
+    ax_r.set_title(title if title is not None else f"{algo.upper()} on Overtake-v0".strip())
     for ax in (ax_r, ax_s):
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)

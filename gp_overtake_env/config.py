@@ -106,8 +106,8 @@ class RewardWeights:
 
     progress: float = 0.1
     """Per metre of gap closed on the TV (``Δ(s - x)``)."""
-    speed: float = 0.1
-    """Penalty on ``((v - v_ref) / v_ref)^2``."""
+    speed: float = 1.0
+    """Penalty on ``((v - v_ref) / v_ref)^2`` (at 0.1, RL learned to tailgate a slow TV: too cheap)."""
     centering: float = 0.01
     """Penalty on ``(d / d_max)^2`` (kept small: overtaking needs the road's width)."""
     heading: float = 0.1
@@ -118,8 +118,9 @@ class RewardWeights:
     """Terminal penalty on collision."""
     off_road: float = 100.0
     """Terminal penalty for leaving the road."""
-    overtake: float = 50.0
-    """Terminal bonus for completing the overtake."""
+    overtake: float = 100.0
+    """Terminal bonus for completing the overtake (at 50 a pass attempt only paid off if it
+    collided less than a third of the time, and RL learned not to try)."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -59,7 +59,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )  # fmt: skip
     p.add_argument(
         "--env-config", type=json.loads, default=None,
-        help=f"OvertakeConfig overrides of the training envs as JSON (default {json.dumps({'reward': rl.TRAIN_REWARD})})",
+        help="OvertakeConfig overrides of the training envs as JSON (default: none)",
     )  # fmt: skip
     p.add_argument("--log-dir", type=Path, default=None, help="SB3 logs (default: a temporary directory)")
     p.add_argument("--docs-dir", type=Path, default=ROOT / "docs" / "rl", help="learning curves, evaluation")

@@ -195,7 +195,7 @@ def test_sb3_evaluate_policy_drives_the_agent():
     agent = agents.make("gp_smpc", env)
     agent.reset(seed=0)
     mean, _ = evaluate_policy(agent, env, n_eval_episodes=1, warn=False)
-    assert mean > 40.0, "the overtake bonus (50) dominates the return"
+    assert mean > 90.0, "the overtake bonus (100) dominates the return"
 
 
 def test_overlay_renders(paper_run):

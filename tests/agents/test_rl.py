@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import sys
@@ -16,6 +17,7 @@ pytest.importorskip("stable_baselines3")
 import agents  # noqa: E402
 import gp_overtake_env  # noqa: E402, F401  (registers Overtake-v0)
 from agents import rl  # noqa: E402
+from gp_overtake_env.config import RewardWeights  # noqa: E402
 from gp_overtake_env.wrappers import make_rl_env  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -197,8 +199,8 @@ def test_tiny_training_run_end_to_end(tmp_path):
         meta = json.loads((out / f"{algo}.json").read_text())
         assert meta["timesteps"] >= 256 and meta["seed"] == 3 and meta["n_envs"] == 2
         assert meta["scenario_mix"] == {"blocking": 0.5, "passive": 0.5}
-        assert meta["env_config"] == {"reward": rl.TRAIN_REWARD}
-        assert meta["reward_weights"]["speed"] == rl.TRAIN_REWARD["speed"]
+        assert meta["env_config"] == {}
+        assert meta["reward_weights"] == dataclasses.asdict(RewardWeights())
         assert meta["versions"]["stable_baselines3"]
         assert meta["evaluations"]
         assert (docs / f"{algo}_learning_curve.png").stat().st_size > 0

@@ -317,7 +317,7 @@ def test_passing_terminates_with_overtaken():
             break
     assert terminated and info["overtaken"] and not info["collision"] and not info["off_road"]
     assert gaps[-1] >= 5.0 > gaps[-2]
-    assert info["rewards"]["overtake"] == 50.0
+    assert info["rewards"]["overtake"] == 100.0
     _only_terminal_term(info, "overtake")
 
 

@@ -213,7 +213,8 @@ class SMPCAgent(Agent):
         self._plan_inputs: np.ndarray | None = None
         self._plan_age = 0
         self._step = 0
-        self._qp_ready = False
+        # OSQP is set up here, once per episode, so that no control step pays for it.
+        self.qp.reset(np.asarray(self.config.ev_init, dtype=float), self._u_prev)
         self.counters = {"qp_failures": 0, "fallback_shifted": 0, "fallback_safe": 0}
 
     # --- the control step ------------------------------------------------------------------
@@ -242,9 +243,6 @@ class SMPCAgent(Agent):
         cons = self.constraints.generate(ev, ev_expected[1:, 0], prediction.mean, var)
         t_cons = time.perf_counter()
 
-        if not self._qp_ready:
-            self.qp.reset(ev, self._u_prev)
-            self._qp_ready = True
         result = self.qp.solve(ev, self._u_prev, cons.rows)
         t_qp = time.perf_counter()
 

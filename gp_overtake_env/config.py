@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -320,8 +320,3 @@ class OvertakeConfig:
 def _checked_reward(data: Mapping[str, Any]) -> dict[str, Any]:
     _reject_unknown(RewardWeights, data)
     return dict(data)
-
-
-def as_array(value: Sequence[float] | Sequence[Sequence[float]]) -> np.ndarray:
-    """A config vector or matrix as a float ndarray."""
-    return np.asarray(value, dtype=float)

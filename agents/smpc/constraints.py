@@ -48,6 +48,7 @@ so a row's value (and the QP slack) is a distance in metres.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -93,9 +94,12 @@ class ConstraintTuning:
         if not 0.0 < self.beta < 1.0:
             raise ValueError(f"beta must lie in (0, 1), got {self.beta}")
 
-    @property
+    @functools.cached_property
     def eta(self) -> float:
-        """``chi2.ppf(beta, 2)``: squared radius of the ``beta``-ellipse of a 2-D Gaussian."""
+        """``chi2.ppf(beta, 2)``: squared radius of the ``beta``-ellipse of a 2-D Gaussian.
+
+        Cached: scipy's ppf costs ~60 µs, and the controller needs it every step.
+        """
         return float(chi2.ppf(self.beta, 2))
 
 

@@ -18,11 +18,11 @@ $(VENV)/bin/python:
 # torch first, pinned: 2.13.0 is a local CPU build here; an open range would pull CUDA.
 $(STAMP): $(VENV)/bin/python pyproject.toml
 	$(PIP) install --quiet torch==2.13.0
-	$(PIP) install --quiet -e ".[rl,video]"
+	$(PIP) install --quiet -e ".[all]"
 	touch $@
 
 $(DEV_STAMP): $(STAMP)
-	$(PIP) install --quiet -e ".[dev,rl,video]"
+	$(PIP) install --quiet -e ".[dev]"
 	touch $@
 
 venv: $(STAMP)
@@ -31,20 +31,21 @@ dev: $(DEV_STAMP)
 
 # The paper scenario with GP-SMPC (figures, video, summary), then a short benchmark table.
 demo: $(STAMP)
-	$(PY) scripts/reproduce_paper.py --out outputs/paper
-	$(PY) scripts/benchmark.py --families paper,blocking,multi_blocker,noisy --episodes 20 \
+	$(VENV)/bin/gp-overtake paper --out outputs/paper
+	$(VENV)/bin/gp-overtake bench --families paper,blocking,multi_blocker,noisy --episodes 20 \
 		--out outputs/demo_bench --no-progress
 
 test: $(DEV_STAMP)
 	$(PY) -m pytest -n 2 -q
 
-# Local loop: skips the long soak runs.
+# Local loop: skips the long soak runs and the slow tests (Ray, RL training, the CLI end to end).
 test-fast: $(DEV_STAMP)
-	$(PY) -m pytest -n 2 -q -m "not soak"
+	$(PY) -m pytest -n 2 -q -m "not soak and not slow"
 
 lint: $(DEV_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
 
 format: $(DEV_STAMP)
 	$(VENV)/bin/ruff format .
@@ -57,10 +58,10 @@ bench-agent: $(STAMP)
 	$(PY) scripts/bench_agent.py
 
 bench: $(DEV_STAMP)
-	$(PY) scripts/benchmark.py --out outputs/bench
+	$(VENV)/bin/gp-overtake bench --out outputs/bench
 
 train-rl: $(DEV_STAMP)
-	$(PY) scripts/train_rl.py --algo ppo sac
+	$(VENV)/bin/gp-overtake train --algo ppo sac
 
 clean:
-	rm -rf $(VENV) outputs .pytest_cache .ruff_cache
+	rm -rf $(VENV) outputs .pytest_cache .ruff_cache .mypy_cache

@@ -57,13 +57,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from agents.base import Agent
+from agents.base import Agent, Diagnostics
+from agents.validation import check_bool, check_real
 
 
 @dataclass(frozen=True)
@@ -93,13 +94,10 @@ class IDMOptions:
 
     def __post_init__(self) -> None:
         for name in ("time_gap", "min_gap", "overlap_margin", "lateral_lookahead", "edge_margin"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+            check_real(name, getattr(self, name), low=0.0)
         for name in ("max_accel", "comfort_decel", "phi_max", "min_gain_speed"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not 0.0 < self.pole < 1.0:
-            raise ValueError(f"pole must lie in (0, 1), got {self.pole}")
+            check_real(name, getattr(self, name), low=0.0, low_open=True)
+        check_real("pole", self.pole, low=0.0, high=1.0, low_open=True, high_open=True)
 
 
 @dataclass(frozen=True)
@@ -111,25 +109,31 @@ class RuleOptions(IDMOptions):
     lock_gap: float = 10.0
     """No side switch once the gap ``x - s`` is below this [m]."""
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("clearance", "switch_hysteresis", "lock_gap"):
+            check_real(name, getattr(self, name), low=0.0)
+
 
 @dataclass(frozen=True)
 class IdleOptions(IDMOptions):
     follow_any_lane: bool = True
     """Follow the TV wherever it is laterally (True: never pass); False: only in its lane band."""
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_bool("follow_any_lane", self.follow_any_lane)
 
-@dataclass
-class RuleDiagnostics:
+
+@dataclass(kw_only=True)
+class RuleDiagnostics(Diagnostics):
     """What one step of a rule-based agent did."""
 
-    step: int
-    action: np.ndarray
     d_target: float
     side: str | None
     following: bool
     """The IDM interaction term was active (TV ahead and in lateral conflict, or ``follow_any_lane``)."""
     idm_accel: float
-    counters: dict[str, int] = field(default_factory=dict)
 
 
 class _IDMLaneAgent(Agent):
@@ -150,7 +154,7 @@ class _IDMLaneAgent(Agent):
 
     # --- the two loops ---------------------------------------------------------------------
     def _idm(self, obs: np.ndarray, follow_any_lane: bool) -> tuple[float, bool]:
-        cfg, opt = self.config, self.options
+        cfg, opt = self.spec, self.options
         s, d, phi, v, x, vx, y, vy = (float(z) for z in obs)
         v0 = max(cfg.ev_v_ref, 1e-3)
         free = 1.0 - (max(v, 0.0) / v0) ** 4
@@ -178,7 +182,7 @@ class _IDMLaneAgent(Agent):
         return opt.max_accel * (free - (s_star / gap) ** 2), True
 
     def _steer(self, obs: np.ndarray, d_target: float) -> float:
-        cfg, opt = self.config, self.options
+        cfg, opt = self.spec, self.options
         _, d, phi, v = (float(z) for z in obs[:4])
         v = max(v, opt.min_gain_speed)
         dt, l_r, l_f = cfg.dt, cfg.l_r, cfg.l_f
@@ -192,13 +196,11 @@ class _IDMLaneAgent(Agent):
         return math.atan((l_f + l_r) / l_r * math.tan(alpha))
 
     def _target(self, obs: np.ndarray) -> tuple[float, str | None]:
-        return self.config.ev_d_ref, None
+        return self.spec.ev_d_ref, None
 
     def act(self, obs: np.ndarray, info: Mapping[str, Any] | None = None) -> np.ndarray:
-        obs = np.asarray(obs, dtype=float)
-        if obs.shape != (8,) or not np.all(np.isfinite(obs)):
-            raise ValueError(f"observation must be a finite (8,) vector, got shape {obs.shape}")
-        cfg = self.config
+        obs = self.checked_observation(obs)
+        cfg = self.spec
         d_target, side = self._target(obs)
         accel, following = self._idm(obs, self.follow_any_lane)
         delta = self._steer(obs, d_target)
@@ -238,7 +240,7 @@ class RuleAgent(_IDMLaneAgent):
         self.counters = {"side_switches": 0}
 
     def _target(self, obs: np.ndarray) -> tuple[float, str | None]:
-        cfg, opt = self.config, self.options
+        cfg, opt = self.spec, self.options
         s, _, _, _, x, _, y, _ = (float(z) for z in obs)
         if s - x > cfg.veh_length:
             return cfg.ev_d_ref, self._side
@@ -256,8 +258,7 @@ class RuleAgent(_IDMLaneAgent):
         return float(np.clip(y + sign * (w + opt.clearance), -limit, limit)), self._side
 
     def act(self, obs: np.ndarray, info: Mapping[str, Any] | None = None) -> np.ndarray:
-        if not hasattr(self, "counters"):
-            raise RuntimeError("call agent.reset() after env.reset() before agent.act()")
         u = super().act(obs, info)
+        assert self.diagnostics is not None  # set by every act
         self.diagnostics.counters = dict(self.counters)
         return u

@@ -2,9 +2,11 @@
 
 Every physical parameter of the environment lives in one frozen dataclass,
 :class:`OvertakeConfig` (with the reward weights nested in :class:`RewardWeights`).
-Defaults are the paper's setup (Brüdigam et al. 2021, ``results.tex``), see
-``shared/SPEC.md`` §1-3.  The environment knows nothing of any controller: there is
-no risk parameter and no horizon here.
+Defaults are the paper's simulation setup (Brüdigam et al. 2021, its results section). The environment
+knows nothing of any controller: there is no risk parameter and no horizon here.
+
+Each field's docstring (its first paragraph) is its documentation:
+``python -m gp_overtake_env.docs config`` and ``... reward`` print them as tables.
 
 Build one from a plain mapping with :meth:`OvertakeConfig.from_dict`; unknown keys
 and invalid values raise at construction with the field named::
@@ -25,11 +27,15 @@ from typing import Any
 
 import numpy as np
 
-TV_BEHAVIORS = ("paper_blocker", "multi_blocker", "late_blocker", "weaver", "passive")
+from gp_overtake_env.errors import ConfigError
+from gp_overtake_env.geometry import rectangles_overlap, tv_pose
+from gp_overtake_env.opponents import BEHAVIORS
 
+MAX_DT = 1.0
+"""Longest accepted control period ``dt`` [s]."""
 
-class ConfigError(ValueError):
-    """An unknown key or an invalid value in a configuration mapping."""
+TV_BEHAVIORS = tuple(BEHAVIORS)
+"""The valid ``tv_behavior`` names: the keys of :data:`gp_overtake_env.opponents.BEHAVIORS`."""
 
 
 def _vector(name: str, value: Any, length: int) -> tuple[float, ...]:
@@ -102,25 +108,38 @@ def _reject_unknown(cls: type, data: Mapping[str, Any]) -> None:
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the named reward terms (see the env docstring for the formulas)."""
+    """Weights of the named reward terms; the reward is the sum of the terms.
+
+    Each field's docstring gives its term's value (``w`` is the weight); the env reports the
+    terms in ``info["rewards"]``.
+    """
 
     progress: float = 0.1
-    """Per metre of gap closed on the TV (``Δ(s - x)``)."""
+    """``+w · Δ(s − x)``: metres of gap closed this step."""
     speed: float = 1.0
-    """Penalty on ``((v - v_ref) / v_ref)^2`` (at 0.1, RL learned to tailgate a slow TV: too cheap)."""
+    """``−w · ((v − v_ref)/v_ref)²``
+
+    At 0.1, RL learned to tailgate a slow TV: following it was too cheap.
+    """
     centering: float = 0.01
-    """Penalty on ``(d / d_max)^2`` (kept small: overtaking needs the road's width)."""
+    """``−w · (d / d_max)²``
+
+    Kept small: overtaking needs the road's width.
+    """
     heading: float = 0.1
-    """Penalty on ``phi^2``."""
+    """``−w · φ²``"""
     effort: float = 0.02
-    """Penalty on the squared inputs, each normalised by its bound."""
+    """``−w · ((a/a_bound)² + (δ/δ_max)²)``, each input normalised by its bound."""
     collision: float = 100.0
-    """Terminal penalty on collision."""
+    """``−w`` on the first collision of the episode (paid once)."""
     off_road: float = 100.0
-    """Terminal penalty for leaving the road."""
+    """``−w`` on first leaving the road in the episode (paid once)."""
     overtake: float = 100.0
-    """Terminal bonus for completing the overtake (at 50 a pass attempt only paid off if it
-    collided less than a third of the time, and RL learned not to try)."""
+    """``+w`` when the overtake first completes in the episode (paid once).
+
+    At 50, a pass attempt only paid off if it collided less than a third of the time, and RL
+    learned not to try.
+    """
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -142,7 +161,11 @@ class OvertakeConfig:
 
     # --- time -----------------------------------------------------------------------
     dt: float = 0.2
-    """Control period ``T`` [s]; the action is held (zero-order hold) over it."""
+    """Control period ``T`` [s], at most 1 s; the action is held (zero-order hold) over it.
+
+    Above 1 s a car at race speed moves many car lengths per step, which no controller of
+    this env (0.2 s in the paper) uses; the render frame rate is ``1 / dt``.
+    """
     substeps: int = 4
     """RK4 substeps of the EV's continuous model per control period."""
 
@@ -190,7 +213,7 @@ class OvertakeConfig:
     tv_vx_ref: float | None = None
     """TV reference speed; ``None`` means its initial speed (the paper)."""
     tv_behavior: str = "paper_blocker"
-    """Opponent: one of ``paper_blocker, multi_blocker, late_blocker, weaver, passive``."""
+    """Opponent: a key of :data:`~gp_overtake_env.opponents.BEHAVIORS` (see the behaviours table)."""
     tv_road_margin: float = 0.5
     """The TV's lateral reference keeps this far inside the road limit, so its overshoot stays on the road."""
     tv_commit_threshold: float = 0.05
@@ -204,22 +227,32 @@ class OvertakeConfig:
     tv_weave_amplitude: float = 2.0
     """``weaver``: amplitude of the lateral reference [m]."""
     tv_weave_period: float = 15.0
-    """``weaver``: period of the lateral reference [s] (the TV follows it if amplitude x (2 pi / period)^2 <= 0.4 m/s^2)."""
+    """``weaver``: period of the lateral reference [s].
+
+    The TV can follow the weave only if ``tv_weave_amplitude * (2 pi / period)^2`` is within its
+    lateral input limit ``tv_u_max[1]``; the ``weaver`` preset draws only such pairs, values
+    set here are not checked.
+    """
     tv_weave_phase: float = 0.0
-    """``weaver``: phase [rad] (the random presets draw it)."""
+    """``weaver``: phase [rad] (the ``weaver`` preset draws it)."""
 
     # --- sensing, reward, episode end -------------------------------------------------
     sensor_noise_std: float | tuple[float, ...] = 0.0
     """Std of zero-mean Gaussian noise on the observed TV state: a scalar or one per ``[x, vx, y, vy]``."""
     reward: RewardWeights = field(default_factory=RewardWeights)
-    """Weights of the named reward terms."""
+    """Weights of the reward terms (the reward table): a mapping of them, unknown keys rejected."""
     terminate_on_collision: bool = True
+    """End the episode on a collision."""
     terminate_on_off_road: bool = True
+    """End the episode when the EV leaves the road."""
     terminate_on_overtake: bool = True
+    """End the episode when the overtake completes."""
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        s(self, "dt", _scalar("dt", self.dt, low=0.0, strict_low=True))
+        s(self, "dt", _scalar("dt", self.dt, low=0.0, high=MAX_DT, strict_low=True))
+        if not math.isfinite(1.0 / self.dt):
+            raise ConfigError(f"config field 'dt' is too small for a frame rate 1 / dt, got {self.dt}")
         s(self, "substeps", _integer("substeps", self.substeps, low=1))
         s(self, "road_width", _scalar("road_width", self.road_width, low=0.0, strict_low=True))
         s(self, "lane_count", _integer("lane_count", self.lane_count, low=1))
@@ -295,6 +328,29 @@ class OvertakeConfig:
         """A plain mapping (JSON-friendly) that :meth:`from_dict` accepts."""
         out = dataclasses.asdict(self)
         return out
+
+    def check_start(self) -> None:
+        """Raise :class:`ConfigError` naming every contradiction of the start state.
+
+        The EV (``ev_init``) and the TV (``tv_init``) must start on the road (``|d|, |y| <=
+        d_max``), the TV not behind the EV (``x >= s``: the env is about overtaking a leader)
+        and the two oriented rectangles must not overlap (touching is fine).
+        """
+        (s, d, phi, _), (x, _, y, _) = self.ev_init, self.tv_init
+        problems = [
+            f"{name} starts off the road: |{lat}| = {abs(v):g} > d_max = {self.d_max:g}"
+            for name, lat, v in (("ev_init", "d", d), ("tv_init", "y", y))
+            if abs(v) > self.d_max
+        ]
+        if x < s:
+            problems.append(f"the TV starts behind the EV: tv_init x = {x:g} < ev_init s = {s:g}")
+        if rectangles_overlap((s, d, phi), tv_pose(self.tv_init), self.veh_length, self.veh_width):
+            problems.append(
+                f"the TV overlaps the EV at the start: ev_init (s, d, phi) = ({s:g}, {d:g}, {phi:g}), "
+                f"tv_init (x, y) = ({x:g}, {y:g}), vehicles {self.veh_length:g} x {self.veh_width:g} m"
+            )
+        if problems:
+            raise ConfigError("contradictory start: " + "; ".join(problems))
 
     # --- derived quantities ------------------------------------------------------------
     @property

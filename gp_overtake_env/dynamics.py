@@ -1,6 +1,6 @@
 """Vehicle models as pure functions (numpy only, no Gymnasium).
 
-Ego vehicle (EV): the continuous kinematic bicycle model of the paper's ``problem.tex``,
+Ego vehicle (EV): the continuous kinematic bicycle model of the paper's problem statement,
 
     s'   = v cos(phi + alpha)
     d'   = v sin(phi + alpha)
@@ -14,12 +14,12 @@ not reverse). :func:`ev_jacobians` gives the continuous Jacobians for an MPC's
 linearisation.
 
 Target vehicle (TV): the paper's discrete double integrator ``xi+ = A xi + B u`` with
-state ``[x, vx, y, vy]`` and input ``[ux, uy]`` (``results.tex``), and its saturated
+state ``[x, vx, y, vy]`` and input ``[ux, uy]`` (the paper's simulation), and its saturated
 linear feedback ``u = clip(K (xi - xi_ref))``.
 
 The step functions work on Python floats internally (:func:`ev_advance`, :func:`tv_advance`
-take and return floats): for 4-vectors that is several times faster than numpy arithmetic,
-and the env steps in microseconds because of it.
+take and return floats): for 4-vectors that is much faster than numpy arithmetic, and they
+are the env's hot path (measured speeds: the README).
 """
 
 from __future__ import annotations

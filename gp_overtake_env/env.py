@@ -5,24 +5,49 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping
-from typing import Any
+from dataclasses import fields
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from gp_overtake_env.config import ConfigError, OvertakeConfig
+from gp_overtake_env.config import ConfigError, OvertakeConfig, RewardWeights
 from gp_overtake_env.dynamics import ev_advance, tv_advance, wrap_angle
-from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap
+from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap, tv_pose
 from gp_overtake_env.opponents import TVBehavior, make_behavior
+from gp_overtake_env.overlay import Overlay
 from gp_overtake_env.scenarios import Scenario, get_scenario
 
+if TYPE_CHECKING:
+    from gp_overtake_env.rendering import Renderer
+
 OBS_NAMES = ("s", "d", "phi", "v", "x", "vx", "y", "vy")
-REWARD_TERMS = ("progress", "speed", "centering", "heading", "effort", "collision", "off_road", "overtake")
+REWARD_TERMS = tuple(f.name for f in fields(RewardWeights))
+"""Names of the reward terms in ``info["rewards"]``: the fields of :class:`RewardWeights`."""
+
+State = tuple[float, float, float, float]
+"""A true vehicle state: ``(s, d, phi, v)`` for the EV, ``(x, vx, y, vy)`` for the TV."""
 
 
-class OvertakeEnv(gym.Env):
+_DEFAULTS = OvertakeConfig()
+
+
+def _state(values: tuple[float, ...]) -> State:
+    return (values[0], values[1], values[2], values[3])
+
+
+def render_fps(dt: float) -> int | float:
+    """Frames per second of real time, ``1 / dt``: an ``int`` when whole (5 at ``dt = 0.2``).
+
+    At least 1, since ``dt <= 1`` (:data:`~gp_overtake_env.config.MAX_DT`).
+    """
+    fps = 1.0 / dt
+    return int(fps) if fps.is_integer() else fps
+
+
+class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
     """Overtaking on a straight race track (Brüdigam et al. 2021, "GP-based SMPC for overtaking").
 
     The ego vehicle (EV, blue), a kinematic bicycle, starts behind a target vehicle (TV, red)
@@ -73,24 +98,22 @@ class OvertakeEnv(gym.Env):
 
     ## Rewards
 
-    The reward is the sum of the named terms in ``info["rewards"]`` (weights in ``config.reward``):
-
-    | term        | value                                                        |
-    |-------------|--------------------------------------------------------------|
-    | progress    | ``+w * Δ(s - x)``: metres of gap closed on the TV this step    |
-    | speed       | ``-w * ((v - v_ref) / v_ref)^2``                              |
-    | centering   | ``-w * (d / d_max)^2``                                        |
-    | heading     | ``-w * phi^2``                                                |
-    | effort      | ``-w * ((a / a_bound)^2 + (delta / delta_max)^2)``            |
-    | collision   | ``-w`` once, on collision                                     |
-    | off_road    | ``-w`` once, on leaving the road                              |
-    | overtake    | ``+w`` once, when the overtake is complete                    |
+    The reward is the sum of the named terms in ``info["rewards"]``, one per field of
+    :class:`~gp_overtake_env.config.RewardWeights` (``config.reward``), whose field docstrings give
+    each term's formula; ``python -m gp_overtake_env.docs reward`` prints them as a table. The
+    event terms (``collision``, ``off_road``, ``overtake``) are paid once per episode, on the
+    step the event first happens; with ``terminate_on_*=False`` the episode runs on and the
+    ``info`` flags keep reporting the current state, but the term is not paid again.
 
     ## Starting state
 
     Set by the scenario preset: ``paper`` is the paper's ``[0, 0, 0, 60]`` (EV) and
     ``[80, 50, -2.5, 0]`` (TV), deterministic; the other presets draw seeded starts
     (:mod:`gp_overtake_env.scenarios`). ``ev_init``/``tv_init`` in ``config`` override them.
+    A contradictory start raises :class:`~gp_overtake_env.errors.ConfigError` naming it
+    (:meth:`OvertakeConfig.check_start <gp_overtake_env.config.OvertakeConfig.check_start>`): the
+    TV overlapping the EV, behind it (``x < s``), or either car off the road (``|d|`` or ``|y| >
+    d_max``); at ``gym.make`` for a fixed start, at ``reset`` for a drawn one.
 
     ## Episode end
 
@@ -109,10 +132,23 @@ class OvertakeEnv(gym.Env):
 
     ``gym.make("Overtake-v0", scenario="paper", config=None, render_mode=None)``
 
-    * ``scenario``: a preset name (:data:`gp_overtake_env.scenarios.SCENARIOS`).
-    * ``config``: mapping of :class:`gp_overtake_env.config.OvertakeConfig` fields; an unknown
-      key or an invalid value raises ``ValueError`` naming it.
-    * ``render_mode``: ``"rgb_array"`` or ``"human"`` (highway-env's road and vehicle drawing).
+    * ``scenario``: a preset name (:data:`gp_overtake_env.scenarios.SCENARIOS`); an unknown name
+      raises :class:`~gp_overtake_env.errors.UnknownScenarioError` (a ``ValueError``).
+    * ``config``: a mapping of :class:`gp_overtake_env.config.OvertakeConfig` fields overrides
+      exactly the keys it names (even one set to its default); the preset fixes or draws the
+      rest. An unknown key or an invalid value raises ``ValueError`` naming it. An
+      ``OvertakeConfig`` object is a whole config, the same in every episode: the preset's
+      randomiser is off for it, and only the preset's fixed fields (its opponent, ``noisy``'s
+      noise) apply, where the object keeps their default.
+    * ``dt`` (in ``config``) is at most 1 s; ``metadata["render_fps"]`` is ``1 / dt`` (so at
+      least 1), an ``int`` when whole.
+    * ``render_mode``: ``"rgb_array"`` or ``"human"`` (highway-env's road and vehicle drawing:
+      the ``render`` extra, pygame and highway-env, imported at the first ``render()``). Without
+      a render mode the env needs neither.
+
+    ``reset(seed=None, options=None)``: ``options`` must be ``None`` or empty (``{}``); any key
+    raises :class:`~gp_overtake_env.errors.ConfigError` (a ``ValueError``) naming it. The config
+    is set at ``gym.make``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 5}
@@ -124,26 +160,33 @@ class OvertakeEnv(gym.Env):
         render_mode: str | None = None,
     ) -> None:
         self.scenario: Scenario = get_scenario(scenario)
+        overrides = self.scenario.overrides
         if isinstance(config, OvertakeConfig):
-            # The fields that differ from the defaults count as set by the user.
-            defaults = OvertakeConfig().to_dict()
-            user = {k: v for k, v in config.to_dict().items() if v != defaults[k]}
+            # A whole config: nothing is drawn. Only the preset's fixed fields apply, where the
+            # object keeps their default (an object cannot tell a default from an unset field).
+            fixed = {k: v for k, v in overrides.items() if getattr(config, k) == getattr(_DEFAULTS, k)}
+            self.base_config = config.replace(**fixed) if fixed else config
+            self._user_keys = frozenset(f.name for f in fields(OvertakeConfig))
         elif config is None or isinstance(config, Mapping):
             user = dict(config or {})
+            # Validates the user's keys and values now, at construction.
+            self.base_config = OvertakeConfig.from_dict({**overrides, **user})
+            self._user_keys = frozenset(user)
         else:
             raise ConfigError(
                 f"config must be a mapping of OvertakeConfig fields, got {type(config).__name__}"
             )
-        # Validates the user's keys and values now, at construction.
-        self.base_config = OvertakeConfig.from_dict({**self.scenario.overrides, **user})
-        self._user_keys = frozenset(user)
+        # The preset's randomiser; off for an OvertakeConfig object.
+        self._randomizer = None if isinstance(config, OvertakeConfig) else self.scenario.randomizer
+        if self._randomizer is None or {"ev_init", "tv_init"} <= self._user_keys:
+            self.base_config.check_start()  # a fixed start: checked once, here; drawn ones at reset
         self.config = self.base_config
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt))}
+        self.metadata = {**self.metadata, "render_fps": render_fps(self.config.dt)}
 
         cfg = self.config
         self.action_space = spaces.Box(
@@ -155,47 +198,65 @@ class OvertakeEnv(gym.Env):
             high=np.array([inf, inf, np.pi, inf, inf, inf, inf, inf]),
             dtype=np.float64,
         )
-        self._ev: tuple[float, float, float, float] | None = None
-        self._tv: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._ev: State | None = None
+        self._tv: State = (0.0, 0.0, 0.0, 0.0)
         self._behavior: TVBehavior | None = None
         self._last_action = (0.0, 0.0)
+        self._seen = (False, False, False)  # collision, off_road, overtaken happened this episode
         self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
         self._noise_std: float | tuple[float, ...] | None = None
         self._step = 0
-        self._history: deque[tuple[tuple[float, ...], tuple[float, ...]]] = deque(maxlen=30)
-        self._overlay: Any = None
-        self._renderer: Any = None
+        self._history: deque[tuple[State, State]] = deque(maxlen=30)
+        self._overlay: Overlay | None = None
+        self._renderer: Renderer | None = None
 
     # ------------------------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ConfigError(f"reset options must be None or an empty mapping, got {options!r}")
+        if options:
+            raise ConfigError(
+                f"unknown reset option(s) {', '.join(sorted(map(repr, options)))}: Overtake-v0's reset "
+                "accepts options=None or {} only (set the config at gym.make)"
+            )
         cfg = self.base_config
-        if self.scenario.randomizer is not None:
-            drawn = self.scenario.randomizer(self.np_random)
-            drawn = {k: v for k, v in drawn.items() if k not in self._user_keys}
-            cfg = cfg.replace(**drawn)
+        if self._randomizer is not None:
+            drawn = self._randomizer(self.np_random, cfg)
+            cfg = cfg.replace(**{k: v for k, v in drawn.items() if k not in self._user_keys})
+            try:
+                cfg.check_start()
+            except ConfigError as exc:
+                cause = "a bug in the preset's randomiser"
+                if self._user_keys:
+                    cause = f"it clashes with the config's {', '.join(sorted(self._user_keys))}, or {cause}"
+                raise ConfigError(f"scenario {self.scenario.name!r} drew a {exc} ({cause})") from None
         self.config = cfg
         # Per-episode constants of step(), read once here instead of from the config each step.
         self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
         self._noise_std = cfg.sensor_noise_std if np.any(np.asarray(cfg.sensor_noise_std) > 0.0) else None
-        self._ev = tuple(cfg.ev_init)
-        self._tv = tuple(cfg.tv_init)
+        ev = self._ev = _state(cfg.ev_init)
+        self._tv = _state(cfg.tv_init)
         self._behavior = make_behavior(cfg)
-        self._behavior.reset(self._tv, self._ev)
+        self._behavior.reset(self._tv, ev)
         self._last_action = (0.0, 0.0)
+        self._seen = (False, False, False)
         self._step = 0
         self._history.clear()
-        self._history.append((self._ev, self._tv))
+        self._history.append((ev, self._tv))
         self._overlay = None
         obs = self._observe()
         rewards = dict.fromkeys(REWARD_TERMS, 0.0)
-        info = self._info(False, False, False, rewards, np.zeros(2), (0.0, 0.0), (0.0, 0.0))
+        info = self._info(ev, False, False, False, rewards, np.zeros(2), (0.0, 0.0), (0.0, 0.0))
         if self.render_mode == "human":
             self.render()
         return obs, info
 
-    def step(self, action):
-        if self._ev is None:
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        ev_before, tv_before, behavior = self._ev, self._tv, self._behavior
+        if ev_before is None or behavior is None:
             raise ResetNeeded("Cannot call env.step() before calling env.reset()")
         cfg = self.config
         action_raw = self._validate_action(action)
@@ -206,42 +267,46 @@ class OvertakeEnv(gym.Env):
             (a_prev, delta_prev), (da, ddelta) = self._last_action, cfg.ev_du_max
             a = min(max(a, a_prev - da), a_prev + da)
             delta = min(max(delta, delta_prev - ddelta), delta_prev + ddelta)
-        ev_before, tv_before = self._ev, self._tv
 
         # The TV reacts to the current states; then both move over one period.
-        ux, uy = self._behavior.control(ev_before, tv_before)
+        ux, uy = behavior.control(ev_before, tv_before)
         s, d, phi, v = ev_advance(*ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
-        self._ev = (s, d, wrap_angle(phi), v)
+        ev = self._ev = (s, d, wrap_angle(phi), v)
         self._tv = tv_advance(*tv_before, ux, uy, cfg.dt)
         self._last_action = (a, delta)
         self._step += 1
-        self._history.append((self._ev, self._tv))
+        self._history.append((ev, self._tv))
 
         # Collision: the oriented rectangles overlap at the end of the step, or the EV drove
         # through the TV within it (possible once the relative motion per step exceeds the
         # cars' combined extent, e.g. 2 * veh_length = 10 m, a closing speed of 50 m/s, in line).
-        ev_pose, tv_pose = (s, d, phi), self._tv_pose(self._tv)
-        collision = rectangles_overlap(ev_pose, tv_pose, cfg.veh_length, cfg.veh_width) or (
+        ev_now, tv_now = (s, d, phi), tv_pose(self._tv)
+        collision = rectangles_overlap(ev_now, tv_now, cfg.veh_length, cfg.veh_width) or (
             swept_rectangles_overlap(
-                ev_before[:3], ev_pose, self._tv_pose(tv_before), tv_pose, cfg.veh_length, cfg.veh_width
+                ev_before[:3], ev_now, tv_pose(tv_before), tv_now, cfg.veh_length, cfg.veh_width
             )
         )
         off_road = abs(d) > self._d_max
         overtaken = s - self._tv[0] >= cfg.veh_length
-        rewards = self._reward_terms(ev_before[0] - tv_before[0], a, delta, collision, off_road, overtaken)
+        # Each event's term is paid on the first step of the episode on which it holds.
+        seen = self._seen
+        first = (collision and not seen[0], off_road and not seen[1], overtaken and not seen[2])
+        if collision or off_road or overtaken:
+            self._seen = (seen[0] or collision, seen[1] or off_road, seen[2] or overtaken)
+        rewards = self._reward_terms(ev, ev_before[0] - tv_before[0], a, delta, *first)
         terminated = (
             (collision and cfg.terminate_on_collision)
             or (off_road and cfg.terminate_on_off_road)
             or (overtaken and cfg.terminate_on_overtake)
         )
         obs = self._observe()
-        info = self._info(collision, off_road, overtaken, rewards, action_raw, (a, delta), (ux, uy))
+        info = self._info(ev, collision, off_road, overtaken, rewards, action_raw, (a, delta), (ux, uy))
         if self.render_mode == "human":
             self.render()
         return obs, sum(rewards.values()), terminated, False, info
 
     # ------------------------------------------------------------------------------------
-    def _validate_action(self, action: Any) -> np.ndarray:
+    def _validate_action(self, action: object) -> np.ndarray:
         try:
             arr = np.array(action, dtype=np.float64)  # a copy: info["action_raw"] is ours
         except (TypeError, ValueError) as exc:
@@ -252,23 +317,29 @@ class OvertakeEnv(gym.Env):
             raise ValueError(f"action must be finite, got {arr.tolist()}")
         return arr
 
-    @staticmethod
-    def _tv_pose(tv: tuple[float, float, float, float]) -> tuple[float, float, float]:
-        """The TV's rectangle pose ``(x, y, heading)``: its heading is that of its velocity."""
-        x, vx, y, vy = tv
-        return (x, y, math.atan2(vy, vx) if abs(vx) > 1e-3 else 0.0)
-
     def _observe(self) -> np.ndarray:
-        obs = np.array(self._ev + self._tv)
+        """The observation of the current states (TV part noisy if ``sensor_noise_std`` > 0)."""
+        ev = self._ev
+        assert ev is not None, "reset() first"
+        obs = np.array(ev + self._tv)
         if self._noise_std is not None:
             obs[4:] += self.np_random.normal(0.0, self._noise_std, size=4)
         return obs
 
     def _reward_terms(
-        self, gap_before: float, a: float, delta: float, collision: bool, off_road: bool, overtaken: bool
+        self,
+        ev: State,
+        gap_before: float,
+        a: float,
+        delta: float,
+        collision: bool,
+        off_road: bool,
+        overtaken: bool,
     ) -> dict[str, float]:
+        """The terms of :class:`RewardWeights` (its field docstrings give these formulas); the
+        flags say whether the event happens for the first time in the episode."""
         cfg, w = self.config, self.config.reward
-        s, d, phi, v = self._ev
+        s, d, phi, v = ev
         # Each input normalised by its bound; a zero bound admits only a zero input.
         a_bound = cfg.ev_u_max[0] if a >= 0.0 else -cfg.ev_u_min[0]
         delta_bound = max(abs(cfg.ev_u_min[1]), abs(cfg.ev_u_max[1]))
@@ -287,10 +358,18 @@ class OvertakeEnv(gym.Env):
         }
 
     def _info(
-        self, collision, off_road, overtaken, rewards, action_raw, applied, tv_action
+        self,
+        ev: State,
+        collision: bool,
+        off_road: bool,
+        overtaken: bool,
+        rewards: dict[str, float],
+        action_raw: np.ndarray,
+        applied: tuple[float, float],
+        tv_action: tuple[float, float],
     ) -> dict[str, Any]:
         return {
-            "ev_state": np.array(self._ev),
+            "ev_state": np.array(ev),
             "tv_state": np.array(self._tv),
             "collision": collision,
             "off_road": off_road,
@@ -303,21 +382,23 @@ class OvertakeEnv(gym.Env):
         }
 
     # --- rendering -----------------------------------------------------------------------
-    def set_overlay(self, overlay: Any) -> None:
-        """Drawings an agent hands the renderer for the next frames (see :class:`~gp_overtake_env.rendering.Overlay`).
+    def set_overlay(self, overlay: Overlay | None) -> None:
+        """Drawings an agent hands the renderer for the next frames (a :class:`~gp_overtake_env.overlay.Overlay`).
 
-        ``None`` clears it; ``reset`` clears it too.
+        ``None`` clears it; ``reset`` clears it too. A mapping of the overlay's fields is
+        converted with :meth:`Overlay.coerce <gp_overtake_env.overlay.Overlay.coerce>`; a bad
+        field raises ``ValueError`` here. Needs no render mode (nothing is drawn without one).
         """
-        self._overlay = overlay
+        self._overlay = Overlay.coerce(overlay)
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gym.make")
             return None
         if self._ev is None:
             raise ResetNeeded("Cannot call env.render() before calling env.reset()")
         if self._renderer is None:
-            from gp_overtake_env.rendering import Renderer  # lazy: no pygame unless rendering
+            from gp_overtake_env.rendering import Renderer  # lazy: the render extra only when rendering
 
             self._renderer = Renderer(self.render_mode)
         return self._renderer.render(

@@ -1,8 +1,8 @@
 """Target-vehicle (TV) behaviours: each chooses the TV's reference, the paper's feedback tracks it.
 
 Every behaviour produces ``xi_ref = [x, vx_ref, y_ref, 0]`` each step; the TV input is then
-``u = clip(K (xi - xi_ref), u_min, u_max)`` (SPEC §3). ``x_ref`` is the TV's own ``x``, so
-the longitudinal position is never tracked. All behaviours keep ``y_ref`` inside
+``u = clip(K (xi - xi_ref), u_min, u_max)``. ``x_ref`` is the TV's own ``x``, so the
+longitudinal position is never tracked. All behaviours keep ``y_ref`` inside
 ``±tv_y_limit`` (the road limit minus ``tv_road_margin``).
 
 That alone does not keep the TV on the road: the feedback is saturated (``|uy| <= 0.4``), so a
@@ -13,25 +13,9 @@ accepts it only if the TV's centre stays within ``|y| <= road_width/2 - veh_widt
 otherwise it uses the furthest safe value between the last (safe) reference and the new one.
 Away from the road edges it never intervenes, so the blockers behave exactly as described.
 
-=================  ==========================================================================
-``tv_behavior``    what the TV does
-=================  ==========================================================================
-``paper_blocker``  The paper (``results.tex``): while the EV is behind (``s < x``) it sets
-                   ``y_ref`` to the EV's ``d``. The first time its reference leaves its line
-                   (by ``tv_commit_threshold``) it commits to that side; from then on ``y_ref``
-                   only moves further that way and never lies behind the TV's own ``y`` (a
-                   ratchet: it never swings back). Once passed (``s >= x``) it drives
-                   straight: ``y_ref`` is its own ``y``, so only its lateral speed is damped.
-``multi_blocker``  Like the paper blocker, but reacts to the EV's ``d`` of ``tv_reaction_delay``
-                   steps ago and may change its side up to ``tv_max_switches`` times: it
-                   switches when that ``d`` lies on the other side of its own ``y`` (by
-                   ``tv_commit_threshold``) than the side it is committed to.
-``late_blocker``   Holds its line until the gap ``x - s`` drops below ``tv_block_gap``, then
-                   blocks like the paper blocker.
-``weaver``         Ignores the EV: ``y_ref`` is a sinusoid (amplitude ``tv_weave_amplitude``,
-                   period ``tv_weave_period``, phase ``tv_weave_phase``) about its start line.
-``passive``        Holds its initial line and speed.
-=================  ==========================================================================
+:data:`BEHAVIORS` is the registry of ``tv_behavior`` names (the config validates against it);
+each class's docstring says what that TV does (``python -m gp_overtake_env.docs behaviors``
+prints them as a table).
 """
 
 from __future__ import annotations
@@ -39,11 +23,14 @@ from __future__ import annotations
 import functools
 import math
 from collections import deque
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gp_overtake_env.config import OvertakeConfig
 from gp_overtake_env.dynamics import tv_feedback
+
+if TYPE_CHECKING:  # config imports this module for BEHAVIORS
+    from gp_overtake_env.config import OvertakeConfig
 
 _PREDICTION_STEPS = 150
 """Horizon of the governor's prediction [steps]."""
@@ -136,7 +123,7 @@ class LateralGovernor:
         return self.stays_on_road(ref, tv_state, ratchet) if verdict is None else verdict
 
     def table_verdict(self, ref: float, tv_state: tuple[float, ...]) -> bool | None:
-        """Table look-up (~1 µs): safe with a margin? ``None`` if the state is outside the table."""
+        """Table look-up (cheap): safe with a margin? ``None`` if the state is outside the table."""
         _, vx, y, vy = tv_state
         if self.ky[0] != 0.0 and vx != self.vx_ref:
             return None
@@ -216,7 +203,12 @@ class TVBehavior:
 
 
 class PaperBlocker(TVBehavior):
-    """Blocks by following the EV's ``d`` while behind; commits to one side once (see module doc)."""
+    """The paper's blocker: while the EV is behind (``s < x``) it sets ``y_ref`` to the
+    EV's ``d``. The first time its reference leaves its line (by ``tv_commit_threshold``) it
+    commits to that side; from then on ``y_ref`` only moves further that way and never lies
+    behind the TV's own ``y`` (a ratchet: it never swings back). Once passed (``s >= x``) it
+    drives straight: ``y_ref`` is its own ``y``, so only its lateral speed is damped.
+    """
 
     def __init__(self, config: OvertakeConfig) -> None:
         super().__init__(config)
@@ -267,7 +259,11 @@ class PaperBlocker(TVBehavior):
 
 
 class MultiBlocker(PaperBlocker):
-    """A blocker that reacts with a delay and may change side ``tv_max_switches`` times."""
+    """Like the paper blocker, but reacts to the EV's ``d`` of ``tv_reaction_delay`` steps ago
+    and may change its side up to ``tv_max_switches`` times: it switches when that ``d`` lies
+    on the other side of its own ``y`` (by ``tv_commit_threshold``) than the side it is
+    committed to.
+    """
 
     def __init__(self, config: OvertakeConfig) -> None:
         super().__init__(config)
@@ -284,7 +280,9 @@ class MultiBlocker(PaperBlocker):
 
 
 class LateBlocker(PaperBlocker):
-    """Holds its line until the gap is below ``tv_block_gap``, then blocks like the paper's."""
+    """Holds its line until the gap ``x - s`` drops below ``tv_block_gap``, then blocks like the
+    paper blocker.
+    """
 
     def __init__(self, config: OvertakeConfig) -> None:
         super().__init__(config)
@@ -300,7 +298,13 @@ class LateBlocker(PaperBlocker):
 
 
 class Weaver(TVBehavior):
-    """Sinusoidal lateral reference about its start line; ignores the EV."""
+    """Ignores the EV: ``y_ref`` is a sinusoid (amplitude ``tv_weave_amplitude``, period
+    ``tv_weave_period``, phase ``tv_weave_phase``) about its start line.
+
+    Following it takes a peak lateral acceleration of ``amplitude * (2 pi / period)^2``; above
+    the TV's input limit ``tv_u_max[1]`` it cannot keep up. The ``weaver`` preset draws only
+    weaves within the limit.
+    """
 
     def reset(self, tv_state: tuple[float, ...], ev_state: tuple[float, ...]) -> None:
         super().reset(tv_state, ev_state)
@@ -322,7 +326,7 @@ class Passive(TVBehavior):
         return self.y_ref
 
 
-BEHAVIORS: dict[str, type[TVBehavior]] = {
+BEHAVIORS: dict[str, type[TVBehavior]] = {  # the one list of tv_behavior names
     "paper_blocker": PaperBlocker,
     "multi_blocker": MultiBlocker,
     "late_blocker": LateBlocker,

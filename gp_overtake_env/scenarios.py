@@ -2,25 +2,14 @@
 
 ``gym.make("Overtake-v0", scenario=NAME, config={...})``. At each ``reset`` a randomised
 preset draws the fields it varies from the env's ``np_random``; a field that the user set
-explicitly in ``config`` is never re-drawn (the user's value wins).
+explicitly in ``config`` is never re-drawn (the user's value wins), and for an
+:class:`~gp_overtake_env.config.OvertakeConfig` object nothing is drawn. A drawn start that
+contradicts itself (:meth:`~gp_overtake_env.config.OvertakeConfig.check_start`) raises at
+``reset``; the presets never draw one on their own.
 
-===================  ====================================================================
-scenario             what it is
-===================  ====================================================================
-``paper``            The paper's exact setup (``results.tex``); deterministic.
-``random``           Seeded starts around the paper (gap, speeds, lateral offsets) against
-                     the paper blocker. ``blocking`` is the same preset.
-``multi_blocker``    Random starts; a blocker that may switch side 1-3 times, reaction
-                     delay 1-5 steps.
-``late_blocker``     Random starts; starts blocking at a gap of 10-30 m.
-``weaver``           Random starts; seeded sinusoidal weaving (amplitude 1-3 m, period
-                     12-20 s) that ignores the EV.
-``passive``          Random starts; the TV holds its line and speed.
-``noisy``            ``random`` with 0.2 (SI units) sensor noise on the observed TV state.
-===================  ====================================================================
-
-Random starts: EV ``d ~ U(-1.5, 1.5)``, ``v ~ U(55, 65)``; TV gap ``x ~ U(40, 110)``,
-``vx ~ U(40, 54)``, ``y ~ U(-4, 4)``, at rest laterally.
+:data:`SCENARIOS` maps each name to its :class:`Scenario`, whose ``description`` says what it
+is (``python -m gp_overtake_env.docs scenarios`` prints them as a table). ``blocking`` is
+another name for ``random``.
 """
 
 from __future__ import annotations
@@ -32,7 +21,11 @@ from typing import Any
 
 import numpy as np
 
-Randomizer = Callable[[np.random.Generator], dict[str, Any]]
+from gp_overtake_env.config import OvertakeConfig
+from gp_overtake_env.errors import UnknownScenarioError
+
+Randomizer = Callable[[np.random.Generator, OvertakeConfig], dict[str, Any]]
+"""Draws config fields from the env's generator, given the episode's base config."""
 
 
 @dataclass(frozen=True)
@@ -41,6 +34,7 @@ class Scenario:
 
     name: str
     description: str
+    """One line for the docs: what the preset is (the README's scenario table)."""
     overrides: Mapping[str, Any] = field(default_factory=dict)
     randomizer: Randomizer | None = None
 
@@ -49,79 +43,133 @@ class Scenario:
         return self.randomizer is None
 
 
-def random_start(rng: np.random.Generator) -> dict[str, Any]:
-    """Seeded initial states around the paper's (see module docstring)."""
-    ev_d = rng.uniform(-1.5, 1.5)
+def random_start(rng: np.random.Generator, config: OvertakeConfig | None = None) -> dict[str, Any]:
+    """Seeded initial states around the paper's: EV ``d ~ U(-1.5, 1.5)``, ``v ~ U(55, 65)``;
+    TV gap ``x ~ U(40, 110)``, ``vx ~ U(40, 54)``, ``y ~ U(-4, 4)``, at rest laterally.
+
+    On a road narrower than these ranges (``config.d_max`` below 1.5 or 4 m) the lateral draws
+    are confined to it, ``U(-d_max, d_max)``, so that no car starts off the road; on the default
+    road (``d_max = 5``) the draws are exactly the ranges above.
+    """
+    d_max = math.inf if config is None else config.d_max
+    ev_lim, tv_lim = min(1.5, d_max), min(4.0, d_max)
+    ev_d = rng.uniform(-ev_lim, ev_lim)
     ev_v = rng.uniform(55.0, 65.0)
     gap = rng.uniform(40.0, 110.0)
     tv_vx = rng.uniform(40.0, 54.0)
-    tv_y = rng.uniform(-4.0, 4.0)
+    tv_y = rng.uniform(-tv_lim, tv_lim)
     return {"ev_init": (0.0, ev_d, 0.0, ev_v), "tv_init": (gap, tv_vx, tv_y, 0.0)}
 
 
-def _multi_blocker(rng: np.random.Generator) -> dict[str, Any]:
-    out = random_start(rng)
+def _multi_blocker(rng: np.random.Generator, config: OvertakeConfig) -> dict[str, Any]:
+    out = random_start(rng, config)
     out["tv_max_switches"] = int(rng.integers(1, 4))
     out["tv_reaction_delay"] = int(rng.integers(1, 6))
     return out
 
 
-def _late_blocker(rng: np.random.Generator) -> dict[str, Any]:
-    out = random_start(rng)
+def _late_blocker(rng: np.random.Generator, config: OvertakeConfig) -> dict[str, Any]:
+    out = random_start(rng, config)
     out["tv_block_gap"] = float(rng.uniform(10.0, 30.0))
     return out
 
 
-def _weaver(rng: np.random.Generator) -> dict[str, Any]:
-    out = random_start(rng)
-    # The TV's lateral acceleration is capped at 0.4 m/s^2: a sinusoid of amplitude A and
-    # period P needs A (2 pi / P)^2 of it, so these stay followable (A <= 3 m needs P >= 17 s).
-    out["tv_weave_amplitude"] = float(rng.uniform(1.0, 3.0))
-    out["tv_weave_period"] = float(rng.uniform(12.0, 20.0))
-    out["tv_weave_phase"] = float(rng.uniform(0.0, 2.0 * math.pi))
+WEAVE_AMPLITUDE = (1.0, 3.0)
+"""Range [m] of the ``weaver`` preset's drawn amplitude ``A``."""
+WEAVE_PERIOD = (12.0, 20.0)
+"""Range [s] of its drawn period ``P``, cut at the shortest one the TV can follow (see :func:`weave_draw`)."""
+
+
+def min_weave_period(amplitude: float, lateral_limit: float) -> float:
+    """Shortest period [s] of a sinusoid of ``amplitude`` whose peak acceleration ``A (2 pi / P)^2``
+    stays within ``lateral_limit`` [m/s^2] (the TV's ``tv_u_max[1]``); ``inf`` if none does."""
+    if amplitude <= 0.0:
+        return 0.0
+    if lateral_limit <= 0.0:
+        return math.inf
+    # A hair longer than the exact bound, so that rounding never puts the product above the limit.
+    return 2.0 * math.pi * math.sqrt(amplitude / lateral_limit) * (1.0 + 1e-12)
+
+
+def weave_draw(rng: np.random.Generator, lateral_limit: float) -> tuple[float, float, float]:
+    """Seeded ``(amplitude, period, phase)`` of a weave the TV can follow.
+
+    A sinusoid of amplitude ``A`` and period ``P`` needs a peak lateral acceleration of
+    ``A (2 pi / P)^2``, and the TV's is capped at ``lateral_limit`` (``tv_u_max[1]``), so the
+    draws keep ``A (2 pi / P)^2 <= lateral_limit``: ``A ~ U(1, 3)`` m, then ``P`` uniform on
+    ``[max(12, P_min(A)), 20]`` s with ``P_min`` from :func:`min_weave_period` (at the default
+    limit of 0.4 m/s^2 a 3 m weave needs ``P >= 17.2`` s); the phase is ``U(0, 2 pi)``. Only a
+    limit below about 0.3 m/s^2, where even 20 s cannot carry 3 m, also caps ``A``.
+    """
+    (a_lo, a_hi), (p_lo, p_hi) = WEAVE_AMPLITUDE, WEAVE_PERIOD
+    amplitude = float(rng.uniform(a_lo, a_hi))
+    # The largest amplitude the longest period carries, a hair smaller so its P_min stays below p_hi.
+    a_max = max(lateral_limit, 0.0) * (p_hi / (2.0 * math.pi)) ** 2 / (1.0 + 1e-11)
+    amplitude = min(amplitude, a_max)
+    p_min = min(max(p_lo, min_weave_period(amplitude, lateral_limit)), p_hi)
+    period = float(rng.uniform(p_min, p_hi))
+    phase = float(rng.uniform(0.0, 2.0 * math.pi))
+    return amplitude, period, phase
+
+
+def _weaver(rng: np.random.Generator, config: OvertakeConfig) -> dict[str, Any]:
+    out = random_start(rng, config)
+    amplitude, period, phase = weave_draw(rng, config.tv_u_max[1])
+    out.update(tv_weave_amplitude=amplitude, tv_weave_period=period, tv_weave_phase=phase)
     return out
 
 
 _random = Scenario(
     "random",
-    "Seeded starts around the paper against the paper blocker.",
+    "random starts (EV ``d ~ U(−1.5, 1.5)``, ``v ~ U(55, 65)``; gap ``U(40, 110)``, TV ``vx ~ U(40, 54)``, "
+    "``y ~ U(−4, 4)``) vs the paper blocker",
     {"tv_behavior": "paper_blocker"},
     random_start,
 )
 
 SCENARIOS: dict[str, Scenario] = {
-    "paper": Scenario("paper", "The paper's exact, deterministic setup."),
+    "paper": Scenario(
+        "paper",
+        "the paper's exact setup: EV ``[0, 0, 0, 60]``, TV ``[80, 50, −2.5, 0]``, paper blocker; deterministic",
+    ),
     "random": _random,
     "blocking": _random,
     "multi_blocker": Scenario(
         "multi_blocker",
-        "Random starts; switches side up to 1-3 times with a delay.",
+        "random starts; switches side 1–3 times, reacting 1–5 steps late",
         {"tv_behavior": "multi_blocker"},
         _multi_blocker,
     ),
     "late_blocker": Scenario(
         "late_blocker",
-        "Random starts; blocks only below a gap of 10-30 m.",
+        "random starts; starts blocking at a gap of 10–30 m",
         {"tv_behavior": "late_blocker"},
         _late_blocker,
     ),
     "weaver": Scenario(
-        "weaver", "Random starts; seeded sinusoidal weaving.", {"tv_behavior": "weaver"}, _weaver
+        "weaver",
+        "random starts; seeded sinusoidal weaving (1–3 m, 12–20 s, slow enough for the TV's lateral "
+        "input limit) that ignores the EV",
+        {"tv_behavior": "weaver"},
+        _weaver,
     ),
     "passive": Scenario(
-        "passive", "Random starts; holds its line and speed.", {"tv_behavior": "passive"}, random_start
+        "passive", "random starts; holds its line and speed", {"tv_behavior": "passive"}, random_start
     ),
     "noisy": Scenario(
         "noisy",
-        "Random paper-blocker starts with 0.2 sensor noise on the TV state.",
+        "``random`` with 0.2 sensor noise on the observed TV state",
         {"tv_behavior": "paper_blocker", "sensor_noise_std": 0.2},
         random_start,
     ),
 }
+"""Every preset by name; ``blocking`` is the same preset as ``random``."""
 
 
 def get_scenario(name: str) -> Scenario:
+    """The preset called ``name``; :class:`UnknownScenarioError` (listing the valid ones) otherwise."""
     try:
         return SCENARIOS[name]
     except KeyError:
-        raise ValueError(f"unknown scenario {name!r}; valid scenarios are: {', '.join(SCENARIOS)}") from None
+        valid = ", ".join(SCENARIOS)
+        raise UnknownScenarioError(f"unknown scenario {name!r}; valid scenarios are: {valid}") from None

@@ -4,11 +4,11 @@
 For each (n, M) — GP data size and number of sampled TV trajectories — the GP is pre-filled
 with ``n`` transitions recorded on the ``random`` preset (capacity ``n``, so every step adds a
 point and evicts one: the steady state), then the paper scenario is driven in closed loop
-``--episodes`` times. Reported per step: median, p95 and p99 of the GP update, sampling,
-constraint generation, QP and total ``act`` time. In the same run the naive re-factorising
-sampler is timed on the same GP data, inputs and random numbers as the batched one (on a
-subset of steps: it is slow), and the ratio of medians printed. Torch and BLAS run on one
-thread (the controller pins them).
+(:func:`agents.episode.run_episode`) ``--episodes`` times. Reported per step: median, p95 and
+p99 of the GP update, sampling, constraint generation, QP and total ``act`` time. In the same
+run the naive re-factorising sampler is timed on the same GP data, inputs and random numbers as
+the batched one (on a subset of steps: it is slow), and the ratio of medians printed. Torch and
+BLAS run on one thread (:func:`agents.threads.limit_threads`).
 
     python scripts/bench_agent.py            # the table for the README
     python scripts/bench_agent.py --quick    # fewer episodes
@@ -22,76 +22,95 @@ import os
 import platform
 import sys
 import time
+from typing import Any
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("MKL_NUM_THREADS", "1")
+import gymnasium as gym
+import numpy as np
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-
-import agents  # noqa: E402
-import gp_overtake_env  # noqa: E402, F401
-from agents.gp import sample_tv_trajectories, training_pair  # noqa: E402
+import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
+from agents.episode import Step, run_episode
+from agents.gp import sample_tv_trajectories, training_pair
+from agents.smpc.agent import GPSMPCAgent
+from agents.smpc.predictors import GPPredictor
+from agents.threads import limit_threads
 
 CONFIGS = ((50, 20), (200, 50), (500, 50))
 PHASES = ("gp_update", "sampling", "constraints", "qp", "total")
 
 
+class PrefilledGPSMPC(GPSMPCAgent):
+    """GP-SMPC whose GP starts every episode with the data ``prefill`` (the steady state)."""
+
+    prefill: tuple[np.ndarray, np.ndarray] = (np.empty((0, 7)), np.empty((0, 4)))
+
+    @property
+    def gp_predictor(self) -> GPPredictor:
+        assert isinstance(self.predictor, GPPredictor)
+        return self.predictor
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        for x, y in zip(*self.prefill, strict=True):
+            self.gp_predictor.gp.add(x, y)
+
+
 def record_transitions(count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """GP data points from GP-SMPC episodes on the ``random`` preset (residuals of its prior)."""
     env = gym.make("Overtake-v0", scenario="random")
-    agent = agents.make("gp_smpc", env, n_samples=5)
-    prior = agent.predictor.prior
-    xs, ys = [], []
+    agent = PrefilledGPSMPC(env, n_samples=5)
+    prior = agent.gp_predictor.prior
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+
+    def add(step: Step) -> None:
+        x, y = training_pair(step.info["ev_state"], step.info["tv_state"], step.next_info["tv_state"], prior)
+        xs.append(x)
+        ys.append(y)
+
     episode = 0
     while len(xs) < count:
-        obs, info = env.reset(seed=seed + episode)
-        agent.reset(seed=seed + episode)
+        run_episode(env, agent, seed + episode, callback=add)
         episode += 1
-        while True:
-            ev, tv = info["ev_state"], info["tv_state"]
-            obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
-            x, y = training_pair(ev, tv, info["tv_state"], prior)
-            xs.append(x)
-            ys.append(y)
-            if terminated or truncated:
-                break
+    env.close()
     return np.array(xs[:count]), np.array(ys[:count])
 
 
 def bench(n: int, m: int, data: tuple[np.ndarray, np.ndarray], episodes: int, naive_steps: int) -> dict:
     env = gym.make("Overtake-v0", scenario="paper")
-    agent = agents.make("gp_smpc", env, n_samples=m, capacity=n)
-    times = {phase: [] for phase in PHASES}
-    naive, batched = [], []
+    agent = PrefilledGPSMPC(env, n_samples=m, capacity=n)
+    agent.prefill = data
+    times: dict[str, list[float]] = {phase: [] for phase in PHASES}
+    naive: list[float] = []
+    batched: list[float] = []
+
+    def time_phases(step: Step) -> None:
+        diag: Any = step.diagnostics
+        for phase in PHASES:
+            times[phase].append(diag.timings_ms.get(phase, 0.0))
+
+    def time_samplers(step: Step) -> None:
+        time_phases(step)
+        if step.index % 5 != 0 or len(naive) >= naive_steps:
+            return
+        # The agent's state is that of its last act: the same inputs as its own sampling call.
+        predictor = agent.gp_predictor
+        horizon = predictor.horizon
+        ev_plan = agent._expected_ev_states(step.obs[:4])[:horizon]
+        eps = np.random.default_rng(step.index).standard_normal((horizon, m, 4))
+        diag: Any = step.diagnostics
+        args = (predictor.gp, diag.tv_estimate, ev_plan, eps, predictor.prior)
+        t0 = time.perf_counter()
+        fast = sample_tv_trajectories(*args, method="batched")
+        t1 = time.perf_counter()
+        slow = sample_tv_trajectories(*args, method="naive")
+        t2 = time.perf_counter()
+        assert np.allclose(fast, slow, atol=1e-6), "batched and naive samplers disagree"
+        batched.append((t1 - t0) * 1e3)
+        naive.append((t2 - t1) * 1e3)
+
     for episode in range(episodes):
-        obs, info = env.reset(seed=episode)
-        agent.reset(seed=episode)
-        for x, y in zip(*data, strict=True):
-            agent.predictor.gp.add(x, y)
-        step = 0
-        while True:
-            action = agent.act(obs, info)
-            for phase in PHASES:
-                times[phase].append(agent.diagnostics.timings_ms.get(phase, 0.0))
-            if episode == 0 and step % 5 == 0 and len(naive) < naive_steps:
-                gp, horizon = agent.predictor.gp, agent.options.horizon
-                ev_plan = agent._expected_ev_states(obs[:4])[:horizon]
-                eps = np.random.default_rng(step).standard_normal((horizon, m, 4))
-                args = (gp, agent.diagnostics.tv_estimate, ev_plan, eps, agent.predictor.prior)
-                t0 = time.perf_counter()
-                fast = sample_tv_trajectories(*args, method="batched")
-                t1 = time.perf_counter()
-                slow = sample_tv_trajectories(*args, method="naive")
-                t2 = time.perf_counter()
-                assert np.allclose(fast, slow, atol=1e-6), "batched and naive samplers disagree"
-                batched.append((t1 - t0) * 1e3)
-                naive.append((t2 - t1) * 1e3)
-            obs, _, terminated, truncated, info = env.step(action)
-            step += 1
-            if terminated or truncated:
-                break
+        run_episode(env, agent, episode, callback=time_samplers if episode == 0 else time_phases)
+    env.close()
     stats = {
         phase: {q: float(np.percentile(v, p)) for q, p in (("median", 50), ("p95", 95), ("p99", 99))}
         for phase, v in times.items()
@@ -114,8 +133,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     episodes = 3 if args.quick else args.episodes
 
-    data = record_transitions(max(n for n, _ in CONFIGS), seed=1000)
-    results = [bench(n, m, (data[0][:n], data[1][:n]), episodes, args.naive_steps) for n, m in CONFIGS]
+    import torch  # noqa: F401  (the GP fit uses it: loaded first so that limit_threads covers it)
+
+    with limit_threads(1):
+        data = record_transitions(max(n for n, _ in CONFIGS), seed=1000)
+        results = [bench(n, m, (data[0][:n], data[1][:n]), episodes, args.naive_steps) for n, m in CONFIGS]
 
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, 1 thread")  # fmt: skip

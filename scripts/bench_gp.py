@@ -1,41 +1,27 @@
 """Benchmark of the GP core (agents.gp): add, predict, trajectory sampling, hyperparameter fit.
 
-One thread everywhere (like the controller): the BLAS/OpenMP thread variables are set
-before numpy and torch are imported, threadpoolctl limits them too when installed, and
-``torch.set_num_threads(1)``. Each case reports the median and the 95th percentile over
+One thread everywhere: BLAS/OpenMP and torch are limited with
+:func:`agents.threads.limit_threads` for the whole run. Each case reports the median and the 95th percentile over
 many repetitions. Modes: ``shared`` = the default hyperparameters (same lengthscales and
 noise ratio for all 4 outputs -> one Cholesky factor), ``per-output`` = distinct ones
 (4 factors), as after an untied hyperparameter fit.
 
-    .venv/bin/python scripts/bench_gp.py            # full table (~3 min: naive is slow)
+    .venv/bin/python scripts/bench_gp.py            # full table (slow: the naive sampler)
     .venv/bin/python scripts/bench_gp.py --quick    # fewer repetitions
 """
 
 from __future__ import annotations
 
+import argparse
 import os
+import platform
+import time
+from collections.abc import Callable
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
-    os.environ[_var] = "1"
+import numpy as np
+import torch
 
-import argparse  # noqa: E402
-import platform  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-
-try:  # optional: also caps BLAS pools that ignore the variables
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(1)
-    _TPC = "threadpoolctl(1)"
-except ImportError:
-    _TPC = "env vars only (threadpoolctl not installed)"
-torch.set_num_threads(1)
-
-from agents.gp import (  # noqa: E402
+from agents.gp import (
     GPHyperparameters,
     OnlineGP,
     fit_hyperparameters,
@@ -43,6 +29,7 @@ from agents.gp import (  # noqa: E402
     prior_mean,
     sample_tv_trajectories,
 )
+from agents.threads import limit_threads
 
 DT, N = 0.2, 10
 
@@ -119,23 +106,16 @@ def bench_case(mode: str, n: int, M: int, reps: int, naive_reps: int, rows: list
     rows.append((mode, n, M, "sample batched (exact)", *batched))
     rng = np.random.default_rng(2)
     for F in (256, 512):
-        rows.append(
-            (
-                mode,
-                n,
-                M,
-                f"sample pathwise F={F}",
-                *timeit(
-                    lambda F=F: sample_tv_trajectories(
-                        gp2, tv, plan, eps, prior, method="pathwise", rng=rng, n_features=F
-                    ),
-                    max(reps // 2, 5),
-                ),
+
+        def pathwise(features: int = F) -> object:
+            return sample_tv_trajectories(
+                gp2, tv, plan, eps, prior, method="pathwise", rng=rng, n_features=features
             )
-        )
+
+        rows.append((mode, n, M, f"sample pathwise F={F}", *timeit(pathwise, max(reps // 2, 5))))
     a = sample_tv_trajectories(gp2, tv, plan, eps, prior, method="naive")
     b = sample_tv_trajectories(gp2, tv, plan, eps, prior, method="batched")
-    naive_reps = 1 if n >= 500 else naive_reps  # ~35 s per call at n = 500
+    naive_reps = 1 if n >= 500 else naive_reps  # the naive sampler is slowest at n = 500
     naive = timeit(
         lambda: sample_tv_trajectories(gp2, tv, plan, eps, prior, method="naive"), naive_reps, warmup=0
     )
@@ -146,24 +126,16 @@ def bench_case(mode: str, n: int, M: int, reps: int, naive_reps: int, rows: list
 def bench_fit(rows: list[tuple], reps: int) -> None:
     X, Y, _, _ = transitions(200)
     init = GPHyperparameters()
-    fit_hyperparameters(X, Y, init, iters=5)  # torch / autograd warm-up (first call ~1 s)
+    fit_hyperparameters(X, Y, init, iters=5)  # torch / autograd warm-up (the first call is slow)
     fit_hyperparameters(X, Y, init, iters=5, tie_outputs=True)
     for tie in (True, False):
         for iters in (10, 30):
             name = f"fit {'tied' if tie else 'per-output'} L-BFGS iters={iters}"
-            rows.append(
-                (
-                    "fit",
-                    200,
-                    "-",
-                    name,
-                    *timeit(
-                        lambda t=tie, i=iters: fit_hyperparameters(X, Y, init, iters=i, tie_outputs=t),
-                        reps,
-                        1,
-                    ),
-                )
-            )
+
+            def fit(t: bool = tie, i: int = iters) -> object:
+                return fit_hyperparameters(X, Y, init, iters=i, tie_outputs=t)
+
+            rows.append(("fit", 200, "-", name, *timeit(fit, reps, 1)))
 
 
 def cpu_name() -> str:
@@ -178,18 +150,24 @@ def cpu_name() -> str:
     return name or "?"
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--modes", default="shared,per-output")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    with limit_threads(1):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
     reps, naive_reps, fit_reps = (30, 1, 3) if args.quick else (200, 3, 10)
     print(
         f"machine: processor={platform.processor()!r} ({cpu_name()}) cpu_count={os.cpu_count()} "
         f"platform={platform.platform()} python={platform.python_version()}"
     )
     print(
-        f"numpy {np.__version__}, torch {torch.__version__}; threads: torch={torch.get_num_threads()}, {_TPC}"
+        f"numpy {np.__version__}, torch {torch.__version__}; threads: torch={torch.get_num_threads()}, "
+        "BLAS/OpenMP limited to 1 (threadpoolctl)"
     )
     print(f"N={N} steps, dt={DT}; times in ms (median, p95)\n")
     rows: list[tuple] = []

@@ -7,6 +7,11 @@
 * :mod:`~agents.gp.sampling`: sequential posterior sampling of TV trajectories.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
 from agents.gp.features import (
     FEATURE_NAMES,
     INPUT_DIM,
@@ -19,15 +24,38 @@ from agents.gp.features import (
     training_pair,
     zero_prior,
 )
-from agents.gp.hyperparams import FitBounds, fit_hyperparameters, log_marginal_likelihood
 from agents.gp.kernels import GPHyperparameters, se_ard, unit_se_ard
-from agents.gp.online_gp import GPCache, OnlineGP
-from agents.gp.sampling import (
-    PathwiseFunctions,
-    draw_pathwise_functions,
-    sample_tv_trajectories,
-    trajectory_statistics,
-)
+
+# The torch-backed parts load on first use, so that the kernels and features (and the agents
+# that only need them) work without the ``gp`` extra.
+_LAZY = {
+    "FitBounds": "agents.gp.hyperparams",
+    "fit_hyperparameters": "agents.gp.hyperparams",
+    "log_marginal_likelihood": "agents.gp.hyperparams",
+    "GPCache": "agents.gp.online_gp",
+    "OnlineGP": "agents.gp.online_gp",
+    "PathwiseFunctions": "agents.gp.sampling",
+    "draw_pathwise_functions": "agents.gp.sampling",
+    "sample_tv_trajectories": "agents.gp.sampling",
+    "trajectory_statistics": "agents.gp.sampling",
+}
+TORCH_HINT = "the GP needs torch (the 'gp' extra): pip install 'gp-overtake[gp]'"
+
+
+def require_torch() -> None:
+    """Raise an ``ImportError`` with the install hint unless torch can be imported."""
+    try:
+        import torch  # noqa: F401
+    except ImportError as exc:
+        raise ImportError(f"{TORCH_HINT}  [{exc}]") from exc
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        require_torch()
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'agents.gp' has no attribute {name!r}")
+
 
 __all__ = [
     "FEATURE_NAMES",

@@ -15,6 +15,7 @@ bounded, coordinates as they are.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -83,17 +84,9 @@ def prior_mean(name: str = "constant_velocity", dt: float = 0.2) -> PriorMean:
     Names: ``"constant_velocity"`` (default; see :func:`constant_velocity_prior`) and
     ``"zero"`` (the paper's). Raises ``ValueError`` for any other name.
     """
-    try:
-        fn = _PRIORS[name]
-    except KeyError:
-        raise ValueError(f"unknown prior mean {name!r}; choose from {sorted(_PRIORS)}") from None
-
-    def prior(ev: np.ndarray, tv: np.ndarray) -> np.ndarray:
-        return fn(ev, tv, dt)
-
-    prior.__name__ = f"{name}_prior"
-    prior.__doc__ = f"{name} prior mean with dt={dt}: (ev, tv) -> deltas (..., 4)."
-    return prior
+    if name not in _PRIORS:
+        raise ValueError(f"unknown prior mean {name!r}; choose from {sorted(_PRIORS)}")
+    return functools.partial(_PRIORS[name], dt=dt)  # a partial, not a closure: it pickles
 
 
 def training_pair(

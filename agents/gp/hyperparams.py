@@ -12,13 +12,13 @@ from sending lengthscales to 0 / infinity or the noise to the signal level.
 
 ``tie_outputs=True`` fits one set of lengthscales and one noise/signal ratio for all four
 outputs (signal variances stay per output). The result keeps the OnlineGP in its shared
-mode (one Cholesky factor for all outputs), which makes adding points and sampling ~3-4x
-cheaper; see the benchmark. The fit itself is cheaper too (one factorisation per step).
+mode (one Cholesky factor for all outputs), which makes adding points and sampling several
+times cheaper (``scripts/bench_gp.py``). The fit itself is cheaper too (one factorisation per
+step).
 
-Cost (n = 200, one thread, warm-started): ~30 ms (tied, 10 L-BFGS iterations) to ~100 ms
-(tied, 30) and ~90-260 ms per output; each objective evaluation is one batched Cholesky plus
-a closed-form gradient (see :class:`_GaussianNLL`). The very first call in a process pays
-~1 s of torch/autograd start-up. ``max_points`` bounds the cubic cost.
+Cost: each objective evaluation is one batched Cholesky, O(n^3), plus a closed-form gradient
+(see :class:`_GaussianNLL`); the first call in a process also pays torch/autograd's start-up.
+``max_points`` bounds the cubic cost. Measured times are in the README.
 
 Threads: this module never changes torch's global thread count; the caller pins it.
 """
@@ -26,6 +26,7 @@ Threads: this module never changes torch's global thread count; the caller pins 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,7 +81,7 @@ class _GaussianNLL(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, K: torch.Tensor, y: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
+    def forward(ctx, K: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         n = K.shape[-1]
         L, info = torch.linalg.cholesky_ex(K)
         if bool((info > 0).any()):  # numerically indefinite: regularise this evaluation
@@ -94,7 +95,7 @@ class _GaussianNLL(torch.autograd.Function):
         return value.sum()
 
     @staticmethod
-    def backward(ctx, g: torch.Tensor):  # type: ignore[override]
+    def backward(ctx, g: torch.Tensor):
         L, alpha = ctx.saved_tensors
         P = alpha.shape[-1]
         dK = 0.5 * (P * torch.cholesky_inverse(L) - alpha @ alpha.mT)
@@ -196,7 +197,7 @@ def fit_hyperparameters(
             np.log(init.signal_var),
             np.array(np.log(init.noise_var / init.signal_var).mean()),
         ]
-        nll = _neg_lml_tied
+        nll: Callable[..., torch.Tensor] = _neg_lml_tied
     else:
         centres = [np.log(init.lengthscales), np.log(init.signal_var), np.log(init.noise_var)]
         nll = _neg_lml_independent
@@ -227,24 +228,24 @@ def fit_hyperparameters(
             best = [u.detach().clone() for u in us]
 
     if method == "lbfgs":
-        opt = torch.optim.LBFGS(us, lr=1.0, max_iter=iters, line_search_fn="strong_wolfe")
+        lbfgs = torch.optim.LBFGS(us, lr=1.0, max_iter=iters, line_search_fn="strong_wolfe")
 
         def closure() -> torch.Tensor:
-            opt.zero_grad()
+            lbfgs.zero_grad()
             loss = objective()
             loss.backward()
             track(loss.item())
             return loss
 
-        opt.step(closure)
+        lbfgs.step(closure)
     else:
-        opt = torch.optim.Adam(us, lr=lr)
+        adam = torch.optim.Adam(us, lr=lr)
         for _ in range(iters):
-            opt.zero_grad()
+            adam.zero_grad()
             loss = objective()
             loss.backward()
             track(loss.item())
-            opt.step()
+            adam.step()
         with torch.no_grad():
             track(float(objective()))
     if not best_val < start_val:

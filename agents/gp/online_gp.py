@@ -25,8 +25,9 @@ If an update loses positive definiteness (non-finite or non-positive pivot) the 
 from scratch with 10x the jitter and counts it in :attr:`OnlineGP.n_fallbacks`. Over 5000
 FIFO steps the incremental factor stays within ~1e-10 of a fresh factorisation (no drift).
 
-Cost (n = 200, one thread, see scripts/bench_gp.py): ~0.4 ms per add with one group, ~1.1 ms
-with four; the eviction pass is memory-bound (five passes over the (G, n, n) factor).
+Cost: O(n^2) per add and per eviction, about 3x more with four output groups than with one
+(measured by ``scripts/bench_gp.py``, numbers in the README); the eviction pass is memory-bound
+(five passes over the (G, n, n) factor).
 """
 
 from __future__ import annotations

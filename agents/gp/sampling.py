@@ -32,8 +32,10 @@ Methods:
     evaluated along its trajectory (no per-step conditioning). Its error is the RFF error of
     the prior, O(1/sqrt(n_features)) in the covariance. Uses ``rng``, ignores ``eps``.
 
-Why float64: the data covariance has condition numbers up to ~n/r ~ 1e8 with the default
-noise ratio r = 1e-6; float32 (eps 6e-8) would lose every digit of the posterior variance.
+Why float64: a sample's own drawn points are conditioned with the nugget ``OWN_POINT_NUGGET``
+(1e-6), so the extended covariance has condition numbers up to ~(n + N) / 1e-6 ~ 1e8 (the data
+part alone, with the default noise/signal variance ratio 0.01, ~n / 0.01); float32 (eps 6e-8)
+would lose every digit of the posterior variance.
 """
 
 from __future__ import annotations
@@ -154,13 +156,15 @@ def _sample_naive(
             kz = se_ard(Xa, z, h)[:, :, 0]  # (4, n+k)
             f = np.empty(4)
             for d in range(4):
+                mean: float
+                var: float
                 if Xa.shape[0] == 0:
-                    mean, var = 0.0, h.signal_var[d]
+                    mean, var = 0.0, float(h.signal_var[d])
                 else:
                     L = np.linalg.cholesky(K[d])
                     v = np.linalg.solve(L, kz[d])
-                    mean = v @ np.linalg.solve(L, Ya[:, d])
-                    var = h.signal_var[d] - v @ v
+                    mean = float(v @ np.linalg.solve(L, Ya[:, d]))
+                    var = float(h.signal_var[d] - v @ v)
                 f[d] = mean + np.sqrt(max(var, 0.0)) * eps[k, m, d]
             Xa = np.vstack([Xa, z])
             Ya = np.vstack([Ya, f[None, :]])
@@ -293,8 +297,8 @@ class PathwiseFunctions:
         if n:
             phi_x = self._phi(c.X - c.centre)  # (G, n, F)
             wmat = w.reshape(G, M * P, F).transpose(0, 2, 1)  # (G, F, M*P)
-            f_x = torch.from_numpy(phi_x) @ torch.from_numpy(wmat)  # (G, n, M*P): prior draws at the data
-            f_x = f_x.numpy()
+            # (G, n, M*P): prior draws at the data
+            f_x = (torch.from_numpy(phi_x) @ torch.from_numpy(wmat)).numpy()
             e = rng.standard_normal((G, n, M * P)) * np.sqrt(c.ratio)[:, None, None]
             y = (c.Y / np.sqrt(c.signal_var))[:, c.outputs]  # (n, G, P) unit-space targets
             rhs = np.tile(y.transpose(1, 0, 2), (1, 1, M)) - f_x - e  # columns ordered (m, p)

@@ -55,6 +55,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
+from agents.validation import check_bool, check_int, check_real
+
 NEVER = 1 << 30
 """Steps since the last switch before any switch."""
 
@@ -91,21 +93,28 @@ class ConstraintTuning:
     """Keep the chosen pass side until it is blocked (False: re-decide every step)."""
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.beta < 1.0:
-            raise ValueError(f"beta must lie in (0, 1), got {self.beta}")
+        check_real("beta", self.beta, low=0.0, high=1.0, low_open=True, high_open=True)
+        check_bool("tighten", self.tighten)
+        check_bool("side_memory", self.side_memory)
+        for name in ("eps_safe", "c_a", "front_margin", "slope_margin", "block_margin", "lock_gap"):
+            check_real(name, getattr(self, name), low=0.0)
+        check_real("far_gap", self.far_gap, low=0.0, low_open=True)
+        check_real("c_sd", self.c_sd, low=0.0, low_open=True)
+        check_real("lateral_reach", self.lateral_reach, low=0.0, low_open=True)
+        check_int("switch_dwell", self.switch_dwell, low=0)
 
     @functools.cached_property
     def eta(self) -> float:
         """``chi2.ppf(beta, 2)``: squared radius of the ``beta``-ellipse of a 2-D Gaussian.
 
-        Cached: scipy's ppf costs ~60 µs, and the controller needs it every step.
+        Cached: scipy's ppf is slow next to the rest of a control step, which needs it every time.
         """
         return float(chi2.ppf(self.beta, 2))
 
 
 @dataclass(frozen=True)
-class ConstraintSettings(ConstraintTuning):
-    """Tuning plus the geometry the env's config fixes."""
+class ConstraintGeometry:
+    """The vehicles and the road: what :class:`~agents.spec.ControllerSpec` fixes."""
 
     veh_length: float = 5.0
     veh_width: float = 2.0
@@ -145,29 +154,36 @@ def tighten_constraints(var_x: np.ndarray, var_y: np.ndarray, eta: float) -> tup
 
 
 def safety_rectangle(
-    ev_speed: float, tv_mean: np.ndarray, tv_var: np.ndarray, settings: ConstraintSettings
+    ev_speed: float,
+    tv_mean: np.ndarray,
+    tv_var: np.ndarray,
+    tuning: ConstraintTuning,
+    geometry: ConstraintGeometry,
 ) -> SafetyRectangle:
     """Safety rectangles for TV means/variances ``(N, 4)`` (see module docstring)."""
-    if settings.tighten:
-        e_x, e_y = tighten_constraints(tv_var[:, 0], tv_var[:, 2], settings.eta)
+    if tuning.tighten:
+        e_x, e_y = tighten_constraints(tv_var[:, 0], tv_var[:, 2], tuning.eta)
     else:
         e_x = e_y = np.zeros(len(tv_mean))
     closing = np.maximum(ev_speed**2 - tv_mean[:, 1] ** 2, 0.0)
-    a_tilde = settings.c_a * closing / (2.0 * settings.brake_decel)
+    a_tilde = tuning.c_a * closing / (2.0 * geometry.brake_decel)
     return SafetyRectangle(
         center_x=tv_mean[:, 0].copy(),
         center_y=tv_mean[:, 2].copy(),
-        rear=settings.veh_length + a_tilde + e_x,
-        front=settings.veh_length + e_x + settings.front_margin,
-        half_width=settings.veh_width + settings.eps_safe + e_y,
+        rear=geometry.veh_length + a_tilde + e_x,
+        front=geometry.veh_length + e_x + tuning.front_margin,
+        half_width=geometry.veh_width + tuning.eps_safe + e_y,
     )
 
 
 class ConstraintGenerator:
     """Turns TV predictions into one half-plane per step; remembers the pass side."""
 
-    def __init__(self, settings: ConstraintSettings) -> None:
-        self.settings = settings
+    def __init__(
+        self, tuning: ConstraintTuning | None = None, geometry: ConstraintGeometry | None = None
+    ) -> None:
+        self.tuning = tuning or ConstraintTuning()
+        self.geometry = geometry or ConstraintGeometry()
         self.side: str | None = None
         self.locked = False
         self.steps_since_switch = NEVER
@@ -186,10 +202,10 @@ class ConstraintGenerator:
         steps ``1..N`` (its previous plan shifted), used only to decide where to level;
         ``tv_mean, tv_var (N+1, 4)``: predicted TV mean and variance at steps ``0..N``.
         """
-        st = self.settings
+        st, geo = self.tuning, self.geometry
         s0, d0, _, v0 = (float(z) for z in ev_state)
         n = len(tv_mean) - 1
-        rect = safety_rectangle(v0, tv_mean[1:], tv_var[1:], st)
+        rect = safety_rectangle(v0, tv_mean[1:], tv_var[1:], st, geo)
         rows = np.zeros((n, 3))
         levelled = np.zeros(n, dtype=bool)
         x0, y0 = float(tv_mean[0, 0]), float(tv_mean[0, 2])
@@ -200,8 +216,8 @@ class ConstraintGenerator:
             return ConstraintSet(rows, "A", self.side, rect, levelled)
 
         ev_left = d0 >= y0
-        room_left = st.d_max - float(np.max(rect.center_y + rect.half_width))
-        room_right = st.d_max + float(np.min(rect.center_y - rect.half_width))
+        room_left = geo.d_max - float(np.max(rect.center_y + rect.half_width))
+        room_right = geo.d_max + float(np.min(rect.center_y - rect.half_width))
         if self.side is None or not st.side_memory:
             self.side = "left" if ev_left else "right"
         # Locked once close, or once inside the rectangle's rear extent: switching sides there

@@ -15,10 +15,16 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from agents.gp.kernels import GPHyperparameters
+from agents.smpc.options import GPOptions
 from gp_overtake_env.dynamics import tv_matrices
+
+if TYPE_CHECKING:
+    from agents.gp.online_gp import OnlineGP
 
 
 @dataclass
@@ -89,32 +95,31 @@ class GPPredictor(TVPredictor):
     """The paper's learned predictor: online GP + sequential posterior sampling."""
 
     def __init__(
-        self,
-        dt: float,
-        horizon: int,
-        n_samples: int,
-        capacity: int,
-        prior_mean: str,
-        sampler: str,
-        fit_every: int,
-        fit_iters: int,
-        hyperparameters: object | None = None,
+        self, dt: float, horizon: int, options: GPOptions, hyperparameters: GPHyperparameters | None = None
     ) -> None:
+        """``hyperparameters`` (default ``options.hyperparameters``, else the defaults) start the GP."""
         super().__init__(dt, horizon)
-        from agents.gp import GPHyperparameters, OnlineGP, gp_features
+        from agents.gp import gp_features, require_torch
         from agents.gp import prior_mean as make_prior_mean
 
+        require_torch()
+
+        self.options = options
         self._features = gp_features
-        self.prior = make_prior_mean(prior_mean, dt)
-        self.initial_hyperparameters = hyperparameters or GPHyperparameters()
-        self._make_gp = lambda: OnlineGP(self.initial_hyperparameters, capacity=capacity)
+        self.prior = make_prior_mean(options.prior_mean, dt)
+        self.initial_hyperparameters = hyperparameters or options.hyperparameters or GPHyperparameters()
         self.gp = self._make_gp()
-        self.n_samples = n_samples
-        self.sampler = sampler
-        self.fit_every = fit_every
-        self.fit_iters = fit_iters
+        self.n_samples = options.n_samples
+        self.sampler = options.sampler
+        self.fit_every = options.fit_every
+        self.fit_iters = options.fit_iters
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
         self._steps = 0
+
+    def _make_gp(self) -> OnlineGP:
+        from agents.gp.online_gp import OnlineGP
+
+        return OnlineGP(self.initial_hyperparameters, capacity=self.options.capacity)
 
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)

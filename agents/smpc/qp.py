@@ -31,8 +31,11 @@ import osqp
 import scipy.sparse as sp
 
 from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
+from agents.validation import check_bool, check_int, check_real
 
 NX, NU = 4, 2
+MAX_HORIZON = 200
+"""Longest horizon accepted (40 s at 0.2 s; the QP grows with it)."""
 
 
 @dataclass(frozen=True)
@@ -52,24 +55,44 @@ class QPTuning:
     eps_rel: float = 1e-6
     max_iter: int = 10000
     polish: bool = True
+    road_margin: float = 0.01
+    """The QP keeps the EV's centre ``road_margin`` [m] inside the env's off-road limit: the
+    solver's tolerance and the linearisation error would otherwise put it micrometres outside."""
 
     def __post_init__(self) -> None:
-        if self.horizon < 1:
-            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        check_int("horizon", self.horizon, low=1, high=MAX_HORIZON)
+        check_bool("soft_collision", self.soft_collision)
+        check_real("slack_linear", self.slack_linear, low=0.0)
+        check_real("slack_quadratic", self.slack_quadratic, low=0.0)
+        check_real("eps_abs", self.eps_abs, low=0.0, low_open=True, high=1.0)
+        check_real("eps_rel", self.eps_rel, low=0.0, low_open=True, high=1.0)
+        check_int("max_iter", self.max_iter, low=1)
+        check_bool("polish", self.polish)
+        check_real("road_margin", self.road_margin, low=0.0, high=1.0)
 
 
 @dataclass(frozen=True)
-class QPSettings(QPTuning):
-    """Tuning plus the paper's weights and the bounds the env's config fixes."""
+class CostWeights:
+    """The paper's cost weights (``results.tex``)."""
+
+    q: tuple[float, float, float, float] = (0.0, 0.25, 0.2, 10.0)
+    """State weights ``Q`` on ``[s, d, phi, v]``."""
+    r: tuple[float, float] = (0.33, 5.0)
+    """Input weights ``R`` on ``[a, delta]``."""
+    s: tuple[float, float] = (0.33, 15.0)
+    """Input-rate weights ``S``."""
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    """The EV's model, bounds and references: what :class:`~agents.spec.ControllerSpec` fixes."""
 
     dt: float = 0.2
-    q_weights: tuple[float, float, float, float] = (0.0, 0.25, 0.2, 10.0)
-    r_weights: tuple[float, float] = (0.33, 5.0)
-    s_weights: tuple[float, float] = (0.33, 15.0)
     u_min: tuple[float, float] = (-15.0, -0.2)
     u_max: tuple[float, float] = (10.0, 0.2)
     du_max: tuple[float, float] = (5.0, 0.1)
     d_max: float = 5.0
+    """Road bound ``|d| <= d_max`` of the EV's centre [m]."""
     reference: tuple[float, float, float] = (0.0, 0.0, 60.0)
     """``(d_ref, phi_ref, v_ref)``."""
     l_f: float = 2.0
@@ -127,14 +150,22 @@ class _Pattern:
 class OvertakeQP:
     """The MPC QP of one episode: :meth:`reset` sets OSQP up, :meth:`solve` updates and solves."""
 
-    def __init__(self, settings: QPSettings) -> None:
-        self.settings = settings
-        n = settings.horizon
+    def __init__(
+        self,
+        tuning: QPTuning | None = None,
+        limits: VehicleLimits | None = None,
+        weights: CostWeights | None = None,
+    ) -> None:
+        self.tuning = tuning or QPTuning()
+        self.limits = limits or VehicleLimits()
+        self.weights = weights or CostWeights()
+        n = self.tuning.horizon
         self.n_x, self.n_u, self.n_e = NX * n, NU * n, n
         self.n_var = self.n_x + self.n_u + self.n_e
         self._build_cost()
         self._build_constraint_pattern()
         self._solver: osqp.OSQP | None = None
+        self._setup_point: tuple[np.ndarray, np.ndarray] | None = None
         self.solve_count = 0
 
     # --- indices ---------------------------------------------------------------------------
@@ -152,8 +183,8 @@ class OvertakeQP:
 
     # --- cost ------------------------------------------------------------------------------
     def _build_cost(self) -> None:
-        st, n = self.settings, self.settings.horizon
-        q, r, s = np.diag(st.q_weights), np.diag(st.r_weights), np.diag(st.s_weights)
+        n = self.tuning.horizon
+        q, r, s = np.diag(self.weights.q), np.diag(self.weights.r), np.diag(self.weights.s)
         p = np.zeros((self.n_var, self.n_var))
         for k in range(1, n + 1):
             i = self.ix(k)
@@ -167,24 +198,24 @@ class OvertakeQP:
                 p[i : i + NU, j : j + NU] -= 2.0 * s
                 p[j : j + NU, i : i + NU] -= 2.0 * s
         for k in range(1, n + 1):
-            p[self.ie(k), self.ie(k)] = max(st.slack_quadratic, 1e-6) * 2.0
+            p[self.ie(k), self.ie(k)] = max(self.tuning.slack_quadratic, 1e-6) * 2.0
         self.p_matrix = sp.triu(sp.csc_matrix(p), format="csc")
-        ref = np.array([0.0, *st.reference])
+        ref = np.array([0.0, *self.limits.reference])
         self._q_state = -2.0 * (q @ ref)
         self._s_matrix = s
 
     def _linear_cost(self, u_prev: np.ndarray) -> np.ndarray:
-        st, n = self.settings, self.settings.horizon
+        n = self.tuning.horizon
         q = np.zeros(self.n_var)
         for k in range(1, n + 1):
             q[self.ix(k) : self.ix(k) + NX] = self._q_state
         q[self.iu(0) : self.iu(0) + NU] = -2.0 * (self._s_matrix @ u_prev)
-        q[self.n_x + self.n_u :] = st.slack_linear if st.soft_collision else 0.0
+        q[self.n_x + self.n_u :] = self.tuning.slack_linear if self.tuning.soft_collision else 0.0
         return q
 
     # --- constraints -----------------------------------------------------------------------
     def _build_constraint_pattern(self) -> None:
-        n = self.settings.horizon
+        n = self.tuning.horizon
         pat = _Pattern()
         row = 0
         self._dyn_rows = row
@@ -240,7 +271,7 @@ class OvertakeQP:
     def _bounds(
         self, model: DiscreteModel, u_prev: np.ndarray, rows: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        st, n = self.settings, self.settings.horizon
+        n = self.tuning.horizon
         lo, hi = np.empty(self.n_con), np.empty(self.n_con)
         c_first = model.xi0 + model.g_d
         c_rest = model.xi0 + model.g_d - model.a_d @ model.xi0
@@ -249,15 +280,15 @@ class OvertakeQP:
             lo[r : r + NX] = hi[r : r + NX] = c_first if k == 0 else c_rest
         b = self._box_rows
         inf = np.inf
-        state_lo = np.array([-inf, -st.d_max, -inf, 0.0])
-        state_hi = np.array([inf, st.d_max, inf, inf])
+        state_lo = np.array([-inf, -self.limits.d_max, -inf, 0.0])
+        state_hi = np.array([inf, self.limits.d_max, inf, inf])
         lo[b : b + self.n_x] = np.tile(state_lo, n)
         hi[b : b + self.n_x] = np.tile(state_hi, n)
-        lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(st.u_min, n)
-        hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(st.u_max, n)
+        lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_min, n)
+        hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_max, n)
         lo[b + self.n_x + self.n_u : b + self.n_var] = 0.0
-        hi[b + self.n_x + self.n_u : b + self.n_var] = inf if st.soft_collision else 0.0
-        du = np.asarray(st.du_max)
+        hi[b + self.n_x + self.n_u : b + self.n_var] = inf if self.tuning.soft_collision else 0.0
+        du = np.asarray(self.limits.du_max)
         r = self._rate_rows
         lo[r : r + NU], hi[r : r + NU] = u_prev - du, u_prev + du
         lo[r + NU : r + NU * n] = np.tile(-du, n - 1)
@@ -270,20 +301,35 @@ class OvertakeQP:
     # --- solving -------------------------------------------------------------------------
     def reset(self, xi0: np.ndarray, u_prev: np.ndarray | None = None) -> None:
         """Set OSQP up for a new episode at ``xi0`` (pattern and ``P`` are fixed from here on)."""
-        st = self.settings
         u_prev = np.zeros(NU) if u_prev is None else np.asarray(u_prev, float)
-        model = linearize_discretize(xi0, st.dt, st.l_f, st.l_r)
-        rows = np.zeros((st.horizon, 3))
+        model = linearize_discretize(xi0, self.limits.dt, self.limits.l_f, self.limits.l_r)
+        rows = np.zeros((self.tuning.horizon, 3))
         a = self.a_matrix.copy()
         a.data = self._constraint_values(model, rows)
         lo, hi = self._bounds(model, u_prev, rows)
+        tuning = self.tuning
         self._solver = osqp.OSQP()
         self._solver.setup(
             self.p_matrix, self._linear_cost(u_prev), a, lo, hi,
-            eps_abs=st.eps_abs, eps_rel=st.eps_rel, max_iter=st.max_iter, polishing=st.polish,
-            warm_starting=True, verbose=False,
+            eps_abs=tuning.eps_abs, eps_rel=tuning.eps_rel, max_iter=tuning.max_iter,
+            polishing=tuning.polish, warm_starting=True, verbose=False,
         )  # fmt: skip
+        self._setup_point = (np.array(xi0, dtype=float), u_prev.copy())
         self.solve_count = 0
+
+    # OSQP's solver object cannot be pickled: a pickled QP is set up again at the same point
+    # when unpickled (same pattern, same matrices); only the warm start is lost.
+    def __getstate__(self) -> dict[str, object]:
+        state = self.__dict__.copy()
+        state["_solver"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        if self._setup_point is not None:
+            count = self.solve_count
+            self.reset(*self._setup_point)
+            self.solve_count = count
 
     def solve(self, xi0: np.ndarray, u_prev: np.ndarray, collision_rows: np.ndarray) -> QPResult:
         """Solve about the current state ``xi0`` given the last applied input and ``(N, 3)`` rows.
@@ -292,12 +338,13 @@ class OvertakeQP:
         """
         if self._solver is None:
             self.reset(xi0, u_prev)
-        st = self.settings
         xi0 = np.asarray(xi0, dtype=float)
         u_prev = np.asarray(u_prev, dtype=float)
         rows = np.asarray(collision_rows, dtype=float)
-        if rows.shape != (st.horizon, 3) or not np.all(np.isfinite(rows)):
-            raise ValueError(f"collision_rows must be finite with shape ({st.horizon}, 3), got {rows.shape}")
+        if rows.shape != (self.tuning.horizon, 3) or not np.all(np.isfinite(rows)):
+            raise ValueError(
+                f"collision_rows must be finite with shape ({self.tuning.horizon}, 3), got {rows.shape}"
+            )
         # Solve in coordinates where the EV is at s = 0: absolute s grows by ~12 m per step and
         # would leave the collision rows' intercepts in the hundreds, badly scaled for OSQP.
         s0 = float(xi0[0])
@@ -305,8 +352,10 @@ class OvertakeQP:
         xi_rel[0] = 0.0
         rows = rows.copy()
         rows[:, 2] += rows[:, 1] * s0
-        model = linearize_discretize(xi_rel, st.dt, st.l_f, st.l_r)
+        model = linearize_discretize(xi_rel, self.limits.dt, self.limits.l_f, self.limits.l_r)
         lo, hi = self._bounds(model, u_prev, rows)
+        if self._solver is None:
+            raise RuntimeError("OvertakeQP.solve before reset(): OSQP is set up in reset")
         self._solver.update(q=self._linear_cost(u_prev), Ax=self._constraint_values(model, rows), l=lo, u=hi)
         res = self._solver.solve(raise_error=False)
         self.solve_count += 1
@@ -317,10 +366,10 @@ class OvertakeQP:
         if not solved:
             return QPResult(solved=False, status=status, iterations=int(res.info.iter))
         z = res.x
-        n = st.horizon
+        n = self.tuning.horizon
         inputs = z[self.n_x : self.n_x + self.n_u].reshape(n, NU)
         # The box rows hold the inputs only to OSQP's tolerance: clip the tiny violations.
-        inputs = np.clip(inputs, st.u_min, st.u_max)
+        inputs = np.clip(inputs, self.limits.u_min, self.limits.u_max)
         states = np.vstack([xi_rel, z[: self.n_x].reshape(n, NX)])
         states[:, 0] += s0
         slack = np.maximum(z[self.n_x + self.n_u :], 0.0)

@@ -14,36 +14,32 @@ PASSIVE_SEEDS = range(20)
 
 def _make(name: str, scenario: str = "paper", config: dict | None = None, **options):
     env = gym.make("Overtake-v0", scenario=scenario, config=config)
-    try:
-        agent = agents.make(name, env, **options)
-    except ImportError as exc:  # gp_smpc while agents.gp is unfinished
-        pytest.skip(f"{name} cannot be built: {exc}")
-    return env, agent
+    return env, agents.make(name, env, **options)
 
 
 def _episode(env, agent, seed: int | None = 0):
     """Run one episode; returns (final info, steps, actions (T, 2), EV states (T+1, 4))."""
-    obs, info = env.reset(seed=seed)
-    agent.reset(seed=seed)
-    actions, ev = [], [info["ev_state"]]
-    while True:
-        action = np.asarray(agent.act(obs, info), dtype=float)
-        actions.append(action)
-        obs, _, terminated, truncated, info = env.step(action)
-        ev.append(info["ev_state"])
-        if terminated or truncated:
-            return info, len(actions), np.array(actions), np.array(ev)
+    episode = agents.run_episode(env, agent, seed=seed)
+    return episode.final_info, episode.steps, episode.actions, episode.ev_states
 
 
-@pytest.mark.parametrize("name", ["rule", "idle", "mpc", "smpc_fixed", "gp_smpc"])
-def test_drives_the_paper_scenario_to_the_end(name):
+@pytest.mark.parametrize("name", ["rule", "mpc", "smpc_fixed", "gp_smpc"])
+def test_every_overtaker_passes_the_paper_blocker_cleanly(name):
     env, agent = _make(name)
     info, steps, actions, ev = _episode(env, agent)
-    assert steps >= 1
-    assert np.all(np.isfinite(actions)) and np.all(np.isfinite(ev))
-    assert not info["off_road"]
-    if name == "idle":
-        assert not info["overtaken"] and not info["collision"] and steps == gp_overtake_env.MAX_EPISODE_STEPS
+    assert info["overtaken"] and not info["collision"] and not info["off_road"]
+    cfg = env.unwrapped.config
+    assert np.all(actions >= np.array(cfg.ev_u_min) - 1e-9) and np.all(actions <= np.array(cfg.ev_u_max) + 1e-9)
+    assert np.max(np.abs(ev[:, 1])) <= cfg.d_max
+    assert steps < gp_overtake_env.MAX_EPISODE_STEPS, "passed before the time limit"
+
+
+def test_idle_runs_the_paper_scenario_to_the_time_limit_behind_the_tv():
+    env, agent = _make("idle")
+    info, steps, _, ev = _episode(env, agent)
+    assert not info["overtaken"] and not info["collision"] and not info["off_road"]
+    assert steps == gp_overtake_env.MAX_EPISODE_STEPS
+    assert np.all(ev[:, 0] < np.asarray(info["tv_state"])[0])
 
 
 @pytest.mark.parametrize("name", ["rule", "mpc"])

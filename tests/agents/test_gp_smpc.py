@@ -12,20 +12,13 @@ from gp_overtake_env.geometry import rectangle_clearance
 
 
 def run(agent_name: str = "gp_smpc", scenario: str = "paper", seed: int = 0, config=None, **options):
+    """``(states (T+1, 8) = [ev, tv], actions, diagnostics, final info)`` of one episode."""
     env = gym.make("Overtake-v0", scenario=scenario, config=config)
     agent = agents.make(agent_name, env, **options)
-    obs, info = env.reset(seed=seed)
-    agent.reset(seed=seed)
-    states, actions, diags = [np.concatenate([info["ev_state"], info["tv_state"]])], [], []
-    while True:
-        action = agent.act(obs, info)
-        assert np.all(np.isfinite(action))
-        actions.append(action)
-        diags.append(agent.diagnostics)
-        obs, _, terminated, truncated, info = env.step(action)
-        states.append(np.concatenate([info["ev_state"], info["tv_state"]]))
-        if terminated or truncated:
-            return np.array(states), np.array(actions), diags, info
+    episode = agents.run_episode(env, agent, seed=seed, keep_diagnostics=True)
+    assert np.all(np.isfinite(episode.actions))
+    states = np.hstack([episode.ev_states, episode.tv_states])
+    return states, episode.actions, episode.diagnostics, episode.final_info
 
 
 @pytest.fixture(scope="module")
@@ -155,12 +148,28 @@ def test_when_the_plan_runs_out_the_safe_fallback_brakes_and_holds_the_lane():
     assert agent.diagnostics.action[0] < 0.0
 
 
-def test_hard_rows_option_and_its_failure_counting():
-    states, _, diags, info = run(soft_collision=False)
+def test_hard_rows_have_no_slack_and_the_counters_match_the_steps():
+    states, _, diags, info = run(soft_collision=False, scenario="multi_blocker", seed=3)
     assert not info["collision"]
     counters = diags[-1].counters
-    assert counters["qp_failures"] == counters["fallback_shifted"] + counters["fallback_safe"]
-    assert all(np.all(np.isnan(d.slack)) or np.allclose(d.slack, 0.0, atol=1e-6) for d in diags)
+    # Every episode total equals what the per-step records say happened.
+    assert counters["qp_failures"] == sum(not d.solved for d in diags)
+    assert counters["fallback_shifted"] == sum(d.fallback == "shifted_plan" for d in diags)
+    assert counters["fallback_safe"] == sum(d.fallback == "safe" for d in diags)
+    assert all(d.fallback == "none" for d in diags if d.solved)
+    solved = [d for d in diags if d.solved]
+    assert solved and all(np.allclose(d.slack, 0.0, atol=1e-6) for d in solved)
+    assert all(np.all(np.isnan(d.slack)) for d in diags if not d.solved)
+
+
+def test_ev_input_constant_changes_the_paper_run(paper_run):
+    """The ablation holds the EV state over the horizon in the GP input: other predictions, other actions."""
+    _, actions, diags, _ = paper_run
+    _, constant_actions, constant_diags, _ = run(ev_input="constant")
+    n = min(len(actions), len(constant_actions))
+    assert not np.allclose(actions[:n], constant_actions[:n])
+    k = next(i for i, d in enumerate(diags) if d.case != "A")
+    assert not np.allclose(diags[k + 3].tv_mean, constant_diags[k + 3].tv_mean)
 
 
 def test_options_are_validated():
@@ -173,8 +182,85 @@ def test_options_are_validated():
         agents.make("gp_smpc", env, sampler="bogus")
     with pytest.raises(ValueError, match="prior_mean"):
         agents.make("gp_smpc", env, prior_mean="linear")
-    with pytest.raises(ValueError, match="unknown agent"):
+    with pytest.raises(agents.UnknownAgentError, match="unknown agent"):
         agents.make("nope", env)
+    with pytest.raises(agents.AgentOptionError, match="ev_input"):
+        agents.make("gp_smpc", env, ev_input="frozen")
+    with pytest.raises(agents.AgentOptionError, match="threads"):
+        agents.make("gp_smpc", env, threads=0)
+
+
+def test_flat_options_go_to_their_groups():
+    env = gym.make("Overtake-v0", scenario="paper")
+    agent = agents.make("gp_smpc", env, beta=0.9, n_samples=20, horizon=8, state_estimator="kalman")
+    opt = agent.options
+    assert opt.constraints.beta == 0.9 and opt.gp.n_samples == 20 and opt.qp.horizon == 8
+    assert opt.estimator.state_estimator == "kalman"
+    assert agents.make("mpc", env).options.constraints.tighten is False
+    assert agents.make("mpc", env, tighten=True).options.constraints.tighten is True
+    from agents.base import flat_options
+
+    assert flat_options(opt)["beta"] == 0.9 and flat_options(opt)["capacity"] == 200
+
+
+def test_the_agent_rebuilds_only_when_the_controller_spec_changes():
+    env = gym.make("Overtake-v0", scenario="blocking")
+    agent = agents.make("gp_smpc", env)
+    qp, predictor = agent.qp, agent.predictor
+    for seed in range(3):  # every episode of a seeded family has another config, not another spec
+        env.reset(seed=seed)
+        agent.reset(seed=seed)
+        assert agent.qp is qp and agent.predictor is predictor
+    base = env.unwrapped.config
+    env.unwrapped.config = base.replace(road_width=14.0)  # another road: a new spec
+    agent.reset(seed=0)
+    assert agent.qp is not qp and agent.qp.limits.d_max == pytest.approx(6.0 - agent.options.qp.road_margin)
+
+
+def test_the_controller_spec_knows_nothing_of_the_opponent():
+    from gp_overtake_env import OvertakeConfig
+
+    a = OvertakeConfig()
+    b = a.replace(
+        tv_behavior="weaver", tv_init=(50.0, 40.0, 1.0, 0.0), tv_gain=((0, -1, 0, 0), (0, 0, -1, -1))
+    )
+    assert agents.ControllerSpec.from_config(a) == agents.ControllerSpec.from_config(b)
+    noisy = a.replace(sensor_noise_std=0.2)
+    assert agents.ControllerSpec.from_config(noisy).sensor_noise_std == (0.2, 0.2, 0.2, 0.2)
+
+
+def test_building_and_running_an_agent_leaves_the_thread_limits_alone():
+    """The per-step limit (option ``threads``) is restored after every step."""
+    import threadpoolctl
+    import torch
+
+    def limits():
+        return {i["filepath"]: i["num_threads"] for i in threadpoolctl.threadpool_info()}
+
+    torch_before = torch.get_num_threads()
+    torch.set_num_threads(2)  # a process that uses both cores
+    threadpoolctl.threadpool_limits(limits=2)
+    before = limits()
+    env = gym.make("Overtake-v0", scenario="paper")
+    agent = agents.make("gp_smpc", env)
+    seen = []
+    predict = agent.predictor.predict
+
+    def spying_predict(*args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return predict(*args, **kwargs)
+
+    agent.predictor.predict = spying_predict
+    agents.run_episode(env, agent, seed=0, max_steps=3)
+    assert seen == [1, 1, 1], "one thread during each control step"
+    assert torch.get_num_threads() == 2
+    after = limits()
+    assert {path: after[path] for path in before} == before
+    with agents.limit_threads(1):
+        assert torch.get_num_threads() == 1
+        assert all(i["num_threads"] == 1 for i in threadpoolctl.threadpool_info())
+    assert torch.get_num_threads() == 2
+    torch.set_num_threads(torch_before)
 
 
 def test_bad_observations_are_rejected():
@@ -210,3 +296,55 @@ def test_overlay_renders(paper_run):
     drawn = env.render()
     assert drawn.shape == plain.shape and not np.array_equal(drawn, plain)
     env.close()
+
+
+@pytest.mark.parametrize(
+    ("agent_name", "options", "named"),
+    [
+        ("gp_smpc", {"eps_safe": -5.0}, "eps_safe"),
+        ("gp_smpc", {"beta": float("nan")}, "beta"),
+        ("gp_smpc", {"n_samples": 2.5}, "n_samples"),
+        ("gp_smpc", {"horizon": 10**6}, "horizon"),
+        ("gp_smpc", {"eps_abs": 0.0}, "eps_abs"),
+        ("gp_smpc", {"max_iter": 0}, "max_iter"),
+        ("mpc", {"tighten": "yes"}, "tighten"),
+        ("smpc_fixed", {"accel_std": (1.0, -0.4)}, "accel_std"),
+        ("rule", {"clearance": float("inf")}, "clearance"),
+        ("idle", {"follow_any_lane": 1}, "follow_any_lane"),
+    ],
+)
+def test_every_bad_option_fails_at_make_naming_it(agent_name, options, named):
+    env = gym.make("Overtake-v0", scenario="paper")
+    with pytest.raises(agents.AgentOptionError, match=named):
+        agents.make(agent_name, env, **options)
+
+
+@pytest.mark.parametrize("name", ["gp_smpc", "mpc", "smpc_fixed"])
+def test_an_mpc_agent_pickles_mid_episode_and_drives_on(name):
+    import pickle
+
+    env = gym.make("Overtake-v0", scenario="blocking")
+    agent = agents.make(name, env)
+    obs, info = env.reset(seed=4)
+    agent.reset(seed=4)
+    for _ in range(12):
+        obs, _, _, _, info = env.step(agent.act(obs, info))
+    clone_env, clone = pickle.loads(pickle.dumps((env, agent)))
+    # The clone's QP is set up afresh (OSQP cannot be pickled): same problem, no warm start.
+    for _ in range(10):
+        action, cloned = agent.act(obs, info), clone.act(obs, info)
+        np.testing.assert_allclose(cloned, action, atol=1e-3)
+        obs, _, terminated, _, info = env.step(action)
+        clone_env.step(action)
+        if terminated:
+            break
+    assert clone.diagnostics.solved
+
+
+@pytest.mark.parametrize("seed", [3528156938, 4133751525])
+def test_the_mpc_keeps_a_margin_to_the_off_road_limit(seed):
+    """With the QP's road bound equal to the env's limit, these episodes left the road by ~3 µm."""
+    env = gym.make("Overtake-v0", scenario="blocking")
+    episode = agents.run_episode(env, agents.make("mpc", env), seed=seed)
+    assert episode.outcome == "overtaken"
+    assert np.max(np.abs(episode.ev_states[:, 1])) <= env.unwrapped.config.d_max - 0.005

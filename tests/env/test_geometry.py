@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from highway_env.utils import are_polygons_intersecting
 
 from gp_overtake_env.geometry import (
     rectangle_clearance,
@@ -21,6 +20,7 @@ def _closed(corners):
 
 
 def test_overlap_agrees_with_highway_env_on_random_poses():
+    are_polygons_intersecting = pytest.importorskip("highway_env.utils").are_polygons_intersecting
     rng = np.random.default_rng(0)
     agree = overlaps = 0
     n = 4000
@@ -39,6 +39,7 @@ def test_overlap_agrees_with_highway_env_on_random_poses():
 
 def test_overlap_agrees_with_highway_env_for_road_aligned_cars():
     """The env's typical case: small headings, cars near each other on the road."""
+    are_polygons_intersecting = pytest.importorskip("highway_env.utils").are_polygons_intersecting
     rng = np.random.default_rng(1)
     for _ in range(3000):
         a = (rng.uniform(-8, 8), rng.uniform(-4, 4), rng.uniform(-0.3, 0.3))

@@ -14,6 +14,9 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+pytest.importorskip("pygame", reason="the render extra is not installed")
+pytest.importorskip("highway_env", reason="the render extra is not installed")
+
 import gp_overtake_env  # noqa: E402, F401  (registers Overtake-v0)
 from gp_overtake_env.config import OvertakeConfig  # noqa: E402
 from gp_overtake_env.rendering import (  # noqa: E402

@@ -1,8 +1,8 @@
 """The default reward is learnable: overtaking pays, tailgating a slow TV does not.
 
 With the earlier weights (speed 0.1, overtake 50) PPO and SAC both learned to brake behind the
-TV, follow it and run out the clock (agents/rl.py, "Reward"): following was nearly free and a
-pass attempt only paid if it collided less than a third of the time. These tests pin the
+TV, follow it and run out the clock (experiments/rl_training.py, "Reward"): following was
+nearly free and a pass attempt only paid if it collided less than a third of the time. These tests pin the
 property that fixed it, on scripted drivers, so a reward change cannot silently bring it back.
 """
 

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from agents.smpc.constraints import ConstraintGenerator, ConstraintSettings, safety_rectangle
+from agents.smpc.constraints import (
+    ConstraintGenerator,
+    ConstraintGeometry,
+    ConstraintTuning,
+    safety_rectangle,
+)
 
 N = 10
 DT = 0.2
@@ -18,7 +23,7 @@ def _tv(x0: float, y0: float, vx: float = 50.0, vy: float = 0.0) -> np.ndarray:
 
 
 def _generate(ev, tv_mean, var=None, settings=None, generator=None):
-    gen = generator or ConstraintGenerator(settings or ConstraintSettings())
+    gen = generator or ConstraintGenerator(settings or ConstraintTuning())
     ev = np.asarray(ev, float)
     s_pred = ev[0] + ev[3] * DT * np.arange(1, N + 1)
     var = np.zeros_like(tv_mean) if var is None else var
@@ -113,19 +118,19 @@ def test_steps_where_the_ev_is_predicted_ahead_have_no_constraint():
 
 
 def test_side_memory_keeps_the_side_until_blocked():
-    gen = ConstraintGenerator(ConstraintSettings())
+    gen = ConstraintGenerator(ConstraintTuning())
     _, first = _generate([0.0, 3.5, 0.0, 60.0], _tv(45.0, 2.5), generator=gen)
     assert first.side == "right"
     # TV back in the middle, EV still left of it: without memory this would be case B again.
     _, later = _generate([2.0, 2.0, 0.0, 60.0], _tv(45.0, 0.0), generator=gen)
     assert later.side == "right" and later.case == "D"
-    no_memory = ConstraintGenerator(ConstraintSettings(side_memory=False))
+    no_memory = ConstraintGenerator(ConstraintTuning(side_memory=False))
     _, fresh = _generate([2.0, 2.0, 0.0, 60.0], _tv(45.0, 0.0), generator=no_memory)
     assert fresh.side == "left"
 
 
 def test_side_is_locked_when_close():
-    gen = ConstraintGenerator(ConstraintSettings(lock_gap=7.0))
+    gen = ConstraintGenerator(ConstraintTuning(lock_gap=7.0))
     _, cs = _generate([0.0, 1.0, 0.0, 55.0], _tv(6.0, -1.0, vx=50.0), generator=gen)
     assert cs.side == "left"
     # Now the TV is near the left edge: blocked, but the gap is below lock_gap: keep left.
@@ -133,18 +138,17 @@ def test_side_is_locked_when_close():
     assert cs.side == "left"
 
 
-def test_eta_is_the_chi_squared_quantile():
+def test_eta_is_the_two_dof_chi_squared_quantile():
     for beta in (0.5, 0.9, 0.95, 0.99):
-        st = ConstraintSettings(beta=beta)
-        assert st.eta == pytest.approx(chi2.ppf(beta, 2))
-        assert st.eta == pytest.approx(-2.0 * np.log(1.0 - beta))
+        # The closed form of the 2-dof chi-squared quantile, independent of scipy.
+        assert ConstraintTuning(beta=beta).eta == pytest.approx(-2.0 * np.log(1.0 - beta), rel=1e-12)
     with pytest.raises(ValueError):
-        ConstraintSettings(beta=1.0)
+        ConstraintTuning(beta=1.0)
 
 
 def test_zero_variance_gives_the_untightened_rectangle():
     tv = _tv(45.0, 0.0)[1:]
-    rect = safety_rectangle(60.0, tv, np.zeros_like(tv), ConstraintSettings())
+    rect = safety_rectangle(60.0, tv, np.zeros_like(tv), ConstraintTuning(), ConstraintGeometry())
     np.testing.assert_allclose(rect.half_width, 2.0 + 0.5)
     np.testing.assert_allclose(rect.front, 5.0 + 3.0)
     a_tilde = 0.7 * (60.0**2 - 50.0**2) / 30.0
@@ -155,12 +159,16 @@ def test_tightening_grows_with_beta_and_sigma():
     tv = _tv(45.0, 0.0)[1:]
     var = np.tile([0.4, 0.0, 0.09, 0.0], (N, 1))
     widths = [
-        safety_rectangle(60.0, tv, var, ConstraintSettings(beta=b)).half_width[0] for b in (0.5, 0.9, 0.99)
+        safety_rectangle(60.0, tv, var, ConstraintTuning(beta=b), ConstraintGeometry()).half_width[0]
+        for b in (0.5, 0.9, 0.99)
     ]
     assert widths[0] < widths[1] < widths[2]
-    lengths = [safety_rectangle(60.0, tv, var * s, ConstraintSettings()).front[0] for s in (0.0, 1.0, 4.0)]
+    lengths = [
+        safety_rectangle(60.0, tv, var * s, ConstraintTuning(), ConstraintGeometry()).front[0]
+        for s in (0.0, 1.0, 4.0)
+    ]
     assert lengths[0] < lengths[1] < lengths[2]
-    rect = safety_rectangle(60.0, tv, var, ConstraintSettings(beta=0.95))
+    rect = safety_rectangle(60.0, tv, var, ConstraintTuning(beta=0.95), ConstraintGeometry())
     eta = chi2.ppf(0.95, 2)
     # Lateral tightening uses sigma_y, longitudinal sigma_x (the brief's correction of the paper).
     np.testing.assert_allclose(rect.half_width - 2.5, 0.3 * np.sqrt(eta))

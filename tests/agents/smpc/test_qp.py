@@ -6,21 +6,21 @@ import numpy as np
 import pytest
 
 from agents.smpc.prediction_model import linearize_discretize
-from agents.smpc.qp import OvertakeQP, QPSettings
+from agents.smpc.qp import OvertakeQP, QPTuning, VehicleLimits
 from gp_overtake_env.dynamics import ev_jacobians, ev_step
 
 N = 10
 
 
-def _solve(settings: QPSettings, xi0, rows=None, u_prev=(0.0, 0.0)):
-    qp = OvertakeQP(settings)
+def _solve(tuning: QPTuning, xi0, rows=None, u_prev=(0.0, 0.0)):
+    qp = OvertakeQP(tuning)
     qp.reset(np.asarray(xi0, float))
     rows = np.zeros((N, 3)) if rows is None else rows
     return qp, qp.solve(np.asarray(xi0, float), np.asarray(u_prev, float), rows)
 
 
 def test_unconstrained_solution_tracks_references():
-    _, res = _solve(QPSettings(), [0.0, 1.5, 0.0, 55.0])
+    _, res = _solve(QPTuning(), [0.0, 1.5, 0.0, 55.0])
     assert res.solved and res.status == "solved"
     assert res.inputs[0, 0] > 0.0, "below v_ref: accelerate"
     assert res.inputs[0, 1] < 0.0, "left of d_ref = 0: steer right"
@@ -29,14 +29,14 @@ def test_unconstrained_solution_tracks_references():
 
 
 def test_at_reference_it_holds_still():
-    _, res = _solve(QPSettings(), [0.0, 0.0, 0.0, 60.0])
+    _, res = _solve(QPTuning(), [0.0, 0.0, 0.0, 60.0])
     assert res.solved
     np.testing.assert_allclose(res.inputs, 0.0, atol=1e-6)
 
 
 def test_bounds_and_rates_hold_at_the_solution():
-    st = QPSettings()
-    _, res = _solve(st, [0.0, 4.0, 0.1, 20.0], u_prev=(0.0, 0.05))
+    st = VehicleLimits()
+    _, res = _solve(QPTuning(), [0.0, 4.0, 0.1, 20.0], u_prev=(0.0, 0.05))
     assert res.solved
     u = res.inputs
     tol = 1e-5
@@ -49,7 +49,7 @@ def test_bounds_and_rates_hold_at_the_solution():
 
 def test_states_follow_the_discrete_model():
     xi0 = np.array([3.0, -1.0, 0.05, 58.0])
-    _, res = _solve(QPSettings(), xi0)
+    _, res = _solve(QPTuning(), xi0)
     model = linearize_discretize(xi0, 0.2, 2.0, 2.0)
     np.testing.assert_allclose(res.states, model.rollout(res.inputs), atol=1e-4)
 
@@ -71,7 +71,7 @@ def test_collision_rows_hold_at_the_solution():
     # d_k >= 2 for every step: -d + 2 <= 0.
     rows = np.tile([-1.0, 0.0, 2.0], (N, 1))
     rows[0] = 0.0  # step 1 cannot move 2 m from d=0 under the rate bounds; leave it free
-    _, res = _solve(QPSettings(soft_collision=False), [0.0, 0.0, 0.0, 60.0], rows)
+    _, res = _solve(QPTuning(soft_collision=False), [0.0, 0.0, 0.0, 60.0], rows)
     assert res.solved
     d = res.states[1:, 1]
     assert np.all(d[1:] >= 2.0 - 1e-4)
@@ -79,7 +79,7 @@ def test_collision_rows_hold_at_the_solution():
 
 def test_hard_infeasible_problem_is_reported_not_returned():
     rows = np.tile([-1.0, 0.0, 20.0], (N, 1))  # d_k >= 20: beyond the road
-    _, res = _solve(QPSettings(soft_collision=False), [0.0, 0.0, 0.0, 60.0], rows)
+    _, res = _solve(QPTuning(soft_collision=False), [0.0, 0.0, 0.0, 60.0], rows)
     assert not res.solved
     assert "infeasible" in res.status
     assert res.inputs.size == 0
@@ -87,7 +87,7 @@ def test_hard_infeasible_problem_is_reported_not_returned():
 
 def test_soft_rows_turn_infeasibility_into_reported_slack():
     rows = np.tile([-1.0, 0.0, 20.0], (N, 1))
-    _, res = _solve(QPSettings(soft_collision=True), [0.0, 0.0, 0.0, 60.0], rows)
+    _, res = _solve(QPTuning(soft_collision=True), [0.0, 0.0, 0.0, 60.0], rows)
     assert res.solved
     assert np.all(res.slack > 10.0)
     assert np.all(np.abs(res.states[1:, 1]) <= 5.0 + 1e-4)
@@ -96,8 +96,8 @@ def test_soft_rows_turn_infeasibility_into_reported_slack():
 def test_soft_penalty_is_exact_when_the_hard_problem_is_feasible():
     rows = np.tile([-1.0, 0.0, 1.0], (N, 1))
     rows[0] = 0.0
-    _, hard = _solve(QPSettings(soft_collision=False), [0.0, 0.0, 0.0, 60.0], rows)
-    _, soft = _solve(QPSettings(soft_collision=True), [0.0, 0.0, 0.0, 60.0], rows)
+    _, hard = _solve(QPTuning(soft_collision=False), [0.0, 0.0, 0.0, 60.0], rows)
+    _, soft = _solve(QPTuning(soft_collision=True), [0.0, 0.0, 0.0, 60.0], rows)
     assert hard.solved and soft.solved
     np.testing.assert_allclose(soft.slack, 0.0, atol=1e-5)
     np.testing.assert_allclose(soft.inputs, hard.inputs, atol=1e-4)
@@ -109,7 +109,7 @@ def test_update_keeps_the_pattern_when_entries_pass_through_zero():
     The solver must see the new values (a dropped pattern entry would silently keep a stale
     matrix): the solution after re-linearising must match a freshly set-up solver.
     """
-    st = QPSettings()
+    st = QPTuning()
     qp = OvertakeQP(st)
     qp.reset(np.array([0.0, 0.0, 0.0, 60.0]))
     rows = np.tile([-0.1, 0.995, -30.0], (N, 1))
@@ -122,7 +122,7 @@ def test_update_keeps_the_pattern_when_entries_pass_through_zero():
 
 
 def test_bad_rows_are_rejected():
-    qp = OvertakeQP(QPSettings())
+    qp = OvertakeQP(QPTuning())
     qp.reset(np.array([0.0, 0.0, 0.0, 60.0]))
     with pytest.raises(ValueError, match="collision_rows"):
         qp.solve(np.array([0.0, 0.0, 0.0, 60.0]), np.zeros(2), np.zeros((N - 1, 3)))

@@ -1,0 +1,60 @@
+"""Benchmark of the ``Overtake-v0`` controllers: families, episode records, metrics, reports.
+
+One job per module:
+
+* :mod:`~experiments.benchmark.families` — the scenario families, seeded distributions of episodes;
+* :mod:`~experiments.benchmark.rollout` — one episode of one agent (:func:`agents.episode.run_episode`)
+  -> an :class:`EpisodeRecord`;
+* :mod:`~experiments.benchmark.runner` — many episodes in parallel (process pool or Ray);
+* :mod:`~experiments.benchmark.metrics` — aggregation per (agent, family) with confidence intervals;
+* :mod:`~experiments.benchmark.report` — CSV / JSON / Markdown tables and plots;
+* :mod:`~experiments.benchmark.cli` — the command line, ``gp-overtake bench``.
+
+    from experiments.benchmark import run_benchmark, write_report
+    records = run_benchmark([("rule", {}), ("mpc", {})], ["blocking", "passive"], episodes=100, seed=0)
+    write_report(records, "outputs/bench")
+"""
+
+from experiments.benchmark.families import (
+    FAMILIES,
+    Family,
+    UnknownFamilyError,
+    episode_seeds,
+    get_family,
+    register_family,
+)
+from experiments.benchmark.metrics import RateCI, Summary, rate_ci, summarize, wilson_interval
+from experiments.benchmark.report import write_report
+from experiments.benchmark.rollout import (
+    OUTCOMES,
+    TIMING_FIELDS,
+    EpisodeRecord,
+    RecordOutcome,
+    record_episode,
+)
+from experiments.benchmark.runner import BACKENDS, Backend, Task, available_agents, run_benchmark
+
+__all__ = [
+    "BACKENDS",
+    "FAMILIES",
+    "OUTCOMES",
+    "TIMING_FIELDS",
+    "Backend",
+    "EpisodeRecord",
+    "Family",
+    "RateCI",
+    "RecordOutcome",
+    "Summary",
+    "Task",
+    "UnknownFamilyError",
+    "available_agents",
+    "episode_seeds",
+    "get_family",
+    "rate_ci",
+    "record_episode",
+    "register_family",
+    "run_benchmark",
+    "summarize",
+    "wilson_interval",
+    "write_report",
+]

@@ -1,0 +1,249 @@
+"""Aggregation of episode records per (agent, family): the benchmark's metrics. Pure functions.
+
+Definitions (``n`` = all episodes of the group, errors included):
+
+* **Outcome rates** ``success`` (overtaken), ``collision``, ``off_road``, ``timeout``, ``error``:
+  ``k / n``; they sum to 1 (an episode whose agent raised counts as ``error``, never as a
+  success). Each comes with a two-sided 95 % interval, :func:`rate_ci`: the **Wilson score
+  interval** for ``0 < k < n``; for ``k = 0`` the **rule of three**, ``[0, 3/n]`` (the
+  one-sided 95 % upper bound for zero events in ``n`` trials: ``(1 - p)^n = 0.05`` gives
+  ``p ≈ 3/n``), and mirrored ``[1 - 3/n, 1]`` for ``k = n``. The Markdown report shows the
+  collision rate as ``k/n (≤ upper bound)``.
+* **Time to overtake** [s]: mean and median over the successful episodes.
+* **Fallbacks / QP failures**: per step = total count / total steps; per episode = mean count
+  per episode; and the share of episodes with at least one (with its interval). Over the
+  episodes that did not error.
+* **Chance-constraint violation**: the rollout counts, per horizon step ``k``, how often the
+  true TV position fell inside the predicted ``beta``-ellipse (:mod:`experiments.benchmark.rollout`).
+  Pooled over all episodes, steps and ``k``: ``coverage = covered / total`` and the empirical
+  **violation rate** ``1 - coverage``, to be compared with the nominal ``1 - beta``; per-``k``
+  coverage is kept for the plot. Its interval treats the entries as independent, which they
+  are not (successive predictions overlap), so it is optimistic: read it as a rough guide.
+* **Input rate**: mean ``|Δa|`` and ``|Δδ|`` per step, pooled over all steps.
+* **Controller step time** [ms]: the median of the per-episode medians of ``agent.act`` and
+  the median of the per-episode 95th percentiles (the typical tail; per-step times are not
+  kept); the GP (``gp_update + sampling``) and QP parts: medians of the per-episode medians.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+from experiments.benchmark.rollout import EpisodeRecord
+
+Z95 = 1.959963984540054
+"""Two-sided 95 % normal quantile."""
+
+
+@dataclass(frozen=True)
+class RateCI:
+    """A rate ``k / n`` with its 95 % interval ``[lo, hi]`` and the method that gave it."""
+
+    k: int
+    n: int
+    rate: float | None
+    lo: float | None
+    hi: float | None
+    method: Literal["wilson", "rule_of_three", "none"]
+    """``wilson``, ``rule_of_three`` or ``none`` (``n = 0``)."""
+
+    def fraction(self) -> str:
+        return f"{self.k}/{self.n}"
+
+    def with_upper(self, digits: int = 1) -> str:
+        """``k/n (≤ hi%)``, e.g. ``0/100 (≤3.0%)``."""
+        if self.n == 0 or self.hi is None:
+            return "0/0"
+        return f"{self.k}/{self.n} (≤{100 * self.hi:.{digits}f}%)"
+
+    def percent(self, digits: int = 1) -> str:
+        """``rate% [lo, hi]``."""
+        if self.rate is None or self.lo is None or self.hi is None:
+            return "–"
+        return f"{100 * self.rate:.{digits}f}% [{100 * self.lo:.{digits}f}, {100 * self.hi:.{digits}f}]"
+
+
+def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion ``k / n``."""
+    if n <= 0:
+        raise ValueError("wilson_interval needs n > 0")
+    if not 0 <= k <= n:
+        raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
+    p = k / n
+    z2 = z * z
+    denom = 1.0 + z2 / n
+    center = (p + z2 / (2 * n)) / denom
+    half = z * math.sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n)) / denom
+    return max(0.0, center - half), min(1.0, center + half)
+
+
+def rate_ci(k: int, n: int) -> RateCI:
+    """``k / n`` with a 95 % interval: Wilson for ``0 < k < n``, the rule of three at 0 and ``n``."""
+    k, n = int(k), int(n)
+    if n == 0:
+        return RateCI(k, n, None, None, None, "none")
+    if k == 0:
+        return RateCI(k, n, 0.0, 0.0, min(1.0, 3.0 / n), "rule_of_three")
+    if k == n:
+        return RateCI(k, n, 1.0, max(0.0, 1.0 - 3.0 / n), 1.0, "rule_of_three")
+    lo, hi = wilson_interval(k, n)
+    return RateCI(k, n, k / n, lo, hi, "wilson")
+
+
+def _median(values: Sequence[float]) -> float | None:
+    values = sorted(values)
+    if not values:
+        return None
+    mid = len(values) // 2
+    return float(values[mid]) if len(values) % 2 else 0.5 * (values[mid - 1] + values[mid])
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    return float(sum(values) / len(values)) if values else None
+
+
+@dataclass
+class Summary:
+    """The metrics of one (agent, family) group (see the module doc)."""
+
+    agent: str
+    family: str
+    n: int
+    success: RateCI
+    collision: RateCI
+    off_road: RateCI
+    timeout: RateCI
+    error: RateCI
+    errors: int
+    steps: int
+    time_to_overtake_mean: float | None
+    time_to_overtake_median: float | None
+    fallbacks_per_step: float | None
+    fallbacks_per_episode: float | None
+    fallback_episodes: RateCI
+    qp_failures_per_step: float | None
+    qp_failures_per_episode: float | None
+    qp_failure_episodes: RateCI
+    beta: float | None
+    """The agents' ``beta`` (None if none reports one or they differ)."""
+    nominal_violation: float | None
+    """``1 - beta``."""
+    coverage: float | None
+    violation: RateCI | None
+    """Empirical chance-constraint violation: ``(total - covered) / total``, pooled."""
+    coverage_per_k: list[list[int]] = field(default_factory=list)
+    mean_abs_da: float | None = None
+    mean_abs_ddelta: float | None = None
+    act_ms_median: float | None = None
+    act_ms_p95: float | None = None
+    gp_ms_median: float | None = None
+    qp_ms_median: float | None = None
+    min_clearance: float | None = None
+    """Least ``min_clearance`` over the episodes."""
+    min_clearance_median: float | None = None
+    mean_speed: float | None = None
+    error_messages: list[str] = field(default_factory=list)
+    """Distinct error texts (first few)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def pool_coverage(records: Iterable[EpisodeRecord]) -> list[list[int]]:
+    """Per-``k`` ``[covered, total]`` summed over the records (horizons may differ)."""
+    pooled: list[list[int]] = []
+    for rec in records:
+        for k, (covered, total) in enumerate(rec.coverage or []):
+            while len(pooled) <= k:
+                pooled.append([0, 0])
+            pooled[k][0] += int(covered)
+            pooled[k][1] += int(total)
+    return pooled
+
+
+def summarize_group(agent: str, family: str, records: Sequence[EpisodeRecord]) -> Summary:
+    """The :class:`Summary` of one group of records."""
+    n = len(records)
+    count: defaultdict[str, int] = defaultdict(int)
+    for rec in records:
+        count[rec.outcome] += 1
+    valid = [r for r in records if r.outcome != "error"]
+    steps = sum(r.steps for r in valid)
+    tto = [r.time_to_overtake for r in valid if r.outcome == "overtaken" and r.time_to_overtake is not None]
+
+    def per_step(name: str) -> float | None:
+        return sum(getattr(r, name) for r in valid) / steps if steps else None
+
+    def per_episode(name: str) -> float | None:
+        return _mean([getattr(r, name) for r in valid])
+
+    def weighted(name: str) -> float | None:
+        pairs = [(getattr(r, name), r.steps) for r in valid if getattr(r, name) is not None and r.steps]
+        total = sum(w for _, w in pairs)
+        return sum(v * w for v, w in pairs) / total if total else None
+
+    betas = {r.beta for r in records if r.beta is not None}
+    beta = betas.pop() if len(betas) == 1 else None
+    pooled = pool_coverage(records)
+    covered, total = sum(c for c, _ in pooled), sum(t for _, t in pooled)
+    clearances = [r.min_clearance for r in valid if r.min_clearance is not None]
+    errors = sorted({r.error for r in records if r.error})
+
+    return Summary(
+        agent=agent, family=family, n=n,
+        success=rate_ci(count["overtaken"], n), collision=rate_ci(count["collision"], n),
+        off_road=rate_ci(count["off_road"], n), timeout=rate_ci(count["timeout"], n),
+        error=rate_ci(count["error"], n), errors=count["error"], steps=steps,
+        time_to_overtake_mean=_mean(tto), time_to_overtake_median=_median(tto),
+        fallbacks_per_step=per_step("fallbacks"), fallbacks_per_episode=per_episode("fallbacks"),
+        fallback_episodes=rate_ci(sum(r.fallbacks > 0 for r in valid), len(valid)),
+        qp_failures_per_step=per_step("qp_failures"), qp_failures_per_episode=per_episode("qp_failures"),
+        qp_failure_episodes=rate_ci(sum(r.qp_failures > 0 for r in valid), len(valid)),
+        beta=beta, nominal_violation=None if beta is None else 1.0 - beta,
+        coverage=covered / total if total else None,
+        violation=rate_ci(total - covered, total) if total else None, coverage_per_k=pooled,
+        mean_abs_da=weighted("mean_abs_da"), mean_abs_ddelta=weighted("mean_abs_ddelta"),
+        act_ms_median=_median([r.act_ms_median for r in valid if r.act_ms_median is not None]),
+        act_ms_p95=_median([r.act_ms_p95 for r in valid if r.act_ms_p95 is not None]),
+        gp_ms_median=_median([r.gp_ms_median for r in valid if r.gp_ms_median is not None]),
+        qp_ms_median=_median([r.qp_ms_median for r in valid if r.qp_ms_median is not None]),
+        min_clearance=min(clearances) if clearances else None,
+        min_clearance_median=_median(clearances), mean_speed=weighted("mean_speed"),
+        error_messages=errors[:5],
+    )  # fmt: skip
+
+
+def summarize(
+    records: Iterable[EpisodeRecord],
+    pool_families: bool = False,
+    agents: Sequence[str] | None = None,
+    families: Sequence[str] | None = None,
+) -> list[Summary]:
+    """One :class:`Summary` per (agent, family), grouped by family.
+
+    Order: ``agents`` / ``families`` first (if given), then the others in first-seen order.
+    ``pool_families=True`` adds, per agent, a group ``family="all"`` over all its records.
+    """
+    records = list(records)
+    groups: dict[tuple[str, str], list[EpisodeRecord]] = {}
+    agent_order: list[str] = list(agents or [])
+    family_order: list[str] = list(families or [])
+    for rec in records:
+        groups.setdefault((rec.agent, rec.family), []).append(rec)
+        if rec.agent not in agent_order:
+            agent_order.append(rec.agent)
+        if rec.family not in family_order:
+            family_order.append(rec.family)
+    out = [
+        summarize_group(a, f, groups[(a, f)]) for f in family_order for a in agent_order if (a, f) in groups
+    ]
+    if pool_families:
+        for a in agent_order:
+            mine = [r for r in records if r.agent == a]
+            if mine:
+                out.append(summarize_group(a, "all", mine))
+    return out

@@ -1,0 +1,297 @@
+"""One episode of one agent in one family -> an :class:`EpisodeRecord` (JSON-able).
+
+:func:`record_episode` runs the episode with :func:`agents.episode.run_episode` (the one closed
+loop) and measures, on the *true* states of ``info``:
+
+* ``outcome``: ``collision``, ``off_road``, ``overtaken`` (the first that comes up ends the
+  episode; in that priority when several come up at the same step), ``timeout`` (truncated by
+  the step limit) or ``error`` (the agent or the env raised; ``error`` holds
+  ``"ExceptionType: message"``);
+* ``time_to_overtake`` [s]: ``steps * dt`` at the overtaking step (None unless overtaken);
+* ``min_clearance`` [m]: the least body distance (:func:`gp_overtake_env.geometry.rectangle_clearance`,
+  0 on overlap) over the initial state and the state after every step, with the poses of
+  :func:`~gp_overtake_env.geometry.ev_pose` and :func:`~gp_overtake_env.geometry.tv_pose`; 0 on
+  a collision (the env may detect one between two steps);
+* ``fallbacks`` / ``qp_failures``: from ``agent.diagnostics.counters`` at the last step (episode
+  totals; ``fallbacks`` sums every counter whose name starts with ``fallback``); 0 without;
+* ``mean_abs_da`` / ``mean_abs_ddelta``: mean ``|u_t - u_{t-1}|`` per step of the applied input,
+  with ``u_{-1} = 0`` (the env's and the MPC's convention);
+* ``mean_speed``: mean EV speed over the states after every step;
+* ``act_ms_median`` / ``act_ms_p95``: wall time of ``agent.act`` (``time.perf_counter``);
+  ``gp_ms_median`` (``timings_ms["gp_update"] + ["sampling"]``) and ``qp_ms_median``
+  (``timings_ms["qp"]``) when the agent reports them, else None;
+* ``coverage``: for agents whose diagnostics carry ``tv_mean``/``tv_var`` ``(N+1, 4)`` and ``eta``:
+  for the prediction made at step ``t`` and each horizon step ``k = 1..N`` with ``t + k`` still
+  in the episode, whether the TRUE TV position at ``t + k`` lies in the predicted ellipse
+  ``(x - x̄_k)² / σx_k² + (y - ȳ_k)² / σy_k² <= eta`` (``eta = chi2.ppf(beta, 2)``: probability
+  ``beta`` under the Gaussian prediction). Entries with ``σx_k = 0`` or ``σy_k = 0`` are skipped
+  (a deterministic prediction has no region). ``coverage[k-1] = [covered, total]``; None for
+  agents without such predictions. Predictions whose horizon runs past the episode's end are
+  censored (only the steps within it count).
+
+Env and agent are cached per process (key: agent name, options, family): a worker builds each
+once and only resets it per episode. An agent that raised is dropped from the cache.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, Literal, get_args
+
+import gymnasium as gym
+import numpy as np
+
+from agents.base import Agent, Diagnostics
+from agents.episode import Episode, Step, run_episode
+from experiments.benchmark.families import Family, get_family
+from gp_overtake_env.geometry import ev_pose, rectangle_clearance, tv_pose
+
+RecordOutcome = Literal["overtaken", "collision", "off_road", "timeout", "error"]
+"""An episode's :data:`agents.episode.Outcome`, or ``error``."""
+OUTCOMES: tuple[RecordOutcome, ...] = get_args(RecordOutcome)
+TIMING_FIELDS = ("act_ms_median", "act_ms_p95", "gp_ms_median", "qp_ms_median", "wall_s")
+"""Fields that measure wall time: they differ between runs; everything else is reproducible."""
+
+Prediction = tuple[np.ndarray, np.ndarray, float]
+"""``(mean (N+1, 2), std (N+1, 2), eta)`` of a predicted TV position."""
+
+
+@dataclass
+class EpisodeRecord:
+    """What one episode did (see the module doc for the definitions)."""
+
+    agent: str
+    """Label of the agent (its registered name unless two entries share it)."""
+    family: str
+    seed: int
+    outcome: RecordOutcome
+    steps: int = 0
+    time_to_overtake: float | None = None
+    min_clearance: float | None = None
+    fallbacks: int = 0
+    act_ms_median: float | None = None
+    act_ms_p95: float | None = None
+    qp_failures: int = 0
+    mean_abs_da: float | None = None
+    mean_abs_ddelta: float | None = None
+    gp_ms_median: float | None = None
+    qp_ms_median: float | None = None
+    beta: float | None = None
+    coverage: list[list[int]] | None = None
+    """Per horizon step ``k = 1..N``: ``[covered, total]``."""
+    total_reward: float = 0.0
+    mean_speed: float | None = None
+    wall_s: float | None = None
+    agent_name: str = ""
+    """The registered agent name (``agent`` is the label)."""
+    agent_options: dict[str, Any] = field(default_factory=dict)
+    error: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> EpisodeRecord:
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+    def comparable(self) -> dict[str, Any]:
+        """The record without its timing fields (what must be identical between runs)."""
+        return {k: v for k, v in self.to_dict().items() if k not in TIMING_FIELDS}
+
+
+RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(EpisodeRecord))
+"""The record's field names, in order (the CSV columns; the order of the former hand-written list)."""
+
+
+def options_key(options: Mapping[str, Any] | None) -> str:
+    """A canonical string of an options mapping (cache key, labels)."""
+    return json.dumps(dict(options or {}), sort_keys=True, default=repr)
+
+
+# --- per-process cache -------------------------------------------------------------------
+_CACHE: dict[tuple[str, str, str], tuple[gym.Env, Agent]] = {}
+
+
+def _cached(agent_name: str, options: Mapping[str, Any], family: Family) -> tuple[gym.Env, Agent]:
+    import agents
+
+    key = (agent_name, options_key(options), family.name)
+    if key not in _CACHE:
+        env = family.make_env()
+        try:
+            agent = agents.make(agent_name, env, **dict(options))
+        except BaseException:
+            env.close()
+            raise
+        _CACHE[key] = (env, agent)
+    return _CACHE[key]
+
+
+def _drop(agent_name: str, options: Mapping[str, Any], family: Family) -> None:
+    entry = _CACHE.pop((agent_name, options_key(options), family.name), None)
+    if entry is not None:
+        with contextlib.suppress(Exception):  # closing a broken env
+            entry[0].close()
+
+
+def clear_cache() -> None:
+    """Close and forget every cached env and agent of this process."""
+    for key in list(_CACHE):
+        _drop(key[0], json.loads(key[1]), get_family(key[2]))
+
+
+# --- diagnostics access ------------------------------------------------------------------
+def _field(diag: Diagnostics | Mapping[str, Any] | None, name: str) -> Any:
+    if diag is None:
+        return None
+    if isinstance(diag, Mapping):
+        return diag.get(name)
+    return getattr(diag, name, None)
+
+
+def _prediction(diag: Diagnostics | Mapping[str, Any] | None) -> Prediction | None:
+    """``(mean (N+1, 2), std (N+1, 2), eta)`` of the TV position, if the agent predicts one."""
+    mean, var, eta = _field(diag, "tv_mean"), _field(diag, "tv_var"), _field(diag, "eta")
+    if mean is None or var is None or eta is None:
+        return None
+    mean, var = np.asarray(mean, dtype=float), np.asarray(var, dtype=float)
+    if mean.ndim != 2 or mean.shape[1] != 4 or var.shape != mean.shape or len(mean) < 2:
+        return None
+    return mean[:, [0, 2]].copy(), np.sqrt(np.maximum(var[:, [0, 2]], 0.0)), float(eta)
+
+
+def coverage_counts(predictions: list[Prediction | None], tv_true: np.ndarray) -> list[list[int]] | None:
+    """Per-horizon-step ``[covered, total]`` of the predictions made at steps ``t = 0..T-1``.
+
+    ``predictions[t]`` is ``(mean, std, eta)`` of the TV position ``(x, y)`` at ``t + 0..N`` (or
+    None); ``tv_true[j]`` the true TV state after ``j`` steps. See the module doc.
+    """
+    horizon = max((len(p[0]) - 1 for p in predictions if p is not None), default=0)
+    if horizon == 0:
+        return None
+    counts = np.zeros((horizon, 2), dtype=np.int64)
+    last = len(tv_true) - 1
+    for t, pred in enumerate(predictions):
+        if pred is None:
+            continue
+        mean, std, eta = pred
+        n_k = min(len(mean) - 1, last - t)
+        if n_k <= 0:
+            continue
+        ks = np.arange(1, n_k + 1)
+        sx, sy = std[ks, 0], std[ks, 1]
+        valid = (sx > 0.0) & (sy > 0.0) & np.isfinite(sx) & np.isfinite(sy)
+        if not valid.any():
+            continue
+        truth = tv_true[t + ks][:, [0, 2]]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r2 = ((truth[:, 0] - mean[ks, 0]) / sx) ** 2 + ((truth[:, 1] - mean[ks, 1]) / sy) ** 2
+        inside = valid & (r2 <= eta)
+        counts[ks - 1, 0] += inside
+        counts[ks - 1, 1] += valid
+    if counts[:, 1].sum() == 0:
+        return None
+    return counts.tolist()
+
+
+def _median(values: list[float]) -> float | None:
+    return float(np.median(values)) if values else None
+
+
+class StepLog:
+    """The per-step diagnostics a record needs (a :func:`run_episode` callback)."""
+
+    def __init__(self) -> None:
+        self.gp_ms: list[float] = []
+        self.qp_ms: list[float] = []
+        self.predictions: list[Prediction | None] = []
+        self.beta: float | None = None
+        self.last: Diagnostics | None = None
+
+    def __call__(self, step: Step) -> None:
+        diag = step.diagnostics
+        timings = _field(diag, "timings_ms") or {}
+        if "gp_update" in timings or "sampling" in timings:
+            self.gp_ms.append(float(timings.get("gp_update", 0.0)) + float(timings.get("sampling", 0.0)))
+        if "qp" in timings:
+            self.qp_ms.append(float(timings["qp"]))
+        self.predictions.append(_prediction(diag))
+        if self.beta is None and _field(diag, "beta") is not None:
+            self.beta = float(_field(diag, "beta"))
+        self.last = diag
+
+
+def min_clearance(episode: Episode, length: float, width: float) -> float:
+    """Least body clearance over the episode's true states; 0 after a collision."""
+    if episode.outcome == "collision":
+        return 0.0  # also when the env found the overlap between two steps (swept test)
+    return min(
+        rectangle_clearance(ev_pose(ev), tv_pose(tv), length, width)
+        for ev, tv in zip(episode.ev_states, episode.tv_states, strict=True)
+    )
+
+
+def fill_record(record: EpisodeRecord, episode: Episode, log: StepLog, length: float, width: float) -> None:
+    """Set the measured fields of ``record`` from a finished ``episode`` (see the module doc)."""
+    steps = episode.steps
+    record.outcome = episode.outcome
+    record.steps = steps
+    record.time_to_overtake = episode.time_to_overtake
+    record.min_clearance = float(min_clearance(episode, length, width))
+    counters = _field(log.last, "counters") or {}
+    record.fallbacks = int(sum(v for k, v in counters.items() if str(k).startswith("fallback")))
+    record.qp_failures = int(counters.get("qp_failures", 0))
+    if steps:
+        abs_du = np.abs(np.diff(episode.applied, axis=0, prepend=np.zeros((1, 2)))).sum(axis=0)
+        record.mean_abs_da = float(abs_du[0] / steps)
+        record.mean_abs_ddelta = float(abs_du[1] / steps)
+        record.mean_speed = float(episode.ev_states[1:, 3].sum() / steps)
+    act_ms = episode.act_ms.tolist()
+    record.act_ms_median = _median(act_ms)
+    record.act_ms_p95 = float(np.percentile(act_ms, 95)) if act_ms else None
+    record.gp_ms_median = _median(log.gp_ms)
+    record.qp_ms_median = _median(log.qp_ms)
+    record.total_reward = episode.total_reward
+    record.beta = log.beta
+    record.coverage = coverage_counts(log.predictions, episode.tv_states)
+
+
+# --- the episode ---------------------------------------------------------------------------
+def record_episode(
+    agent_name: str,
+    agent_options: Mapping[str, Any] | None,
+    family: str | Family,
+    seed: int,
+    *,
+    label: str | None = None,
+) -> EpisodeRecord:
+    """Run one episode with the cached env and agent; never raises for a failing agent (outcome ``error``)."""
+    options = dict(agent_options or {})
+    fam = get_family(family)
+    record = EpisodeRecord(
+        agent=label or agent_name, family=fam.name, seed=int(seed), outcome="error",
+        agent_name=agent_name, agent_options=json.loads(options_key(options)),
+    )  # fmt: skip
+    t_start = time.perf_counter()
+    try:
+        env, agent = _cached(agent_name, options, fam)
+        measure(env, agent, int(seed), record)
+    except Exception as exc:  # an agent or env failure is a result, not a crash of the sweep
+        record.outcome = "error"
+        record.error = f"{type(exc).__name__}: {exc}"
+        _drop(agent_name, options, fam)
+    record.wall_s = time.perf_counter() - t_start
+    return record
+
+
+def measure(env: gym.Env, agent: Agent, seed: int, record: EpisodeRecord) -> None:
+    """Run the episode ``seed`` of ``agent`` in ``env`` and fill ``record``; exceptions propagate."""
+    log = StepLog()
+    episode = run_episode(env, agent, seed, callback=log)
+    cfg: Any = env.unwrapped
+    fill_record(record, episode, log, cfg.config.veh_length, cfg.config.veh_width)

@@ -1,0 +1,175 @@
+"""Reproduce the paper's overtake (``results.tex``): GP-SMPC on the ``paper`` scenario.
+
+``gp-overtake paper`` (or ``python scripts/reproduce_paper.py``) writes to ``--out``:
+
+* ``shots.png`` — the paper's Fig. "shots": frames with fading past boxes, the predicted EV
+  path (dashed blue), TV samples and mean (red), the gray 2-sigma band of the TV's lateral
+  motion and the active collision constraint;
+* ``states.png`` — the paper's Fig. "states": EV states and inputs over time, the shot steps
+  shaded gray;
+* ``episode.mp4`` — the rendered episode with the overlays (needs the ``video`` extra);
+* ``summary.json`` / ``summary.md`` — first attempt side, switch step, pass step and side,
+  minimum clearance, collisions, fallbacks and the controller timing table.
+
+    gp-overtake paper --out outputs/paper
+
+The exit status is 0 if the EV overtook, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import agents
+import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
+from agents.episode import Episode, run_episode
+from agents.threads import limit_threads
+from experiments.headless import headless_defaults
+from gp_overtake_env.config import OvertakeConfig
+from gp_overtake_env.geometry import ev_pose, rectangle_clearance, tv_pose
+
+PHASES = ("gp_update", "sampling", "constraints", "qp", "total")
+"""The controller phases of the timing table (``diagnostics.timings_ms``)."""
+
+
+def run_paper_episode(
+    agent_name: str = "gp_smpc", options: Mapping[str, Any] | None = None, seed: int = 0, render: bool = True
+) -> tuple[Episode, OvertakeConfig]:
+    """One episode of the ``paper`` scenario with diagnostics (and frames if ``render``).
+
+    BLAS/OpenMP and torch run on one thread during the episode (:func:`agents.threads.limit_threads`):
+    the timings are those of the single-threaded controller.
+    """
+    env = gym.make("Overtake-v0", scenario="paper", render_mode="rgb_array" if render else None)
+    try:
+        agent = agents.make(agent_name, env, **dict(options or {}))
+        with limit_threads(1):
+            episode = run_episode(env, agent, seed, render=render, keep_diagnostics=True)
+        config: OvertakeConfig = env.unwrapped.config  # type: ignore[attr-defined]
+    finally:
+        env.close()
+    return episode, config
+
+
+def summarize(episode: Episode, config: OvertakeConfig) -> dict[str, Any]:
+    """The quantities the paper's text reports, measured on the episode (an SMPC agent's)."""
+    ev, tv = episode.ev_states, episode.tv_states
+    diagnostics: list[Any] = episode.diagnostics
+    sides = [d.side if d.case != "A" else None for d in diagnostics]
+    first_side = next((s for s in sides if s is not None), None)
+    switch_step = next((k for k, s in enumerate(sides) if s is not None and s != first_side), None)
+    # Step of the pass: the EV's centre reaches the TV's; its side is the sign of d - y there.
+    alongside = next((k for k in range(len(ev)) if ev[k, 0] >= tv[k, 0]), None)
+    pass_side = None if alongside is None else ("left" if ev[alongside, 1] > tv[alongside, 2] else "right")
+    clearance = [
+        rectangle_clearance(ev_pose(e), tv_pose(t), config.veh_length, config.veh_width)
+        for e, t in zip(ev, tv, strict=True)
+    ]
+    last = diagnostics[-1]
+    timings = {phase: np.array([d.timings_ms.get(phase, 0.0) for d in diagnostics]) for phase in PHASES}
+    slacks = [np.nanmax(d.slack) if np.any(np.isfinite(d.slack)) else 0.0 for d in diagnostics]
+    return {
+        "outcome": episode.outcome,
+        "steps": episode.steps,
+        "first_attempt_side": first_side,
+        "switch_step": switch_step,
+        "pass_step": alongside,
+        "pass_side": pass_side,
+        "overtaken_step": episode.steps if episode.outcome == "overtaken" else None,
+        "min_clearance_m": float(np.min(clearance)),
+        "collision": episode.outcome == "collision",
+        "off_road": episode.outcome == "off_road",
+        "speed_min": float(ev[:, 3].min()),
+        "speed_max": float(ev[:, 3].max()),
+        "qp_failures": last.counters["qp_failures"],
+        "fallback_shifted": last.counters["fallback_shifted"],
+        "fallback_safe": last.counters["fallback_safe"],
+        "max_slack_m": float(np.nanmax(slacks)),
+        "cases": "".join(d.case for d in diagnostics),
+        "timing_ms": {
+            phase: {
+                "median": float(np.median(v)),
+                "p95": float(np.percentile(v, 95)),
+                "p99": float(np.percentile(v, 99)),
+                "max": float(np.max(v)),
+            }
+            for phase, v in timings.items()
+        },
+    }
+
+
+def summary_markdown(summary: Mapping[str, Any]) -> str:
+    """The summary as two Markdown tables: the paper's quantities and the controller timings."""
+    rows = [
+        ("outcome", summary["outcome"]),
+        ("first attempt side", summary["first_attempt_side"]),
+        ("strategy switch at step", summary["switch_step"]),
+        ("EV alongside the TV (s >= x) at step", summary["pass_step"]),
+        ("passed on the", summary["pass_side"]),
+        ("overtake complete (s - x >= l_veh) at step", summary["overtaken_step"]),
+        ("minimum body clearance [m]", f"{summary['min_clearance_m']:.3f}"),
+        ("EV speed range [m/s]", f"{summary['speed_min']:.2f} - {summary['speed_max']:.2f}"),
+        ("QP failures / shifted-plan / safe fallbacks",
+         f"{summary['qp_failures']} / {summary['fallback_shifted']} / {summary['fallback_safe']}"),
+        ("largest collision-row slack [m]", f"{summary['max_slack_m']:.4f}"),
+        ("constraint case per step", summary["cases"]),
+    ]  # fmt: skip
+    lines = ["| quantity | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
+    lines += ["", "| phase | median ms | p95 ms | p99 ms | max ms |", "|---|---|---|---|---|"]
+    for phase, t in summary["timing_ms"].items():
+        lines.append(f"| {phase} | {t['median']:.3f} | {t['p95']:.3f} | {t['p99']:.3f} | {t['max']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--out", type=Path, default=Path("outputs/paper"))
+    parser.add_argument("--agent", default="gp_smpc")
+    parser.add_argument(
+        "--options", type=json.loads, default={}, help="agent options as JSON, e.g. '{\"beta\": 0.99}'"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--shots", default="auto", help="comma-separated steps for the shots figure, or 'auto'"
+    )
+    parser.add_argument("--no-video", action="store_true", help="skip the mp4 even if moviepy is installed")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
+    args = build_parser(prog).parse_args(argv)
+    headless_defaults()
+    from experiments.figures import pick_shot_steps, plot_shots, plot_states, save_video
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    render = not args.no_video
+    episode, config = run_paper_episode(args.agent, args.options, args.seed, render=render)
+    summary = summarize(episode, config)
+    shots = (
+        pick_shot_steps(summary, episode.steps)
+        if args.shots == "auto"
+        else [int(s) for s in args.shots.split(",")]
+    )
+    plot_shots(episode, config, shots, args.out / "shots.png")
+    plot_states(episode, config, shots, args.out / "states.png")
+    video = save_video(episode.frames, config, args.out) if render else None
+    summary["figures"] = {
+        "shots": str(args.out / "shots.png"),
+        "states": str(args.out / "states.png"),
+        "video": video,
+    }
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (args.out / "summary.md").write_text(summary_markdown(summary))
+    print(f"{args.agent} on the paper scenario (seed {args.seed})")
+    print(summary_markdown(summary))
+    print(f"figures: {args.out / 'shots.png'}, {args.out / 'states.png'}" + (f", {video}" if video else ""))
+    return 0 if summary["outcome"] == "overtaken" else 1

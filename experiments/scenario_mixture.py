@@ -1,0 +1,80 @@
+"""The training envs of the RL baselines: :class:`ScenarioMixture` and :func:`scenario_weights`."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from gp_overtake_env.errors import UnknownScenarioError
+from gp_overtake_env.scenarios import SCENARIOS
+from gp_overtake_env.wrappers import make_rl_env
+
+
+class ScenarioMixture(gym.Env):
+    """The RL view (:func:`make_rl_env`) of a mixture of scenario presets.
+
+    At every ``reset`` the scenario is drawn from ``weights`` with this env's seeded ``np_random``
+    and that scenario's env is reset with a seed drawn from the same generator, so an episode
+    follows from the seed alone. ``info["scenario"]`` names it; ``info["is_success"]`` is
+    ``info["overtaken"]`` (what SB3's loggers and ``EvalCallback`` count as a success).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, weights: Mapping[str, float], config: Mapping[str, Any] | None = None) -> None:
+        if not weights:
+            raise ValueError("a scenario mixture needs at least one scenario")
+        for name, w in weights.items():
+            if name not in SCENARIOS:
+                raise UnknownScenarioError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
+            if not (math.isfinite(w) and w >= 0):
+                raise ValueError(f"scenario weight must be >= 0, got {name}={w}")
+        total = float(sum(weights.values()))
+        if total <= 0:
+            raise ValueError("scenario weights must not all be 0")
+        self.names = list(weights)
+        self.probs = np.array([weights[n] / total for n in self.names])
+        self.envs = {n: make_rl_env(n, dict(config or {})) for n in self.names}
+        first = self.envs[self.names[0]]
+        self.observation_space = first.observation_space
+        self.action_space = first.action_space
+        self._active: gym.Env | None = None
+        self._scenario = ""
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        i = int(self.np_random.choice(len(self.names), p=self.probs)) if len(self.names) > 1 else 0
+        self._scenario = self.names[i]
+        self._active = self.envs[self._scenario]
+        obs, info = self._active.reset(seed=int(self.np_random.integers(2**31 - 1)), options=options)
+        info["scenario"] = self._scenario
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        if self._active is None:
+            raise RuntimeError("call reset() before step()")
+        obs, reward, terminated, truncated, info = self._active.step(action)
+        info["scenario"] = self._scenario
+        info["is_success"] = bool(info["overtaken"])
+        return obs, reward, terminated, truncated, info
+
+    def close(self) -> None:
+        for env in self.envs.values():
+            env.close()
+
+
+def scenario_weights(scenario: str = "blocking", passive_fraction: float = 0.25) -> dict[str, float]:
+    """The training mixture: ``scenario`` with a share ``passive_fraction`` of ``passive`` episodes."""
+    if not 0.0 <= passive_fraction <= 1.0:
+        raise ValueError(f"passive_fraction must be in [0, 1], got {passive_fraction}")
+    if scenario == "passive" or passive_fraction == 0.0:
+        return {scenario: 1.0}
+    if passive_fraction == 1.0:
+        return {"passive": 1.0}
+    return {scenario: 1.0 - passive_fraction, "passive": passive_fraction}

@@ -1,0 +1,133 @@
+"""The training command line: ``gp-overtake train`` (also ``python scripts/train_rl.py``).
+
+Train the RL baselines (stable-baselines3 PPO / SAC) on ``Overtake-v0`` and ship them.
+
+    gp-overtake train --algo ppo sac                      # the shipped models
+    gp-overtake train --algo ppo --timesteps 200000 --seed 1 --out /tmp/models
+    gp-overtake train --algo ppo sac --evaluate-only      # the model card's table
+
+Per algorithm this writes ``<out>/<algo>.zip`` (the policy, no replay buffer), ``<out>/<algo>.json``
+(hyperparameters, steps, wall time, seeds, versions, evaluations), and into ``--docs-dir`` the
+learning curve ``<algo>_learning_curve.png`` and SB3's ``<algo>_progress.csv``. SB3's logs
+(``progress.csv``, monitor files, ``evaluations.npz``, checkpoints) go to ``--log-dir/<algo>``.
+With ``--evaluate`` (or ``--evaluate-only``) the models in ``--out`` are run on the benchmark
+families (``--episodes`` seeded episodes each) and the table is written to
+``<docs-dir>/evaluation.md`` and ``evaluation.json``. The work is in :mod:`experiments.rl_training`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+from agents.sb3 import ALGOS, MODELS_DIR
+from experiments import rl_training as rl
+from experiments.benchmark.metrics import Summary
+from experiments.benchmark.report import summary_markdown
+
+DOCS_DIR = Path("docs") / "rl"
+"""Default ``--docs-dir`` (relative to the working directory: run from the repository root)."""
+
+
+def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--algo", nargs="+", choices=ALGOS, default=list(ALGOS))
+    p.add_argument(
+        "--timesteps", nargs="+", type=int, default=None,
+        help=f"one value for all algorithms or one per --algo (default {rl.DEFAULT_TIMESTEPS})",
+    )  # fmt: skip
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-envs", type=int, default=None, help=f"default {rl.DEFAULT_N_ENVS}")
+    p.add_argument("--out", type=Path, default=MODELS_DIR, help="where <algo>.zip / <algo>.json go")
+    p.add_argument("--scenario", default="blocking", help="the training scenario preset")
+    p.add_argument(
+        "--passive-fraction", type=float, default=0.5,
+        help="share of 'passive' episodes mixed into --scenario (0 disables the mixture)",
+    )  # fmt: skip
+    p.add_argument(
+        "--eval-freq", type=int, default=None,
+        help=f"evaluate every N env steps (default {rl.DEFAULT_EVAL_FREQ})",
+    )  # fmt: skip
+    p.add_argument("--eval-episodes", type=int, default=40)
+    p.add_argument("--ship", choices=("best", "final"), default="best", help="checkpoint saved as <algo>.zip")
+    p.add_argument(
+        "--hyperparams", type=json.loads, default={},
+        help='JSON overrides, e.g. \'{"ppo": {"n_steps": 2048}, "sac": {"batch_size": 512}}\'',
+    )  # fmt: skip
+    p.add_argument(
+        "--env-config", type=json.loads, default=None,
+        help="OvertakeConfig overrides of the training envs as JSON (default: none)",
+    )  # fmt: skip
+    p.add_argument("--log-dir", type=Path, default=None, help="SB3 logs (default: a temporary directory)")
+    p.add_argument(
+        "--docs-dir", type=Path, default=DOCS_DIR, help=f"learning curves, evaluation (default {DOCS_DIR})"
+    )
+    p.add_argument("--evaluate", action="store_true", help="evaluate the models on the benchmark families")
+    p.add_argument("--evaluate-only", action="store_true", help="no training; evaluate the models in --out")
+    p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per family")
+    p.add_argument("--families", nargs="+", default=list(rl.EVAL_FAMILIES))
+    p.add_argument("--workers", type=int, default=0, help="evaluation processes (0: in this process)")
+    p.add_argument("--quiet", action="store_true")
+    return p
+
+
+def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> argparse.Namespace:
+    p = build_parser(prog)
+    args = p.parse_args(argv)
+    if args.timesteps is not None and len(args.timesteps) not in (1, len(args.algo)):
+        p.error("--timesteps takes one value or one per --algo")
+    return args
+
+
+def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
+    log_root = args.log_dir or Path(tempfile.mkdtemp(prefix="train_rl_"))
+    results = []
+    for i, algo in enumerate(args.algo):
+        timesteps = None
+        if args.timesteps is not None:
+            timesteps = args.timesteps[0] if len(args.timesteps) == 1 else args.timesteps[i]
+        hp = args.hyperparams.get(algo, {}) if set(args.hyperparams) <= set(ALGOS) else args.hyperparams
+        cfg = rl.TrainConfig(
+            algo=algo, timesteps=timesteps, seed=args.seed, n_envs=args.n_envs, scenario=args.scenario,
+            passive_fraction=args.passive_fraction, hyperparams=hp, eval_freq=args.eval_freq,
+            eval_episodes=args.eval_episodes, ship=args.ship, verbose=not args.quiet,
+            **({} if args.env_config is None else {"env_config": args.env_config}),
+        )  # fmt: skip
+        result = rl.train(cfg, out_dir=args.out, log_dir=log_root / algo, docs_dir=args.docs_dir)
+        m = result.metadata
+        print(
+            f"{algo}: {m['timesteps']} steps in {m['wall_time_s']:.0f} s ({m['steps_per_s']:.0f} steps/s); "
+            f"shipped the {m['shipped']} model -> {result.model_path} "
+            f"({result.model_path.stat().st_size / 1e6:.2f} MB); logs in {result.log_dir}"
+        )
+        results.append(result)
+    return results
+
+
+def evaluate_all(args: argparse.Namespace) -> list[Summary]:
+    specs = [(algo, {"model_path": str(args.out / f"{algo}.zip")}) for algo in args.algo]
+    summaries = rl.evaluate(
+        specs, families=args.families, episodes=args.episodes, seed=args.seed, workers=args.workers
+    )
+    meta = {"episodes per family": args.episodes, "benchmark seed": args.seed, "policies": "deterministic"}
+    table = summary_markdown(summaries, meta)
+    args.docs_dir.mkdir(parents=True, exist_ok=True)
+    (args.docs_dir / "evaluation.md").write_text(table)
+    payload = {"meta": meta, "summaries": [s.to_dict() for s in summaries]}
+    (args.docs_dir / "evaluation.json").write_text(json.dumps(payload, indent=1, default=repr) + "\n")
+    print(table)
+    return summaries
+
+
+def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
+    args = parse_args(argv, prog)
+    if not args.evaluate_only:
+        train_all(args)
+    if args.evaluate or args.evaluate_only:
+        evaluate_all(args)
+    return 0

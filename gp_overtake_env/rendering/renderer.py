@@ -1,0 +1,219 @@
+"""The :class:`Renderer`: one env's frames, from its states, history and an agent's overlay.
+
+The env builds one lazily on the first ``render()`` call::
+
+    renderer = Renderer("rgb_array")            # or "human" (a pygame window)
+    frame = renderer.render(config=cfg, ev_state=(s, d, phi, v), tv_state=(x, vx, y, vy),
+                            history=[(ev_state, tv_state), ...], overlay=None, step=0)
+    renderer.close()
+
+This module imports neither pygame nor highway-env itself: they are imported when the first
+renderer is made (see :func:`load_backend`). ``rgb_array`` draws on an offscreen surface and
+never initialises pygame's display, so it needs no display and no ``SDL_VIDEODRIVER``;
+``human`` opens a window and needs a display (headless, e.g. in tests, set
+``SDL_VIDEODRIVER=offscreen`` or ``dummy`` yourself).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import math
+import os
+import sys
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from gp_overtake_env.config import OvertakeConfig
+from gp_overtake_env.overlay import Overlay
+from gp_overtake_env.rendering.style import RENDER_MODES
+
+if TYPE_CHECKING:
+    from gp_overtake_env.rendering.overlay_draw import OverlayPainter
+    from gp_overtake_env.rendering.scene import History, Scene
+    from gp_overtake_env.rendering.window import Window
+
+__all__ = ["INSTALL_HINT", "Renderer", "live_renderer_count", "load_backend", "require_render_extra"]
+
+INSTALL_HINT = "rendering Overtake-v0 needs pygame and highway-env: pip install 'gp-overtake[render]'"
+_BACKEND_MODULES = ("pygame", "highway_env")
+
+# Many renderers may live at once (vector envs, two envs side by side): counted so that closing
+# one never breaks another, and for tests.
+_LIVE_RENDERERS = 0
+_LIVE_WINDOWS = 0
+
+
+def require_render_extra() -> None:
+    """Raise ``ImportError`` (with the pip command) unless pygame and highway-env are installed.
+
+    Only looks them up: nothing is imported.
+    """
+    missing = [name for name in _BACKEND_MODULES if _find_spec(name) is None]
+    if missing:
+        raise ImportError(f"{INSTALL_HINT} (missing: {', '.join(missing)})")
+
+
+def _find_spec(name: str) -> object | None:
+    try:
+        return importlib.util.find_spec(name)
+    except (ImportError, ValueError):  # a broken or half-imported package
+        return None
+
+
+def load_backend() -> None:
+    """Import pygame and highway-env, quietly; ``ImportError`` with the pip command if that fails.
+
+    ``PYGAME_HIDE_SUPPORT_PROMPT=1`` is set (unless already set) right before pygame's first
+    import, which is the only time pygame reads it: it silences pygame's greeting on stdout.
+    (Gymnasium and highway-env set it too, on their own import.)
+    """
+    if sys.modules.get("pygame") is None:
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    try:
+        import highway_env.road.graphics  # noqa: F401
+        import pygame  # noqa: F401
+    except ImportError as exc:
+        raise ImportError(INSTALL_HINT) from exc
+
+
+def live_renderer_count() -> tuple[int, int]:
+    """``(open renderers, open human windows)`` in this process (for tests and debugging)."""
+    return _LIVE_RENDERERS, _LIVE_WINDOWS
+
+
+def hud_text(step: int, v_ev: float, v_tv: float, gap: float, label: str | None) -> str:
+    """The HUD line: step, both speeds, the gap ``x - s`` and the overlay's label."""
+    text = f"step {step}   EV {v_ev:5.1f} m/s   TV {v_tv:5.1f} m/s   gap x-s {gap:6.1f} m"
+    return f"{text}   {label}" if label else text
+
+
+def _check_size(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 16:
+        raise ValueError(f"{name} must be an integer >= 16 pixels, got {value!r}")
+    return int(value)
+
+
+class Renderer:
+    """Draws one env's frames (``rgb_array``: offscreen, returns ``(H, W, 3)`` uint8; ``human``: a window).
+
+    ``width``/``height`` are the frame size in pixels; ``scaling`` is pixels per metre
+    (default: the road fills 60 % of the height, the rest is verge); ``ev_fraction`` is where
+    the EV sits across the width (the camera follows it, the TV ahead stays in view).
+    The default 1200x160 px at 8 px/m shows 150 m of road: the paper's 80 m start gap and
+    most of a 2 s prediction horizon at 60 m/s fit in one frame.
+    """
+
+    def __init__(
+        self,
+        render_mode: str = "rgb_array",
+        width: int = 1200,
+        height: int = 160,
+        scaling: float | None = None,
+        ev_fraction: float = 0.25,
+        show_hud: bool = True,
+    ) -> None:
+        if render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
+        self.width, self.height = _check_size("width", width), _check_size("height", height)
+        if scaling is not None and not (math.isfinite(scaling) and scaling > 0):
+            raise ValueError(f"scaling must be a positive number of pixels per metre, got {scaling!r}")
+        if not 0.0 <= ev_fraction <= 1.0:
+            raise ValueError(f"ev_fraction must be in [0, 1], got {ev_fraction!r}")
+        self.render_mode = render_mode
+        self.user_scaling = None if scaling is None else float(scaling)
+        self.ev_fraction = float(ev_fraction)
+        self.show_hud = show_hud
+        self._scene: Scene | None = None
+        self._painter: OverlayPainter | None = None
+        self._window: Window | None = None
+        self._open_resources()
+
+    # --- lifecycle ----------------------------------------------------------------------
+    def _open_resources(self) -> Scene:
+        global _LIVE_RENDERERS, _LIVE_WINDOWS
+        load_backend()
+        from gp_overtake_env.rendering.overlay_draw import OverlayPainter
+        from gp_overtake_env.rendering.scene import Scene
+        from gp_overtake_env.rendering.window import Window
+
+        if self.render_mode == "human":
+            self._window = Window((self.width, self.height))
+            _LIVE_WINDOWS += 1
+        # The frame is a plain offscreen surface in both modes; "human" blits it to the window.
+        scene = self._scene = Scene(self.width, self.height, self.user_scaling, self.ev_fraction)
+        self._painter = OverlayPainter(scene)
+        _LIVE_RENDERERS += 1
+        return scene
+
+    def close(self) -> None:
+        """Release this renderer's surfaces (and the display with the last window). Idempotent."""
+        global _LIVE_RENDERERS, _LIVE_WINDOWS
+        if self._scene is None:
+            return
+        self._scene = self._painter = None
+        _LIVE_RENDERERS = max(_LIVE_RENDERERS - 1, 0)
+        if self._window is not None:
+            _LIVE_WINDOWS = max(_LIVE_WINDOWS - 1, 0)
+            # Only the last window closes the display: other human renderers still draw to it.
+            self._window.close(quit_display=_LIVE_WINDOWS == 0)
+            self._window = None
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):  # interpreter shutdown: pygame may already be gone
+            self.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._scene is None
+
+    # --- geometry -----------------------------------------------------------------------
+    @property
+    def scaling(self) -> float:
+        """Pixels per metre of the last frame."""
+        return self._scene.scaling if self._scene is not None else float("nan")
+
+    def world_to_pixel(self, s: ArrayLike, d: ArrayLike) -> np.ndarray:
+        """Pixel coordinates ``(col, row)`` of world points ``(s, d)`` in the last frame (float)."""
+        if self._scene is None:
+            raise RuntimeError("renderer is closed")
+        return self._scene.world_to_pixel(s, d)
+
+    # --- drawing ------------------------------------------------------------------------
+    def render(
+        self,
+        *,
+        config: OvertakeConfig,
+        ev_state: Sequence[float],
+        tv_state: Sequence[float],
+        history: History = (),
+        overlay: Overlay | Mapping[str, object] | None = None,
+        step: int = 0,
+    ) -> np.ndarray | None:
+        """Draw one frame; ``rgb_array`` returns it as ``(H, W, 3)`` uint8, ``human`` shows it and returns None."""
+        # Rendering after close() reopens, like a fresh renderer.
+        scene = self._scene if self._scene is not None else self._open_resources()
+        assert self._painter is not None  # opened with the scene
+        overlay = Overlay.coerce(overlay)
+        s, _, _, v = (float(z) for z in ev_state)
+        x, vx, y, _ = (float(z) for z in tv_state)
+        offscreen = self._window is None  # convert_alpha needs a display mode
+
+        scene.configure(config)
+        scene.follow(s)
+        scene.draw_road()
+        scene.draw_history(history, offscreen)
+        if overlay is not None:
+            self._painter.draw(overlay)
+        scene.draw_cars(ev_state, tv_state, offscreen)
+        scene.draw_offscreen_marker(x, y)
+        if self.show_hud:
+            scene.draw_hud(hud_text(step, v, vx, x - s, overlay.label if overlay is not None else None))
+
+        if self._window is not None:
+            self._window.show(scene.surface, fps=max(1, round(1.0 / float(config.dt))))
+            return None
+        return scene.rgb_array()

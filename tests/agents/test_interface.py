@@ -1,0 +1,61 @@
+"""The one interface, checked on every registered agent: the same errors for the same misuse."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import agents
+import gp_overtake_env  # noqa: F401
+from gp_overtake_env.wrappers import make_rl_env
+
+ALL = sorted(agents.AGENTS)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_act_before_reset_is_a_runtime_error(name):
+    env = gym.make("Overtake-v0", scenario="paper")
+    obs, info = env.reset(seed=0)
+    agent = agents.make(name, env)
+    with pytest.raises(RuntimeError, match="reset"):
+        agent.act(obs, info)
+
+
+@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize(
+    "bad", [np.full(8, np.nan), np.r_[np.zeros(7), np.inf], np.zeros(4), np.zeros((1, 8))]
+)
+def test_a_bad_observation_is_a_value_error_naming_it(name, bad):
+    env = gym.make("Overtake-v0", scenario="paper")
+    obs, info = env.reset(seed=0)
+    agent = agents.make(name, env)
+    agent.reset(seed=0)
+    with pytest.raises(ValueError, match="observation"):
+        agent.act(bad, info)
+    assert np.all(np.isfinite(agent.act(obs, info))), "a good observation still works afterwards"
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_an_env_with_other_spaces_is_refused(name):
+    with pytest.raises(agents.AgentError, match="physical"):
+        agents.make(name, make_rl_env("paper"))
+
+
+def test_the_errors_are_value_errors_of_the_projects_own_type():
+    from gp_overtake_env.errors import OvertakeError
+
+    for cls in (agents.UnknownAgentError, agents.AgentOptionError):
+        assert issubclass(cls, ValueError) and issubclass(cls, OvertakeError)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_loading_a_model_leaves_torchs_global_rng_alone(algo):
+    torch = pytest.importorskip("torch")
+    from agents.sb3 import default_model_path, load_model
+
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    load_model(algo, default_model_path(algo))
+    assert torch.equal(torch.rand(3), expected)

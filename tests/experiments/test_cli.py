@@ -1,0 +1,104 @@
+"""The ``gp-overtake`` dispatcher, the thin scripts, and no process state changed at import."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from experiments import cli
+
+ROOT = Path(__file__).resolve().parents[2]
+WRAPPERS = {
+    "benchmark.py": "experiments.benchmark.cli",
+    "reproduce_paper.py": "experiments.paper",
+    "train_rl.py": "experiments.train_cli",
+    "render_frame.py": "experiments.render",
+}
+
+
+@pytest.mark.parametrize("command", list(cli.COMMANDS))
+def test_every_command_has_its_help(command, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main([command, "--help"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: gp-overtake {command}"), out[:80]
+    assert "--out" in out
+
+
+def test_bench_help_lists_the_benchmark_flags(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["bench", "--help"])
+    out = capsys.readouterr().out
+    for flag in ("--agents", "--families", "--episodes", "--backend", "--address", "--agent-options"):
+        assert flag in out
+
+
+@pytest.mark.parametrize("argv", [["nope"], [], ["--frobnicate"]])
+def test_unknown_or_missing_command_exits_non_zero(argv, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(argv)
+    assert exit_info.value.code not in (0, None)
+    assert "usage: gp-overtake" in capsys.readouterr().err
+
+
+def test_top_level_help_lists_the_commands(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["--help"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in cli.COMMANDS)
+
+
+def test_dispatcher_forwards_the_arguments(monkeypatch):
+    import experiments.render
+
+    seen = {}
+    monkeypatch.setattr(experiments.render, "main", lambda argv, prog: seen.update(argv=argv, prog=prog) or 7)
+    assert cli.main(["render", "--steps", "3"]) == 7
+    assert seen == {"argv": ["--steps", "3"], "prog": "gp-overtake render"}
+
+
+def test_render_command_writes_a_png(tmp_path, capsys):
+    out = tmp_path / "frame.png"
+    assert cli.main(["render", "--out", str(out), "--steps", "3"]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "at step 3" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("script", list(WRAPPERS))
+def test_scripts_are_thin_wrappers(script):
+    text = (ROOT / "scripts" / script).read_text()
+    assert f"from {WRAPPERS[script]} import main" in text
+    assert len(text.splitlines()) <= 12
+
+
+@pytest.mark.slow
+def test_python_dash_m_experiments_runs_the_dispatcher():
+    env = {**os.environ, "SDL_VIDEODRIVER": "offscreen"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "experiments", "paper", "--help"],
+        capture_output=True, text=True, cwd=ROOT, env=env, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "usage: gp-overtake paper" in proc.stdout
+
+
+@pytest.mark.slow
+def test_importing_experiments_changes_no_process_state():
+    code = (
+        "import os, sys\n"
+        "import agents, agents.episode, gp_overtake_env  # the layers below: not tested here\n"
+        "before = dict(os.environ)\n"
+        "import experiments.cli, experiments.paper, experiments.figures, experiments.render\n"
+        "import experiments.benchmark.cli, experiments.train_cli, experiments.rl_training\n"
+        "assert dict(os.environ) == before, set(os.environ.items()) ^ set(before.items())\n"
+        "assert 'matplotlib.pyplot' not in sys.modules\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("SDL_VIDEODRIVER", "MPLBACKEND")}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
+    assert proc.returncode == 0, proc.stderr

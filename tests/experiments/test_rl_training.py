@@ -1,0 +1,146 @@
+"""Training the RL baselines (``experiments.rl_training``): the scenario mixture, seeded training, the CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import agents  # noqa: E402
+import gp_overtake_env  # noqa: E402, F401  (registers Overtake-v0)
+from agents.episode import run_episode  # noqa: E402
+from agents.sb3 import ALGOS, load_model  # noqa: E402
+from experiments import rl_training as rl  # noqa: E402
+from experiments import train_cli  # noqa: E402
+from gp_overtake_env.config import RewardWeights  # noqa: E402
+
+TINY = {
+    "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 2},
+    "sac": {
+        "learning_starts": 100,
+        "batch_size": 32,
+        "buffer_size": 2_000,
+        "policy_kwargs": {"net_arch": [32, 32]},
+    },
+}
+
+
+def test_scenario_mixture_is_seeded_and_mixes():
+    env = rl.ScenarioMixture(rl.scenario_weights("blocking", 0.5))
+    drawn = []
+    for seed in range(40):
+        obs, info = env.reset(seed=seed)
+        obs2, info2 = env.reset(seed=seed)
+        np.testing.assert_array_equal(obs, obs2)
+        assert info["scenario"] == info2["scenario"]
+        drawn.append(info["scenario"])
+    assert set(drawn) == {"blocking", "passive"}
+    _, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info["is_success"] is False
+
+
+def test_scenario_weights_and_bad_mixtures():
+    assert rl.scenario_weights("blocking", 0.0) == {"blocking": 1.0}
+    assert rl.scenario_weights("blocking", 1.0) == {"passive": 1.0}
+    assert rl.scenario_weights("weaver", 0.25) == {"weaver": 0.75, "passive": 0.25}
+    with pytest.raises(ValueError):
+        rl.scenario_weights("blocking", 1.5)
+    with pytest.raises(ValueError, match="unknown scenario"):
+        rl.ScenarioMixture({"nope": 1.0})
+    with pytest.raises(ValueError, match="all be 0"):
+        rl.ScenarioMixture({"blocking": 0.0})
+    with pytest.raises(RuntimeError, match="reset"):
+        rl.ScenarioMixture({"blocking": 1.0}).step(np.zeros(2, dtype=np.float32))
+
+
+def test_train_config_defaults_and_validation():
+    cfg = rl.TrainConfig(algo="sac", seed=4)
+    assert (cfg.timesteps, cfg.n_envs, cfg.eval_freq, cfg.eval_seed) == (
+        rl.DEFAULT_TIMESTEPS["sac"], rl.DEFAULT_N_ENVS["sac"], rl.DEFAULT_EVAL_FREQ["sac"], 10_004,
+    )  # fmt: skip
+    assert rl.TrainConfig(algo="ppo", hyperparams={"n_steps": 8}).resolved_hyperparams()["n_steps"] == 8
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        rl.TrainConfig(algo="dqn")
+    with pytest.raises(ValueError, match="ship"):
+        rl.TrainConfig(algo="ppo", ship="latest")
+
+
+def test_cli_parses_the_documented_flags(tmp_path):
+    args = train_cli.parse_args(
+        ["--algo", "sac", "--timesteps", "300", "--seed", "2", "--out", str(tmp_path), "--evaluate-only",
+         "--families", "blocking", "passive", "--episodes", "3", "--hyperparams", '{"sac": {"batch_size": 8}}']
+    )  # fmt: skip
+    assert args.algo == ["sac"] and args.timesteps == [300] and args.seed == 2 and args.evaluate_only
+    assert args.families == ["blocking", "passive"] and args.hyperparams == {"sac": {"batch_size": 8}}
+    defaults = train_cli.parse_args([])
+    assert defaults.algo == list(ALGOS) and defaults.families == list(rl.EVAL_FAMILIES)
+    with pytest.raises(SystemExit):
+        train_cli.parse_args(["--algo", "ppo", "sac", "--timesteps", "1", "2", "3"])
+
+
+@pytest.mark.slow
+def test_tiny_training_run_end_to_end(tmp_path):
+    out, docs = tmp_path / "models", tmp_path / "docs"
+    argv = [
+        "--algo", "ppo", "sac", "--timesteps", "256", "300", "--n-envs", "2", "--seed", "3",
+        "--out", str(out), "--docs-dir", str(docs), "--log-dir", str(tmp_path / "logs"),
+        "--eval-freq", "128", "--eval-episodes", "2", "--hyperparams", json.dumps(TINY), "--quiet",
+        "--evaluate", "--families", "passive", "--episodes", "2",
+    ]  # fmt: skip
+    assert train_cli.main(argv) == 0
+    for algo in ALGOS:
+        meta = json.loads((out / f"{algo}.json").read_text())
+        assert meta["timesteps"] >= 256 and meta["seed"] == 3 and meta["n_envs"] == 2
+        assert meta["eval_seed"] == 10_003 and meta["eval"]["freq_steps"] == 128
+        assert meta["scenario_mix"] == {"blocking": 0.5, "passive": 0.5}
+        assert meta["env_config"] == {}
+        assert meta["reward_weights"] == dataclasses.asdict(RewardWeights())
+        assert meta["versions"]["stable_baselines3"]
+        assert meta["evaluations"] and meta["evaluations"][0]["timesteps"] == 128
+        assert (docs / f"{algo}_learning_curve.png").stat().st_size > 0
+        assert (tmp_path / "logs" / algo / "progress.csv").is_file()
+        env = gym.make("Overtake-v0", scenario="passive")
+        agent = agents.make(algo, env, model_path=str(out / f"{algo}.zip"))
+        episode = run_episode(env, agent, seed=0)
+        low, high = env.action_space.low, env.action_space.high
+        assert np.all(episode.actions >= low) and np.all(episode.actions <= high)
+    evaluation = json.loads((docs / "evaluation.json").read_text())
+    assert [(s["agent"], s["family"], s["n"]) for s in evaluation["summaries"]] == [
+        ("ppo", "passive", 2), ("sac", "passive", 2),
+    ]  # fmt: skip
+    assert "| ppo | 2 |" in (docs / "evaluation.md").read_text()
+
+
+@pytest.mark.slow
+def test_training_is_seeded(tmp_path):
+    import torch
+
+    params = []
+    for run in ("a", "b"):
+        cfg = rl.TrainConfig(
+            algo="ppo", timesteps=128, n_envs=2, seed=5, hyperparams=TINY["ppo"], eval_freq=128,
+            eval_episodes=1, verbose=False,
+        )  # fmt: skip
+        result = rl.train(cfg, out_dir=tmp_path / run, log_dir=tmp_path / f"logs_{run}")
+        params.append(load_model("ppo", result.model_path).policy.state_dict())
+    assert params[0].keys() == params[1].keys()
+    for key in params[0]:
+        assert torch.equal(params[0][key], params[1][key]), key
+
+
+@pytest.mark.slow
+def test_training_leaves_the_thread_settings_alone(tmp_path):
+    import torch
+
+    before = torch.get_num_threads()
+    cfg = rl.TrainConfig(
+        algo="ppo", timesteps=64, n_envs=1, seed=0, hyperparams=TINY["ppo"], eval_freq=64, eval_episodes=1,
+        verbose=False,
+    )  # fmt: skip
+    rl.train(cfg, out_dir=tmp_path, log_dir=tmp_path / "logs")
+    assert torch.get_num_threads() == before

@@ -1,0 +1,28 @@
+"""README.md's tables of scenarios, reward terms, config keys and opponents are generated from the code."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from gp_overtake_env import docs
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+@pytest.mark.parametrize("name", list(docs.TABLES))
+def test_readme_table_is_generated_and_current(name):
+    text = README.read_text(encoding="utf-8")
+    begin, end = docs.markers(name)
+    found = docs.find_region(text, name)
+    assert found is not None, (
+        f"README.md has no generated {name!r} table: add the lines\n{begin}\n{end}\n"
+        f"where it belongs and run `{docs.REGEN_COMMAND}`"
+    )
+    assert text.count(begin) == 1 and text.count(end) == 1, (
+        f"README.md marks the {name!r} table more than once"
+    )
+    assert found == docs.region(name), (
+        f"README.md's {name!r} table is out of date with the code; run `{docs.REGEN_COMMAND}`"
+    )

@@ -29,7 +29,9 @@ def test_every_overtaker_passes_the_paper_blocker_cleanly(name):
     info, steps, actions, ev = _episode(env, agent)
     assert info["overtaken"] and not info["collision"] and not info["off_road"]
     cfg = env.unwrapped.config
-    assert np.all(actions >= np.array(cfg.ev_u_min) - 1e-9) and np.all(actions <= np.array(cfg.ev_u_max) + 1e-9)
+    assert np.all(actions >= np.array(cfg.ev_u_min) - 1e-9) and np.all(
+        actions <= np.array(cfg.ev_u_max) + 1e-9
+    )
     assert np.max(np.abs(ev[:, 1])) <= cfg.d_max
     assert steps < gp_overtake_env.MAX_EPISODE_STEPS, "passed before the time limit"
 

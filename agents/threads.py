@@ -58,9 +58,9 @@ class limit_threads:  # noqa: N801 - used like a function, as threadpoolctl.thre
 class ThreadScope:
     """A reusable, cheap scope: ``with scope:`` limits the threads to ``n`` and restores them after.
 
-    The library scan (threadpoolctl's controller, ~1 ms) happens once, at the first use, when the
-    agent has loaded what it needs; each later entry costs tens of microseconds. ``n=None`` makes
-    it a no-op.
+    threadpoolctl's library scan (the costly part) happens once, at the first use, when the agent
+    has loaded what it needs; each later entry only sets and restores the limits. ``n=None``
+    makes it a no-op.
     """
 
     def __init__(self, n: int | None) -> None:

@@ -26,3 +26,14 @@ def test_readme_table_is_generated_and_current(name):
     assert found == docs.region(name), (
         f"README.md's {name!r} table is out of date with the code; run `{docs.REGEN_COMMAND}`"
     )
+
+
+@pytest.mark.slow
+def test_readme_paper_ablation_table_is_current():
+    """The ablation table reruns 12 deterministic paper episodes (no timings in it)."""
+    from experiments.paper_ablations import REGION, ablation_table, replace_region
+
+    text = README.read_text()
+    assert replace_region(text, REGION, ablation_table()) == text, (
+        "README's ablation table is stale: run python -m experiments.paper_ablations --write README.md"
+    )

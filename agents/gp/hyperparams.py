@@ -40,7 +40,8 @@ _LOG_2PI = math.log(2.0 * math.pi)
 
 @dataclass(frozen=True)
 class FitBounds:
-    """Multiplicative box around ``init`` and prior widths (natural-log units).
+    """Multiplicative box around the prior centre (``prior``, default ``init``) and prior widths
+    (natural-log units).
 
     Lengthscales lie in ``[ell0 / ell_factor, ell0 * ell_factor]``, signal variances in
     ``[sf2_0 / signal_factor, sf2_0 * signal_factor]``, noise variances in
@@ -143,6 +144,17 @@ def _neg_lml_tied(
     return _GaussianNLL.apply(A[None], ys[None]) + 0.5 * n * log_sf2.sum()
 
 
+def _log_parameters(h: GPHyperparameters, tie_outputs: bool) -> list[np.ndarray]:
+    """``[log lengthscales, log signal variances, log noise (variances or tied ratio)]``."""
+    if tie_outputs:
+        return [
+            np.log(h.lengthscales).mean(axis=0),
+            np.log(h.signal_var),
+            np.array(np.log(h.noise_var / h.signal_var).mean()),
+        ]
+    return [np.log(h.lengthscales), np.log(h.signal_var), np.log(h.noise_var)]
+
+
 def fit_hyperparameters(
     X: np.ndarray,
     Y: np.ndarray,
@@ -155,12 +167,13 @@ def fit_hyperparameters(
     bounds: FitBounds | None = None,
     lr: float = 0.05,
     max_points: int | None = None,
+    prior: GPHyperparameters | None = None,
 ) -> GPHyperparameters:
     """Fit the hyperparameters to data ``X (n, D)``, ``Y (n, 4)`` by maximising the marginal likelihood.
 
     Args:
         X, Y: GP inputs and targets (the residuals the GP learns).
-        init: starting point, prior centre and bound centre (warm start: pass the current ones).
+        init: the starting point (warm start: pass the current ones).
         iters: L-BFGS iterations (one ``step`` with ``max_iter=iters``) or Adam steps.
         method: ``"lbfgs"`` (default; strong-Wolfe line search) or ``"adam"``.
         tie_outputs: one lengthscale vector and noise ratio for all outputs (see module doc).
@@ -169,6 +182,9 @@ def fit_hyperparameters(
         bounds: boxes and prior widths; default :class:`FitBounds`.
         lr: Adam learning rate (log-parameter units).
         max_points: fit on the newest ``max_points`` rows only (cost is cubic in n).
+        prior: centre of the prior and of the bounds (default: ``init``). Repeated refits must
+            pass the *configured* defaults here and warm-start from the last fit with ``init``:
+            centring on the last fit lets the bounds drift without limit from refit to refit.
 
     Returns:
         The fitted :class:`GPHyperparameters`; ``init`` itself if the data set has fewer than 2
@@ -191,21 +207,20 @@ def fit_hyperparameters(
     )  # (D,n,n)
     Yt = torch.from_numpy(np.ascontiguousarray(Y.T))
 
-    if tie_outputs:
-        centres = [
-            np.log(init.lengthscales).mean(axis=0),
-            np.log(init.signal_var),
-            np.array(np.log(init.noise_var / init.signal_var).mean()),
-        ]
-        nll: Callable[..., torch.Tensor] = _neg_lml_tied
-    else:
-        centres = [np.log(init.lengthscales), np.log(init.signal_var), np.log(init.noise_var)]
-        nll = _neg_lml_independent
+    centre_of = prior or init
+    nll: Callable[..., torch.Tensor] = _neg_lml_tied if tie_outputs else _neg_lml_independent
+    centres, starts = _log_parameters(centre_of, tie_outputs), _log_parameters(init, tie_outputs)
     widths = [math.log(b.ell_factor), math.log(b.signal_factor), math.log(b.noise_factor)]
     stds = [b.ell_prior_std, b.signal_prior_std, b.noise_prior_std]
     c_t = [torch.from_numpy(np.asarray(c, dtype=np.float64)) for c in centres]
-    # unconstrained u; log p = centre + width * tanh(u / width) (identity near the centre)
-    us = [torch.zeros_like(c, dtype=f64, requires_grad=True) for c in c_t]
+    # unconstrained u; log p = centre + width * tanh(u / width) (identity near the centre): the
+    # bounds are hard. The start is ``init`` pulled just inside the box around the prior centre.
+    us = [
+        torch.from_numpy(np.asarray(w * np.arctanh(np.clip((np.asarray(s, float) - c) / w, -0.999, 0.999))))
+        .to(f64)
+        .requires_grad_(True)
+        for s, c, w in zip(starts, centres, widths, strict=True)
+    ]
     n = X.shape[0]
 
     def logs() -> list[torch.Tensor]:

@@ -275,7 +275,7 @@ class OnlineGP:
         """Add one point ``x (D,)``, ``y (4,)``; evicts the oldest point when full. O(n^2).
 
         At capacity the factor alternates between two preallocated buffers (a fresh 1.3 MB
-        array per step costs ~0.5 ms of page faults on this machine), so a :class:`GPCache`
+        array per step pays page faults comparable to the update itself), so a :class:`GPCache`
         is valid until the next call of ``add`` only.
         """
         x = np.asarray(x, dtype=np.float64).reshape(-1)

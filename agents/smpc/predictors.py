@@ -139,9 +139,11 @@ class GPPredictor(TVPredictor):
             from agents.gp import fit_hyperparameters
 
             # Tied outputs keep one shared Cholesky factor for the four GPs (4x cheaper sampling).
+            # Warm-started from the last fit; prior and bounds stay around the configured values.
             fitted = fit_hyperparameters(
-                self.gp.X, self.gp.Y, self.gp.hyperparameters, iters=self.fit_iters, tie_outputs=True
-            )
+                self.gp.X, self.gp.Y, self.gp.hyperparameters, iters=self.fit_iters, tie_outputs=True,
+                prior=self.initial_hyperparameters,
+            )  # fmt: skip
             self.gp.set_hyperparameters(fitted)
         self.timings = {"gp_update": (time.perf_counter() - t0) * 1e3}
 

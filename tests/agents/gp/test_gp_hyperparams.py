@@ -69,3 +69,31 @@ def test_tiny_data_stays_in_bounds_and_never_worsens():
         fit_hyperparameters(X, Y, init, method="sgd")
     with pytest.raises(ValueError):
         fit_hyperparameters(X[:, :1], Y, init)
+
+
+def test_online_refits_stay_inside_the_bounds_around_the_configured_defaults():
+    """Centring prior and bounds on the last fit let them drift 15 000x in 30 steps; now they cannot."""
+    import gymnasium as gym
+
+    import agents
+    import gp_overtake_env  # noqa: F401
+    from agents.gp import FitBounds, GPHyperparameters
+
+    env = gym.make("Overtake-v0", scenario="multi_blocker")
+    agent = agents.make("gp_smpc", env, fit_every=5, fit_iters=10)
+    default, bounds = GPHyperparameters(), FitBounds()
+    fits = []
+    for seed in range(3):
+        episode = agents.run_episode(
+            env, agent, seed=seed, callback=lambda step: fits.append(agent.predictor.gp.hyperparameters)
+        )
+        assert episode.outcome != "off_road"
+    tied_ratio = np.log(default.noise_var / default.signal_var).mean()
+    for h in fits:
+        ell = np.log(h.lengthscales) - np.log(default.lengthscales).mean(axis=0)
+        assert np.all(np.abs(ell) <= np.log(bounds.ell_factor) + 1e-9)
+        assert np.all(
+            np.abs(np.log(h.signal_var / default.signal_var)) <= np.log(bounds.signal_factor) + 1e-9
+        )
+        ratio = np.log(h.noise_var / h.signal_var) - tied_ratio
+        assert np.all(np.abs(ratio) <= np.log(bounds.noise_factor) + 1e-9)

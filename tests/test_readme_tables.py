@@ -28,12 +28,12 @@ def test_readme_table_is_generated_and_current(name):
     )
 
 
-@pytest.mark.slow
-def test_readme_paper_ablation_table_is_current():
-    """The ablation table reruns 12 deterministic paper episodes (no timings in it)."""
-    from experiments.paper_ablations import REGION, ablation_table, replace_region
+@pytest.mark.parametrize("name", ["families", pytest.param("paper-ablations", marks=pytest.mark.slow)])
+def test_readme_experiment_table_is_current(name):
+    """The family table and the ablation table (twelve deterministic paper episodes, no timings)."""
+    from experiments.readme import REGEN_COMMAND, REGIONS, replace_region
 
-    text = README.read_text()
-    assert replace_region(text, REGION, ablation_table()) == text, (
-        "README's ablation table is stale: run python -m experiments.paper_ablations --write README.md"
+    text = README.read_text(encoding="utf-8")
+    assert replace_region(text, name, REGIONS[name]()) == text, (
+        f"README's {name!r} table is stale: run {REGEN_COMMAND}"
     )

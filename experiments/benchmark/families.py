@@ -6,18 +6,8 @@ preset's randomiser draws each episode's start (gap, speeds, lateral offsets) an
 parameters from the env's seeded ``np_random``, so an episode is fully named by
 ``(family, seed)``: ``env.reset(seed=seed)`` and ``agent.reset(seed=seed)``.
 
-=================  ================  =========================================================
-family             env scenario      episodes
-=================  ================  =========================================================
-``paper``          ``paper``         the paper's exact setup (deterministic; only the agent's
-                                     own randomness, e.g. GP samples, differs between seeds)
-``blocking``       ``blocking``      random starts around the paper vs the paper blocker
-``multi_blocker``  ``multi_blocker`` random starts; switches side 1-3 times, delayed reaction
-``late_blocker``   ``late_blocker``  random starts; blocks only below a gap of 10-30 m
-``weaver``         ``weaver``        random starts; seeded sinusoidal weaving
-``passive``        ``passive``       random starts; holds its line and speed
-``noisy``          ``noisy``         ``blocking`` with 0.2 (SI) sensor noise on the TV state
-=================  ================  =========================================================
+The families are :data:`FAMILIES` (one per env scenario preset, named alike, and described by
+it); the README's table of them is generated from it (``python -m experiments.readme``).
 
 Seeds: :func:`episode_seeds` derives the episode seeds of a family from the benchmark seed with
 ``numpy.random.SeedSequence([seed, crc32(family name)])``: deterministic, independent between
@@ -53,6 +43,8 @@ class Family:
     description: str = ""
 
     def __post_init__(self) -> None:
+        if self.scenario in SCENARIOS and not self.description:
+            object.__setattr__(self, "description", SCENARIOS[self.scenario].description)
         if self.scenario not in SCENARIOS:
             raise UnknownScenarioError(
                 f"family {self.name!r}: unknown env scenario {self.scenario!r}; valid: {', '.join(SCENARIOS)}"
@@ -79,16 +71,21 @@ def register_family(family: Family) -> Family:
     return family
 
 
-for _family in (
-    Family("paper", "paper", description="The paper's exact, deterministic setup."),
-    Family("blocking", "blocking", description="Random starts vs the paper blocker."),
-    Family("multi_blocker", "multi_blocker", description="Blocker that switches side 1-3 times."),
-    Family("late_blocker", "late_blocker", description="Blocks only below a gap of 10-30 m."),
-    Family("weaver", "weaver", description="Seeded sinusoidal weaving, ignores the EV."),
-    Family("passive", "passive", description="Holds its line and speed."),
-    Family("noisy", "noisy", description="Paper blocker, 0.2 sensor noise on the TV state."),
-):
-    register_family(_family)
+DEFAULT_FAMILIES = ("paper", "blocking", "multi_blocker", "late_blocker", "weaver", "passive", "noisy")
+"""The benchmark's families: the env's scenario presets (``random`` is an alias of ``blocking``)."""
+for _name in DEFAULT_FAMILIES:
+    register_family(Family(_name, _name))
+
+
+def family_table() -> str:
+    """The Markdown table of :data:`FAMILIES` (the README's)."""
+    lines = ["| family | env scenario | config overrides | episodes |", "|---|---|---|---|"]
+    for family in FAMILIES.values():
+        overrides = ", ".join(f"`{k}={v!r}`" for k, v in family.config.items()) or "–"
+        kind = "one deterministic episode" if family.deterministic else "seeded draws"
+        text = family.description.replace("``", "`")  # reST literals to Markdown
+        lines.append(f"| `{family.name}` | `{family.scenario}` | {overrides} | {kind}: {text} |")
+    return "\n".join(lines) + "\n"
 
 
 def get_family(name: str | Family) -> Family:

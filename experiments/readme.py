@@ -1,0 +1,73 @@
+"""The README's experiment tables, generated: the benchmark families and the paper ablations.
+
+    python -m experiments.readme                      # print them
+    python -m experiments.readme --write README.md    # rewrite the marked regions in place
+    python -m experiments.readme --check README.md    # exit 1 if a region is stale
+
+A region is marked ``<!-- BEGIN generated:NAME -->`` / ``<!-- END generated:NAME -->`` (the env's
+tables use the same markers, :mod:`gp_overtake_env.docs`). ``--skip-slow`` leaves the ablation
+table (twelve paper episodes) alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from experiments.benchmark.families import family_table
+
+
+def _ablations() -> str:
+    from experiments.paper_ablations import ablation_table
+
+    return ablation_table()
+
+
+REGIONS: dict[str, Callable[[], str]] = {"families": family_table, "paper-ablations": _ablations}
+SLOW = ("paper-ablations",)
+REGEN_COMMAND = "python -m experiments.readme --write README.md"
+
+
+def replace_region(text: str, name: str, content: str) -> str:
+    """``text`` with the marked region ``name`` replaced by ``content`` (ValueError if unmarked)."""
+    begin, end = f"<!-- BEGIN generated:{name} -->", f"<!-- END generated:{name} -->"
+    i, j = text.find(begin), text.find(end)
+    if i < 0 or j < i:
+        raise ValueError(f"no region {begin} ... {end} in the file")
+    return text[: i + len(begin)] + "\n\n" + content + "\n" + text[j:]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.readme",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--write", type=Path, metavar="README", help="rewrite the marked regions of this file")
+    mode.add_argument("--check", type=Path, metavar="README", help="exit 1 if a marked region is stale")
+    parser.add_argument("--skip-slow", action="store_true", help="leave the ablation table alone")
+    args = parser.parse_args(argv)
+    names = [n for n in REGIONS if not (args.skip_slow and n in SLOW)]
+    tables = {name: REGIONS[name]() for name in names}
+    path = args.write or args.check
+    if path is None:
+        print("\n".join(tables.values()), end="")
+        return 0
+    text = path.read_text(encoding="utf-8")
+    updated = text
+    for name, table in tables.items():
+        updated = replace_region(updated, name, table)
+    if args.write:
+        path.write_text(updated, encoding="utf-8")
+        return 0
+    if updated != text:
+        print(f"{path}: generated tables are stale; run {REGEN_COMMAND}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

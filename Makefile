@@ -33,7 +33,7 @@ dev: $(DEV_STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/gp-overtake paper --out outputs/paper
 	$(VENV)/bin/gp-overtake bench --families paper,blocking,multi_blocker,noisy --episodes 20 \
-		--out outputs/demo_bench --no-progress
+		--out outputs/demo_bench --no-progress --overwrite
 
 test: $(DEV_STAMP)
 	$(PY) -m pytest -n 2 -q
@@ -58,10 +58,10 @@ bench-agent: $(STAMP)
 	$(PY) scripts/bench_agent.py
 
 bench: $(DEV_STAMP)
-	$(VENV)/bin/gp-overtake bench --out outputs/bench
+	$(VENV)/bin/gp-overtake bench --out outputs/bench --overwrite
 
 train-rl: $(DEV_STAMP)
-	$(VENV)/bin/gp-overtake train --algo ppo sac
+	$(VENV)/bin/gp-overtake train --algo ppo sac --docs-dir docs/rl
 
 clean:
 	rm -rf $(VENV) outputs .pytest_cache .ruff_cache .mypy_cache

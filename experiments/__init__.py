@@ -5,7 +5,8 @@ one closed loop in :func:`agents.episode.run_episode`) -> ``experiments`` -> ``s
 
 * :mod:`experiments.benchmark` — scenario families, episode records, parallel runner, metrics, reports;
 * :mod:`experiments.paper` — the paper's overtake, its summary and figures (:mod:`experiments.figures`);
-* :mod:`experiments.rl_training` — training the RL baselines (:mod:`experiments.scenario_mixture`);
+* :mod:`experiments.rl_training` — training the RL baselines (:mod:`experiments.scenario_mixture`,
+  :mod:`experiments.learning_curves`);
 * :mod:`experiments.render` — a frame with a demo overlay;
 * :mod:`experiments.cli` — the ``gp-overtake`` command (``paper``, ``bench``, ``train``, ``render``).
 """

@@ -7,8 +7,10 @@
   in the shots shaded gray.
 * :func:`save_video` — the rendered frames as ``episode.mp4``.
 
-``episode`` is an :class:`agents.episode.Episode` run with ``keep_diagnostics=True`` (one
-:class:`agents.smpc.agent.SMPCDiagnostics` per step). The figures are drawn with matplotlib's
+``episode`` is an :class:`agents.episode.Episode` run with ``keep_diagnostics=True``. The
+prediction overlays need an SMPC agent's diagnostics (:class:`agents.smpc.agent.SMPCDiagnostics`:
+``tv_mean``/``tv_var``/``tv_samples``, ``plan_states``, ``constraint_rows``, ``case``); for
+another agent each panel shows what its diagnostics have (at least the vehicles). The figures are drawn with matplotlib's
 object API (:class:`~matplotlib.figure.Figure`, no pyplot): no backend is selected and no
 global state changes.
 """
@@ -32,7 +34,7 @@ TV_COLOR = "tab:red"
 
 def pick_shot_steps(summary: dict[str, Any], n_steps: int, count: int = 6) -> list[int]:
     """Steps worth showing: first constraint, before/at/after the switch, the pass, the end."""
-    cases = summary.get("cases", "")
+    cases = summary.get("cases") or ""
     first_active = next((k for k, c in enumerate(cases) if c != "A"), 0)
     switch = summary.get("switch_step") or (first_active + n_steps) // 2
     passing = summary.get("pass_step") or n_steps - 1
@@ -72,17 +74,12 @@ def _draw_constraint(ax: Axes, row: np.ndarray, s_lo: float, s_hi: float) -> Non
     ax.plot(s, -(q_x * s + q_t) / q_y, color="k", ls="--", lw=1, label="constraint (step 1)")
 
 
-def plot_shots(episode: Episode, cfg: Any, steps: list[int], path: Path, fade: int = 6) -> None:
-    """The shots figure: one panel per step in ``steps``."""
-    ev, tv = episode.ev_states, episode.tv_states
-    fig = Figure(figsize=(9, 1.55 * len(steps) + 0.6))
-    axes = np.atleast_1d(fig.subplots(len(steps), 1, sharey=True, squeeze=False)[:, 0])
-    for ax, k in zip(axes, steps, strict=True):
-        diag: Any = episode.diagnostics[k]
-        s_lo, s_hi = ev[k, 0] - 15.0, max(ev[k, 0], tv[k, 0]) + 75.0
-        _draw_road(ax, cfg, s_lo, s_hi)
+def _draw_prediction(ax: Axes, diag: Any, s_lo: float, s_hi: float) -> None:
+    """The SMPC overlays of one step, those the diagnostics have: TV band, samples and mean, EV plan, constraint."""
+    mean, var = getattr(diag, "tv_mean", None), getattr(diag, "tv_var", None)
+    if mean is not None and var is not None:
         # 2-sigma band of the TV's lateral motion along its predicted mean.
-        mean, sigma = diag.tv_mean, np.sqrt(np.maximum(diag.tv_var, 0.0))
+        sigma = np.sqrt(np.maximum(var, 0.0))
         ax.fill_between(
             mean[:, 0],
             mean[:, 2] - 2 * sigma[:, 2],
@@ -92,34 +89,44 @@ def plot_shots(episode: Episode, cfg: Any, steps: list[int], path: Path, fade: i
             lw=0,
             label="TV 2σ (lateral)",
         )
-        if diag.tv_samples is not None:
-            for sample in diag.tv_samples[:20]:
-                ax.plot(sample[:, 0], sample[:, 2], color=TV_COLOR, lw=0.4, alpha=0.35)
+        samples = getattr(diag, "tv_samples", None)
+        for sample in samples[:20] if samples is not None else []:
+            ax.plot(sample[:, 0], sample[:, 2], color=TV_COLOR, lw=0.4, alpha=0.35)
         ax.plot(mean[:, 0], mean[:, 2], color=TV_COLOR, ls="--", lw=1.2, label="TV prediction")
-        ax.plot(
-            diag.plan_states[:, 0],
-            diag.plan_states[:, 1],
-            color=EV_COLOR,
-            ls="--",
-            lw=1.2,
-            marker=".",
-            ms=3,
-            label="EV plan",
-        )
-        active = np.flatnonzero(np.any(diag.constraint_rows != 0, axis=1))
+    plan = getattr(diag, "plan_states", None)
+    if plan is not None:
+        ax.plot(plan[:, 0], plan[:, 1], color=EV_COLOR, ls="--", lw=1.2, marker=".", ms=3, label="EV plan")
+    rows = getattr(diag, "constraint_rows", None)
+    if rows is not None:
+        active = np.flatnonzero(np.any(rows != 0, axis=1))
         if len(active):
-            _draw_constraint(ax, diag.constraint_rows[active[0]], s_lo, s_hi)
+            _draw_constraint(ax, rows[active[0]], s_lo, s_hi)
+
+
+def plot_shots(episode: Episode, cfg: Any, steps: list[int], path: Path, fade: int = 6) -> None:
+    """The shots figure: one panel per step in ``steps``."""
+    ev, tv = episode.ev_states, episode.tv_states
+    fig = Figure(figsize=(9, 1.55 * len(steps) + 0.6))
+    axes = np.atleast_1d(fig.subplots(len(steps), 1, sharey=True, squeeze=False)[:, 0])
+    for ax, k in zip(axes, steps, strict=True):
+        diag: Any = episode.diagnostics[k] if k < len(episode.diagnostics) else None
+        s_lo, s_hi = ev[k, 0] - 15.0, max(ev[k, 0], tv[k, 0]) + 75.0
+        _draw_road(ax, cfg, s_lo, s_hi)
+        _draw_prediction(ax, diag, s_lo, s_hi)
         for j in range(max(0, k - fade), k + 1):
             alpha = 0.15 + 0.85 * (j - (k - fade)) / fade if j < k else 1.0
             _box(ax, ev[j, 0], ev[j, 1], ev[j, 2], cfg, EV_COLOR, alpha * 0.6)
             _box(ax, *tv_pose(tv[j]), cfg, TV_COLOR, alpha * 0.6)
         ax.set_ylabel("d [m]")
-        ax.text(0.005, 0.92, f"step {k}  case {diag.case}", transform=ax.transAxes, fontsize=8, va="top",
+        case = getattr(diag, "case", None)
+        label = f"step {k}" + (f"  case {case}" if case else "")
+        ax.text(0.005, 0.92, label, transform=ax.transAxes, fontsize=8, va="top",
                 bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})  # fmt: skip
         ax.set_aspect("auto")
     axes[-1].set_xlabel("s [m]")
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=4, fontsize=8, frameon=False)
+    if handles:
+        fig.legend(handles, labels, loc="upper center", ncol=4, fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0, 1, 0.97))
     fig.savefig(path, dpi=140)
 
@@ -171,7 +178,9 @@ def save_video(frames: list[np.ndarray], cfg: Any, out_dir: Path) -> str | None:
         return None
     from gymnasium.utils.save_video import save_video as gym_save_video
 
-    fps = int(round(1.0 / cfg.dt))
+    from gp_overtake_env.env import render_fps
+
+    fps = render_fps(cfg.dt)  # the env's own frame rate, real time
     gym_save_video(frames, str(out_dir), name_prefix="episode", fps=fps, episode_trigger=lambda _: True)
     produced = out_dir / "episode-episode-0.mp4"
     target = out_dir / "episode.mp4"

@@ -48,6 +48,7 @@ import numpy as np
 from agents.sb3 import ALGOS, MODELS_DIR, SB3_CLASSES, import_sb3
 from agents.threads import limit_threads
 from experiments.benchmark.metrics import Summary
+from experiments.learning_curves import plot_learning_curve, read_evaluations
 from experiments.scenario_mixture import ScenarioMixture, scenario_weights
 from gp_overtake_env.config import OvertakeConfig
 
@@ -143,6 +144,22 @@ class TrainResult:
     metadata: dict[str, Any]
 
 
+def _make_stop_callback(total: int) -> Any:
+    """A callback that ends training once ``total`` env steps are done (mid-rollout for PPO)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class StopAtTimesteps(BaseCallback):
+        def _on_step(self) -> bool:
+            return self.num_timesteps < total
+
+    return StopAtTimesteps()
+
+
+def rollout_size(cfg: TrainConfig, hp: Mapping[str, Any]) -> int | None:
+    """Env steps per PPO update (``n_steps * n_envs``); None for SAC (it learns every step)."""
+    return int(hp["n_steps"]) * int(cfg.n_envs or DEFAULT_N_ENVS[cfg.algo]) if cfg.algo == "ppo" else None
+
+
 def _make_eval_callback_class() -> type:
     from stable_baselines3.common.callbacks import EvalCallback
 
@@ -183,9 +200,12 @@ def train(
 ) -> TrainResult:
     """Train ``cfg.algo``; write ``out_dir/<algo>.zip`` + ``<algo>.json`` and the learning curve.
 
+    Trains exactly ``cfg.timesteps`` env steps (rounded up to a multiple of ``n_envs``; PPO's last,
+    partial rollout is not learned from: metadata ``timesteps_learned_from``).
     ``log_dir`` (default: a new temporary directory) gets SB3's ``progress.csv``, the monitor
-    files, ``evaluations.npz`` and the best/final checkpoints;
-    ``docs_dir`` (if given) gets ``<algo>_learning_curve.png`` and a copy of ``progress.csv``.
+    files, ``evaluations.npz``, the best/final checkpoints and ``learning_curve.png``;
+    ``docs_dir`` (if given) gets copies: ``<algo>_learning_curve.png``, ``<algo>_progress.csv``.
+    Nothing else is written.
     """
     import_sb3()
     import torch  # noqa: F401  (imported first, so that limit_threads limits it)
@@ -240,8 +260,21 @@ def _train(
         verbose=1 if cfg.verbose else 0,
     )
     log_interval = 1 if cfg.algo == "ppo" else 50
+    callbacks: list[Any] = [callback]
+    per_update = rollout_size(cfg, hp)
+    learned_from = timesteps
+    if per_update is not None and timesteps % per_update:
+        # PPO collects whole rollouts: stop at the requested step instead of finishing the last one
+        # (its partial data is not learned from: an update needs the whole rollout).
+        callbacks.append(_make_stop_callback(timesteps))
+        learned_from = timesteps - timesteps % per_update
+        if cfg.verbose:
+            print(
+                f"note: ppo learns from whole rollouts of {per_update} steps (n_steps * n_envs): the last "
+                f"{timesteps - learned_from} of the {timesteps} steps are taken but not learned from"
+            )
     t0 = time.perf_counter()
-    model.learn(total_timesteps=timesteps, callback=callback, log_interval=log_interval, progress_bar=False)
+    model.learn(total_timesteps=timesteps, callback=callbacks, log_interval=log_interval, progress_bar=False)
     wall = time.perf_counter() - t0
     final_path = log_dir / "final_model.zip"
     model.save(final_path)  # SB3's save never includes the replay buffer (that is save_replay_buffer)
@@ -261,6 +294,7 @@ def _train(
         "vec_env": "DummyVecEnv (Monitor per env)",
         "timesteps_requested": timesteps,
         "timesteps": int(model.num_timesteps),
+        "timesteps_learned_from": int(min(learned_from, model.num_timesteps)),
         "wall_time_s": round(wall, 1),
         "steps_per_s": round(model.num_timesteps / wall, 1),
         "seed": cfg.seed,
@@ -284,12 +318,12 @@ def _train(
     env.close()
     eval_env.close()
 
-    curve_path = None
+    curve_path = plot_learning_curve(log_dir, log_dir / "learning_curve.png", cfg.algo)
     if docs_dir is not None:
         docs_dir = Path(docs_dir)
         docs_dir.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(log_dir / "progress.csv", docs_dir / f"{cfg.algo}_progress.csv")
-        curve_path = plot_learning_curve(log_dir, docs_dir / f"{cfg.algo}_learning_curve.png", cfg.algo)
+        curve_path = Path(shutil.copyfile(curve_path, docs_dir / f"{cfg.algo}_learning_curve.png"))
     return TrainResult(model_path, metadata_path, curve_path, log_dir, metadata)
 
 
@@ -299,70 +333,6 @@ def _sb3_kwargs(hp: Mapping[str, Any]) -> dict[str, Any]:
     if "policy_kwargs" in out:
         out["policy_kwargs"] = dict(out["policy_kwargs"])
     return out
-
-
-def read_evaluations(path: Path) -> list[dict[str, Any]]:
-    """The evaluations of SB3's ``EvalCallback`` (``evaluations.npz``), one dict per evaluation."""
-    if not path.is_file():
-        return []
-    data = np.load(path)
-    out = []
-    for i, step in enumerate(data["timesteps"]):
-        row = {
-            "timesteps": int(step),
-            "mean_reward": round(float(np.mean(data["results"][i])), 3),
-            "std_reward": round(float(np.std(data["results"][i])), 3),
-            "mean_ep_length": round(float(np.mean(data["ep_lengths"][i])), 1),
-        }
-        if "successes" in data.files and len(data["successes"]):
-            row["success_rate"] = round(float(np.mean(data["successes"][i])), 3)
-        out.append(row)
-    return out
-
-
-def plot_learning_curve(
-    log_dir: str | Path, path: str | Path, algo: str = "", title: str | None = None
-) -> Path:
-    """Episode return and success rate vs environment steps: training (``progress.csv``) and evaluation."""
-    import pandas as pd
-    from matplotlib.figure import Figure
-
-    log_dir, path = Path(log_dir), Path(path)
-    progress = pd.read_csv(log_dir / "progress.csv")
-    evaluations = read_evaluations(log_dir / "evaluations.npz")
-    fig = Figure(figsize=(7, 6))  # the object API: no pyplot, no backend selection
-    ax_r, ax_s = fig.subplots(2, 1, sharex=True)
-    steps = progress.get("time/total_timesteps")
-    if steps is not None and "rollout/ep_rew_mean" in progress:
-        rows = progress["rollout/ep_rew_mean"].notna()
-        ax_r.plot(steps[rows], progress["rollout/ep_rew_mean"][rows], label="training (last 100 episodes)")
-        if "rollout/success_rate" in progress:
-            ax_s.plot(
-                steps[rows], progress["rollout/success_rate"][rows], label="training (last 100 episodes)"
-            )
-    if evaluations:
-        t = np.array([e["timesteps"] for e in evaluations])
-        m = np.array([e["mean_reward"] for e in evaluations])
-        s = np.array([e["std_reward"] for e in evaluations])
-        ax_r.plot(t, m, "o-", ms=3, label="evaluation (deterministic, ±1 std)")
-        ax_r.fill_between(t, m - s, m + s, alpha=0.2, color="C1")
-        best = int(np.argmax(m))  # the checkpoint EvalCallback keeps as best_model.zip (first maximum)
-        ax_r.plot(t[best], m[best], "*", ms=14, color="C3", label="best evaluation (best_model.zip)")
-        if "success_rate" in evaluations[0]:
-            rate = np.array([e["success_rate"] for e in evaluations])
-            ax_s.plot(t, rate, "o-", ms=3, label="evaluation (deterministic)")
-            ax_s.plot(t[best], rate[best], "*", ms=14, color="C3", label="best evaluation")
-    ax_r.set_ylabel("episode return")
-    ax_s.set_ylabel("overtake success rate")
-    ax_s.set_ylim(-0.02, 1.02)
-    ax_s.set_xlabel("environment steps")
-    ax_r.set_title(title if title is not None else f"{algo.upper()} on Overtake-v0".strip())
-    for ax in (ax_r, ax_s):
-        ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
 
 
 EVAL_FAMILIES = ("blocking", "passive", "multi_blocker", "late_blocker", "weaver", "noisy")

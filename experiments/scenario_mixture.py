@@ -21,6 +21,7 @@ class ScenarioMixture(gym.Env):
     and that scenario's env is reset with a seed drawn from the same generator, so an episode
     follows from the seed alone. ``info["scenario"]`` names it; ``info["is_success"]`` is
     ``info["overtaken"]`` (what SB3's loggers and ``EvalCallback`` count as a success).
+    ``reset(options=...)`` is handed to the drawn env, which accepts only ``None`` or ``{}``.
     """
 
     metadata = {"render_modes": []}

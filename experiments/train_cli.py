@@ -6,13 +6,19 @@ Train the RL baselines (stable-baselines3 PPO / SAC) on ``Overtake-v0`` and ship
     gp-overtake train --algo ppo --timesteps 200000 --seed 1 --out /tmp/models
     gp-overtake train --algo ppo sac --evaluate-only      # the model card's table
 
-Per algorithm this writes ``<out>/<algo>.zip`` (the policy, no replay buffer), ``<out>/<algo>.json``
-(hyperparameters, steps, wall time, seeds, versions, evaluations), and into ``--docs-dir`` the
-learning curve ``<algo>_learning_curve.png`` and SB3's ``<algo>_progress.csv``. SB3's logs
-(``progress.csv``, monitor files, ``evaluations.npz``, checkpoints) go to ``--log-dir/<algo>``.
+    gp-overtake train --algo ppo sac --docs-dir docs/rl   # also refresh the model card's files
+
+Per algorithm this writes ``<out>/<algo>.zip`` (the policy, no replay buffer) and
+``<out>/<algo>.json`` (hyperparameters, steps, wall time, seeds, versions, evaluations). SB3's
+logs (``progress.csv``, monitor files, ``evaluations.npz``, checkpoints) and the learning curve
+``learning_curve.png`` go to ``--log-dir/<algo>`` (default: a new temporary directory). Only
+with ``--docs-dir`` are the learning curve and ``progress.csv`` copied there
+(``<algo>_learning_curve.png``, ``<algo>_progress.csv``). ``--timesteps`` env steps are taken,
+no more (PPO's last partial rollout is not learned from; see ``timesteps_learned_from``).
 With ``--evaluate`` (or ``--evaluate-only``) the models in ``--out`` are run on the benchmark
-families (``--episodes`` seeded episodes each) and the table is written to
-``<docs-dir>/evaluation.md`` and ``evaluation.json``. The work is in :mod:`experiments.rl_training`.
+families (``--episodes`` seeded episodes each) and the table is written to ``evaluation.md``
+and ``evaluation.json`` in ``--docs-dir`` (default: ``--out``). The work is in
+:mod:`experiments.rl_training`.
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ from experiments.benchmark.metrics import Summary
 from experiments.benchmark.report import summary_markdown
 
 DOCS_DIR = Path("docs") / "rl"
-"""Default ``--docs-dir`` (relative to the working directory: run from the repository root)."""
+"""Where the model card's files live (pass ``--docs-dir docs/rl`` from the repository root)."""
 
 
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
@@ -65,8 +71,9 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument("--log-dir", type=Path, default=None, help="SB3 logs (default: a temporary directory)")
     p.add_argument(
-        "--docs-dir", type=Path, default=DOCS_DIR, help=f"learning curves, evaluation (default {DOCS_DIR})"
-    )
+        "--docs-dir", type=Path, default=None,
+        help=f"also copy learning curves there, and write the evaluation there (e.g. {DOCS_DIR}; default none)",
+    )  # fmt: skip
     p.add_argument("--evaluate", action="store_true", help="evaluate the models on the benchmark families")
     p.add_argument("--evaluate-only", action="store_true", help="no training; evaluate the models in --out")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per family")
@@ -81,6 +88,10 @@ def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> ar
     args = p.parse_args(argv)
     if args.timesteps is not None and len(args.timesteps) not in (1, len(args.algo)):
         p.error("--timesteps takes one value or one per --algo")
+    if args.timesteps is not None and min(args.timesteps) < 1:
+        p.error("--timesteps must be >= 1")
+    if args.n_envs is not None and args.n_envs < 1:
+        p.error("--n-envs must be >= 1")
     return args
 
 
@@ -116,10 +127,11 @@ def evaluate_all(args: argparse.Namespace) -> list[Summary]:
     )
     meta = {"episodes per family": args.episodes, "benchmark seed": args.seed, "policies": "deterministic"}
     table = summary_markdown(summaries, meta)
-    args.docs_dir.mkdir(parents=True, exist_ok=True)
-    (args.docs_dir / "evaluation.md").write_text(table)
+    target: Path = args.docs_dir if args.docs_dir is not None else args.out
+    target.mkdir(parents=True, exist_ok=True)
+    (target / "evaluation.md").write_text(table)
     payload = {"meta": meta, "summaries": [s.to_dict() for s in summaries]}
-    (args.docs_dir / "evaluation.json").write_text(json.dumps(payload, indent=1, default=repr) + "\n")
+    (target / "evaluation.json").write_text(json.dumps(payload, indent=1, default=repr) + "\n")
     print(table)
     return summaries
 

@@ -5,10 +5,15 @@ One job per module:
 * :mod:`~experiments.benchmark.families` — the scenario families, seeded distributions of episodes;
 * :mod:`~experiments.benchmark.rollout` — one episode of one agent (:func:`agents.episode.run_episode`)
   -> an :class:`EpisodeRecord`;
-* :mod:`~experiments.benchmark.runner` — many episodes in parallel (process pool or Ray);
+* :mod:`~experiments.benchmark.runner` — many episodes in parallel (process pool or Ray), with
+  :mod:`~experiments.benchmark.supervisor` (timeouts, retries of dead workers),
+  :mod:`~experiments.benchmark.pool` and :mod:`~experiments.benchmark.ray_backend`;
 * :mod:`~experiments.benchmark.metrics` — aggregation per (agent, family) with confidence intervals;
-* :mod:`~experiments.benchmark.report` — CSV / JSON / Markdown tables and plots;
-* :mod:`~experiments.benchmark.cli` — the command line, ``gp-overtake bench``.
+* :mod:`~experiments.benchmark.store` — the output directory: ``run.json``, the ``episodes.jsonl``
+  journal, resume, comparison of two runs;
+* :mod:`~experiments.benchmark.report` — JSONL / CSV / Markdown tables and plots;
+* :mod:`~experiments.benchmark.cli` and :mod:`~experiments.benchmark.sweep` — the command line,
+  ``gp-overtake bench``.
 
     from experiments.benchmark import run_benchmark, write_report
     records = run_benchmark([("rule", {}), ("mpc", {})], ["blocking", "passive"], episodes=100, seed=0)
@@ -32,10 +37,19 @@ from experiments.benchmark.rollout import (
     RecordOutcome,
     record_episode,
 )
-from experiments.benchmark.runner import BACKENDS, Backend, Task, available_agents, run_benchmark
+from experiments.benchmark.runner import (
+    BACKENDS,
+    DEFAULT_EPISODE_TIMEOUT,
+    Backend,
+    Task,
+    available_agents,
+    run_benchmark,
+)
+from experiments.benchmark.store import compare_runs, read_records
 
 __all__ = [
     "BACKENDS",
+    "DEFAULT_EPISODE_TIMEOUT",
     "FAMILIES",
     "OUTCOMES",
     "TIMING_FIELDS",
@@ -48,9 +62,11 @@ __all__ = [
     "Task",
     "UnknownFamilyError",
     "available_agents",
+    "compare_runs",
     "episode_seeds",
     "get_family",
     "rate_ci",
+    "read_records",
     "record_episode",
     "register_family",
     "run_benchmark",

@@ -2,18 +2,32 @@
 
 Benchmark the controllers over the scenario families.
 
-Every agent faces the same seeded episodes of every family; the outputs go to ``--out``:
-``episodes.csv``, ``episodes.json``, ``summary.md``, ``summary.json``, ``rates.png``,
-``step_time.png``, ``coverage.png`` (see :mod:`experiments.benchmark.report`). The summary table is
-printed at the end.
+Every agent faces the same seeded episodes of every family. Outputs in ``--out``:
+``episodes.jsonl`` (one record per line, appended as each episode ends), ``timings.jsonl``
+(their wall times, apart), ``episodes.csv``, ``timings.csv``, ``summary.md``, ``summary.json``,
+``rates.png``, ``step_time.png``, ``coverage.png`` and ``run.json`` (the run's parameters). The
+summary table is printed at the end.
 
     gp-overtake bench --out outputs/bench                  # make bench: all agents, 100 episodes
     gp-overtake bench --agents rule,idle,mpc --families blocking,passive --episodes 20
     gp-overtake bench --agents gp_smpc,smpc_fixed --agent-options '{"gp_smpc": {"beta": 0.99}}'
+    gp-overtake bench --out outputs/bench --resume         # continue an interrupted run
+    gp-overtake bench --out outputs/bench --compare outputs/bench_again   # same results?
 
 ``--agents`` defaults to every registered agent that can be built here; one that cannot (e.g.
 an RL agent without its trained model) is skipped with a note. An agent named explicitly that
 cannot be built is an error.
+
+Faults: an episode running over ``--episode-timeout`` seconds (default 300) has its worker
+killed and becomes an ``error`` record; a worker that dies has its episode retried once; errors
+are counted apart from the trials. Ctrl-C stops the workers, keeps every finished episode,
+writes the summary of those and prints the command that resumes the run. An ``--out`` that
+holds another run is refused unless ``--resume`` (same parameters: read from its ``run.json``
+when not given) or ``--overwrite`` (its old outputs are removed first).
+
+Exit status: 0 all episodes ran without error; 1 some episodes errored (their count is printed)
+or ``--compare`` found differences; 2 a usage or setup error (bad flags, unusable ``--out``, a
+run that cannot be resumed, a Ray cluster that does not answer), nothing run; 130 interrupted.
 
 A large sweep on a Ray cluster (``pip install -e ".[distributed]"`` on every node, same code
 and environment)::
@@ -25,36 +39,53 @@ and environment)::
     # from the head node (or any node of the cluster)
     gp-overtake bench --backend ray --address auto --episodes 1000 --out outputs/bench_1000
 
-Each chunk of episodes is one single-CPU Ray task; the records are identical to a local run
-with the same ``--seed`` (only the timings differ). Without ``--address``, ``--backend ray``
-starts a local Ray with ``--workers`` CPUs.
+Each worker is a single-CPU Ray actor (default: one per CPU of the cluster); the records are
+identical to a local run with the same ``--seed`` (only the timings differ). Without
+``--address``, ``--backend ray`` starts a local Ray with ``--workers`` CPUs.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, NoReturn
 
 import agents
+from experiments.benchmark.errors import SetupError
 from experiments.benchmark.families import FAMILIES
-from experiments.benchmark.metrics import summarize
-from experiments.benchmark.report import markdown_table, summary_row, write_report
-from experiments.benchmark.runner import BACKENDS, available_agents, check_agent, run_benchmark
+from experiments.benchmark.runner import BACKENDS, DEFAULT_EPISODE_TIMEOUT, available_agents, check_agent
 from experiments.headless import headless_defaults
+
+DEFAULTS: dict[str, Any] = {"episodes": 100, "seed": 0, "agent_options": {}}
+"""Defaults of the run parameters a resumed run takes from its ``run.json`` instead."""
+
+
+class UsageError(SetupError):
+    """A bad combination of flags or names found after parsing (exit status 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line on stderr, exit status 2
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def _csv_list(text: str) -> list[str]:
     return [item.strip() for item in text.split(",") if item.strip()]
 
 
+def _json_object(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON ({exc.msg} at character {exc.pos})") from None
+
+
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     """The argument parser of ``gp-overtake bench``."""
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog=prog,
         description="Benchmark the controllers over the scenario families.",
         epilog=__doc__.split("\n\n", 2)[2] if __doc__ else None,
@@ -69,15 +100,15 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
         default=None,
         help=f"comma-separated families (default: all: {','.join(FAMILIES)})",
     )
-    p.add_argument("--episodes", type=int, default=100, help="episodes per agent and family (default 100)")
+    p.add_argument("--episodes", type=int, default=None, help="episodes per agent and family (default 100)")
     p.add_argument(
-        "--seed", type=int, default=0, help="benchmark seed: the episode seeds derive from it (default 0)"
+        "--seed", type=int, default=None, help="benchmark seed: the episode seeds derive from it (default 0)"
     )
     p.add_argument(
         "--workers",
         type=int,
         default=None,
-        help="worker processes / local Ray CPUs (default: cpu count; 0: in-process)",
+        help="worker processes / Ray actors (default: cpu count, a cluster's CPUs; 0: in-process, no timeout)",
     )
     p.add_argument("--backend", choices=BACKENDS, default="pool", help="pool (local processes) or ray")
     p.add_argument(
@@ -86,25 +117,64 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p.add_argument(
         "--out", type=Path, default=Path("outputs/bench"), help="output directory (default outputs/bench)"
     )
-    p.add_argument("--agent-options", type=json.loads, default={}, help='JSON: {"agent": {"option": value}}')
+    p.add_argument(
+        "--agent-options", type=_json_object, default=None, help='JSON: {"agent": {"option": value}}'
+    )
     p.add_argument("--chunk-size", type=int, default=None, help="episodes per task (default: automatic)")
+    p.add_argument(
+        "--episode-timeout",
+        type=float,
+        default=DEFAULT_EPISODE_TIMEOUT,
+        help=f"seconds one episode may run before it is an error (default {DEFAULT_EPISODE_TIMEOUT:g})",
+    )
+    p.add_argument(
+        "--resume", action="store_true", help="continue the run in --out (skips finished episodes)"
+    )
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace the run in --out (its outputs are removed)"
+    )
+    p.add_argument("--retry-errors", action="store_true", help="with --resume: run the error episodes again")
+    p.add_argument(
+        "--compare", type=Path, default=None, metavar="OTHER_OUT",
+        help="only compare the results in --out with those in OTHER_OUT (timings aside); exit 1 if they differ",
+    )  # fmt: skip
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
+def _duplicates(items: Sequence[str]) -> list[str]:
+    return sorted({x for x in items if items.count(x) > 1})
+
+
 def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> argparse.Namespace:
-    """The parsed and checked arguments of ``gp-overtake bench``."""
+    """The parsed and checked arguments of ``gp-overtake bench`` (a bad flag: one line, exit status 2)."""
     p = build_parser(prog)
     args = p.parse_args(argv)
-    if args.episodes < 1:
-        p.error("--episodes must be >= 1")
-    if args.seed < 0:
-        p.error("--seed must be >= 0")
-    if args.workers is not None and args.workers < 0:
-        p.error("--workers must be >= 0")
-    if not isinstance(args.agent_options, dict) or not all(
-        isinstance(v, dict) for v in args.agent_options.values()
+    checks = [
+        (args.episodes is not None and args.episodes < 1, "--episodes must be >= 1"),
+        (args.seed is not None and args.seed < 0, "--seed must be >= 0"),
+        (args.workers is not None and args.workers < 0, "--workers must be >= 0"),
+        (args.chunk_size is not None and args.chunk_size < 1, "--chunk-size must be >= 1"),
+        (not args.episode_timeout > 0, "--episode-timeout must be > 0 seconds"),
+        (args.address is not None and args.backend != "ray", "--address is for --backend ray"),
+        (args.resume and args.overwrite, "--resume and --overwrite exclude each other"),
+        (args.retry_errors and not args.resume, "--retry-errors goes with --resume"),
+        (args.agents == [], "--agents is empty: name at least one agent"),
+        (args.families == [], "--families is empty: name at least one family"),
+    ]
+    for bad, message in checks:
+        if bad:
+            p.error(message)
+    for flag, items in (("--agents", args.agents), ("--families", args.families)):
+        if items and _duplicates(items):
+            p.error(f"{flag} lists {', '.join(_duplicates(items))} more than once")
+    bad_families = [f for f in args.families or [] if f not in FAMILIES]
+    if bad_families:
+        p.error(f"unknown family {', '.join(bad_families)}; valid families are: {', '.join(FAMILIES)}")
+    options = args.agent_options
+    if options is not None and (
+        not isinstance(options, dict) or not all(isinstance(v, dict) for v in options.values())
     ):
         p.error('--agent-options must be a JSON object of objects, e.g. \'{"gp_smpc": {"beta": 0.99}}\'')
     return args
@@ -112,71 +182,48 @@ def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> ar
 
 def select_agents(args: argparse.Namespace) -> list[str]:
     """The agents to run: explicit ones must build; the default skips unbuildable ones with a note."""
-    unknown = [n for n in args.agent_options if n not in agents.AGENTS]
+    options = args.agent_options or {}
+    unknown = [n for n in options if n not in agents.AGENTS]
     if unknown:
-        raise SystemExit(
-            f"error: --agent-options names unknown agent(s) {unknown}; registered: {', '.join(agents.AGENTS)}"
+        raise UsageError(
+            f"--agent-options names unknown agent(s) {unknown}; registered: {', '.join(agents.AGENTS)}"
         )
     if args.agents is None:
         names, skipped = available_agents()
         for name, reason in skipped.items():
             print(f"note: skipping agent {name!r} (cannot be built here: {reason})", file=sys.stderr)
         if not names:
-            raise SystemExit("error: no registered agent can be built")
+            raise UsageError("no registered agent can be built")
     else:
         names = args.agents
         for name in names:
             if name not in agents.AGENTS:
-                raise SystemExit(
-                    f"error: unknown agent {name!r}; registered agents are: {', '.join(agents.AGENTS)}"
-                )
+                raise UsageError(f"unknown agent {name!r}; registered agents are: {', '.join(agents.AGENTS)}")
     for name in names:
         try:
-            check_agent(name, args.agent_options.get(name, {}))
+            check_agent(name, options.get(name, {}))
         except Exception as exc:
-            raise SystemExit(f"error: agent {name!r} cannot be built: {type(exc).__name__}: {exc}") from exc
-    for name in args.agent_options:
+            raise UsageError(f"agent {name!r} cannot be built: {type(exc).__name__}: {exc}") from exc
+    for name in options:
         if name not in names:
             print(f"note: --agent-options for {name!r} ignored (agent not selected)", file=sys.stderr)
     return names
 
 
 def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
+    """``gp-overtake bench``; the exit status (see the module doc)."""
     args = parse_args(argv, prog)
     headless_defaults()
-    families = args.families or list(FAMILIES)
-    bad = [f for f in families if f not in FAMILIES]
-    if bad:
-        raise SystemExit(f"error: unknown family {bad}; valid families are: {', '.join(FAMILIES)}")
-    names = select_agents(args)
-    specs = [(n, args.agent_options.get(n, {})) for n in names]
-    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
-    print(
-        f"benchmark: agents {names}, families {families}, {args.episodes} episodes each, seed {args.seed}, "
-        f"backend {args.backend}, {workers} workers"
-    )
-    t0 = time.perf_counter()
-    records = run_benchmark(
-        specs, families, args.episodes, seed=args.seed, workers=workers, backend=args.backend,
-        address=args.address, progress=not args.no_progress, chunk_size=args.chunk_size, check=False,
-    )  # fmt: skip
-    wall = time.perf_counter() - t0
-    meta = {
-        "agents": ",".join(names), "families": ",".join(families), "episodes": args.episodes,
-        "seed": args.seed, "backend": args.backend, "workers": workers, "wall_s": round(wall, 1),
-        "agent_options": json.dumps(args.agent_options, sort_keys=True),
-    }  # fmt: skip
-    paths = write_report(
-        records, args.out, meta=meta, plots=not args.no_plots, agents=names, families=families
-    )
-    summaries = summarize(records, pool_families=len(families) > 1, agents=names, families=families)
-    for family in [*families, "all"]:
-        rows = [summary_row(s) for s in summaries if s.family == family]
-        if rows:
-            print(f"\n## {family}\n")
-            print(markdown_table(rows))
-    errors = sum(r.outcome == "error" for r in records)
-    print(
-        f"\n{len(records)} episodes in {wall:.1f} s ({errors} errors); wrote {', '.join(str(p) for p in paths.values())}"
-    )
-    return 0
+    from experiments.benchmark import sweep
+
+    name = prog or "gp-overtake bench"
+    try:
+        if args.compare is not None:
+            return sweep.compare(args.out, args.compare)
+        return sweep.run(args, name)
+    except SetupError as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # before the first episode or while writing the report
+        print(f"{name}: interrupted", file=sys.stderr)
+        return 130

@@ -1,21 +1,28 @@
 """Aggregation of episode records per (agent, family): the benchmark's metrics. Pure functions.
 
-Definitions (``n`` = all episodes of the group, errors included):
+Definitions. ``episodes`` = all records of the group; ``errors`` = those with outcome ``error``
+(the agent raised, the episode timed out, or its worker died): they are not trials — they say
+nothing about the controller's driving — and are counted apart, never as failures. ``n`` =
+the **distinct trials** among the others (:func:`distinct_trials`): on a deterministic family
+(:attr:`~experiments.benchmark.families.Family.deterministic`, e.g. ``paper``) episodes whose
+records are identical apart from the seed (and the timings) are one trial — a deterministic agent
+on a deterministic scenario repeats one episode, whatever its seed; an agent that samples (e.g.
+``gp_smpc``) gives distinct records and distinct trials. On the other families every seed is
+its own start, hence its own trial.
 
-* **Outcome rates** ``success`` (overtaken), ``collision``, ``off_road``, ``timeout``, ``error``:
-  ``k / n``; they sum to 1 (an episode whose agent raised counts as ``error``, never as a
-  success). Each comes with a two-sided 95 % interval, :func:`rate_ci`: the **Wilson score
+* **Outcome rates** ``success`` (overtaken), ``collision``, ``off_road``, ``timeout``:
+  ``k / n``; they sum to 1 (or there is no trial). Each comes with a two-sided 95 % interval,
+  :func:`rate_ci`: the **Wilson score
   interval** for ``0 < k < n``; for ``k = 0`` the **rule of three**, ``[0, 3/n]`` (the
   one-sided 95 % upper bound for zero events in ``n`` trials: ``(1 - p)^n = 0.05`` gives
   ``p ≈ 3/n``), and mirrored ``[1 - 3/n, 1]`` for ``k = n``. The Markdown report shows the
   collision rate as ``k/n (≤ upper bound)``.
 * **Time to overtake** [s]: mean and median over the successful episodes.
 * **Fallbacks / QP failures**: per step = total count / total steps; per episode = mean count
-  per episode; and the share of episodes with at least one (with its interval). Over the
-  episodes that did not error.
+  per episode; and the share of episodes with at least one (with its interval). Over the trials.
 * **Chance-constraint violation**: the rollout counts, per horizon step ``k``, how often the
   true TV position fell inside the predicted ``beta``-ellipse (:mod:`experiments.benchmark.rollout`).
-  Pooled over all episodes, steps and ``k``: ``coverage = covered / total`` and the empirical
+  Pooled over all trials, steps and ``k``: ``coverage = covered / total`` and the empirical
   **violation rate** ``1 - coverage``, to be compared with the nominal ``1 - beta``; per-``k``
   coverage is kept for the plot. Its interval treats the entries as independent, which they
   are not (successive predictions overlap), so it is optimistic: read it as a rough guide.
@@ -23,13 +30,15 @@ Definitions (``n`` = all episodes of the group, errors included):
 * **Controller step time** [ms]: the median of the per-episode medians of ``agent.act`` and
   the median of the per-episode 95th percentiles (the typical tail; per-step times are not
   kept); the GP (``gp_update + sampling``) and QP parts: medians of the per-episode medians.
+  Over every episode that did not error (a repeated episode is a new measurement of the time).
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
@@ -113,12 +122,15 @@ class Summary:
     agent: str
     family: str
     n: int
+    """Distinct trials (see the module doc): the denominator of the rates."""
     success: RateCI
     collision: RateCI
     off_road: RateCI
     timeout: RateCI
-    error: RateCI
     errors: int
+    """Episodes with outcome ``error``: not trials, counted apart."""
+    episodes: int
+    """All records of the group (errors and repeated episodes included)."""
     steps: int
     time_to_overtake_mean: float | None
     time_to_overtake_median: float | None
@@ -165,13 +177,43 @@ def pool_coverage(records: Iterable[EpisodeRecord]) -> list[list[int]]:
     return pooled
 
 
-def summarize_group(agent: str, family: str, records: Sequence[EpisodeRecord]) -> Summary:
-    """The :class:`Summary` of one group of records."""
-    n = len(records)
-    count: defaultdict[str, int] = defaultdict(int)
+def deterministic_families() -> set[str]:
+    """The registered families whose episodes all start alike (:data:`~experiments.benchmark.families.FAMILIES`)."""
+    from experiments.benchmark.families import FAMILIES
+
+    return {name for name, family in FAMILIES.items() if family.deterministic}
+
+
+def distinct_trials(records: Iterable[EpisodeRecord], deterministic: Collection[str]) -> list[EpisodeRecord]:
+    """The records that are trials: no errors, and on a family in ``deterministic`` one per distinct record (seed and timings aside)."""
+    seen: set[str] = set()
+    out = []
     for rec in records:
+        if rec.outcome == "error":
+            continue
+        if rec.family in deterministic:
+            key = json.dumps({k: v for k, v in rec.comparable().items() if k != "seed"}, default=repr)
+            if key in seen:
+                continue
+            seen.add(key)
+        out.append(rec)
+    return out
+
+
+def summarize_group(
+    agent: str, family: str, records: Sequence[EpisodeRecord], deterministic: Collection[str] | None = None
+) -> Summary:
+    """The :class:`Summary` of one group of records (``deterministic``: default the registered deterministic families)."""
+    if deterministic is None:
+        deterministic = deterministic_families()
+    trials = distinct_trials(records, deterministic)
+    n = len(trials)
+    count: defaultdict[str, int] = defaultdict(int)
+    for rec in trials:
         count[rec.outcome] += 1
-    valid = [r for r in records if r.outcome != "error"]
+    errors_n = sum(r.outcome == "error" for r in records)
+    measured = [r for r in records if r.outcome != "error"]  # timings: every run is a measurement
+    valid = trials
     steps = sum(r.steps for r in valid)
     tto = [r.time_to_overtake for r in valid if r.outcome == "overtaken" and r.time_to_overtake is not None]
 
@@ -188,7 +230,7 @@ def summarize_group(agent: str, family: str, records: Sequence[EpisodeRecord]) -
 
     betas = {r.beta for r in records if r.beta is not None}
     beta = betas.pop() if len(betas) == 1 else None
-    pooled = pool_coverage(records)
+    pooled = pool_coverage(valid)
     covered, total = sum(c for c, _ in pooled), sum(t for _, t in pooled)
     clearances = [r.min_clearance for r in valid if r.min_clearance is not None]
     errors = sorted({r.error for r in records if r.error})
@@ -197,7 +239,7 @@ def summarize_group(agent: str, family: str, records: Sequence[EpisodeRecord]) -
         agent=agent, family=family, n=n,
         success=rate_ci(count["overtaken"], n), collision=rate_ci(count["collision"], n),
         off_road=rate_ci(count["off_road"], n), timeout=rate_ci(count["timeout"], n),
-        error=rate_ci(count["error"], n), errors=count["error"], steps=steps,
+        errors=errors_n, episodes=len(records), steps=steps,
         time_to_overtake_mean=_mean(tto), time_to_overtake_median=_median(tto),
         fallbacks_per_step=per_step("fallbacks"), fallbacks_per_episode=per_episode("fallbacks"),
         fallback_episodes=rate_ci(sum(r.fallbacks > 0 for r in valid), len(valid)),
@@ -207,10 +249,10 @@ def summarize_group(agent: str, family: str, records: Sequence[EpisodeRecord]) -
         coverage=covered / total if total else None,
         violation=rate_ci(total - covered, total) if total else None, coverage_per_k=pooled,
         mean_abs_da=weighted("mean_abs_da"), mean_abs_ddelta=weighted("mean_abs_ddelta"),
-        act_ms_median=_median([r.act_ms_median for r in valid if r.act_ms_median is not None]),
-        act_ms_p95=_median([r.act_ms_p95 for r in valid if r.act_ms_p95 is not None]),
-        gp_ms_median=_median([r.gp_ms_median for r in valid if r.gp_ms_median is not None]),
-        qp_ms_median=_median([r.qp_ms_median for r in valid if r.qp_ms_median is not None]),
+        act_ms_median=_median([r.act_ms_median for r in measured if r.act_ms_median is not None]),
+        act_ms_p95=_median([r.act_ms_p95 for r in measured if r.act_ms_p95 is not None]),
+        gp_ms_median=_median([r.gp_ms_median for r in measured if r.gp_ms_median is not None]),
+        qp_ms_median=_median([r.qp_ms_median for r in measured if r.qp_ms_median is not None]),
         min_clearance=min(clearances) if clearances else None,
         min_clearance_median=_median(clearances), mean_speed=weighted("mean_speed"),
         error_messages=errors[:5],
@@ -222,13 +264,17 @@ def summarize(
     pool_families: bool = False,
     agents: Sequence[str] | None = None,
     families: Sequence[str] | None = None,
+    deterministic: Collection[str] | None = None,
 ) -> list[Summary]:
     """One :class:`Summary` per (agent, family), grouped by family.
 
     Order: ``agents`` / ``families`` first (if given), then the others in first-seen order.
     ``pool_families=True`` adds, per agent, a group ``family="all"`` over all its records.
+    ``deterministic``: the families whose repeated episodes are one trial (default: the
+    registered deterministic ones, :func:`deterministic_families`).
     """
     records = list(records)
+    det = deterministic_families() if deterministic is None else set(deterministic)
     groups: dict[tuple[str, str], list[EpisodeRecord]] = {}
     agent_order: list[str] = list(agents or [])
     family_order: list[str] = list(families or [])
@@ -239,11 +285,14 @@ def summarize(
         if rec.family not in family_order:
             family_order.append(rec.family)
     out = [
-        summarize_group(a, f, groups[(a, f)]) for f in family_order for a in agent_order if (a, f) in groups
+        summarize_group(a, f, groups[(a, f)], det)
+        for f in family_order
+        for a in agent_order
+        if (a, f) in groups
     ]
     if pool_families:
         for a in agent_order:
             mine = [r for r in records if r.agent == a]
             if mine:
-                out.append(summarize_group(a, "all", mine))
+                out.append(summarize_group(a, "all", mine, det))
     return out

@@ -1,11 +1,13 @@
-"""Benchmark output: ``episodes.csv``, ``episodes.json``, ``summary.md``/``summary.json`` and plots.
+"""Benchmark output: the episodes (JSONL, CSV), their timings apart, ``summary.md``/``.json`` and plots.
 
 :func:`write_report` writes to a directory:
 
-* ``episodes.csv`` — one row per episode, a column per :class:`EpisodeRecord` field
-  (:data:`CSV_COLUMNS`; ``coverage`` as
-  ``"c1/t1 c2/t2 ..."`` per horizon step, ``agent_options`` as JSON);
-* ``episodes.json`` — the full records (a list of objects);
+* ``episodes.jsonl`` / ``timings.jsonl`` — the records without / only with their timing fields,
+  sorted (:mod:`experiments.benchmark.store`, which also appends to them during a run);
+* ``episodes.csv`` — one row per episode, a column per :class:`EpisodeRecord` field except the
+  timings (:data:`CSV_COLUMNS`; ``coverage`` as ``"c1/t1 c2/t2 ..."`` per horizon step,
+  ``agent_options`` as JSON): identical between two runs of the same parameters;
+* ``timings.csv`` — ``agent, family, seed`` and the timing fields (:data:`TIMING_COLUMNS`);
 * ``summary.md`` — a Markdown table per family (agents as rows) with the metrics of
   :mod:`experiments.benchmark.metrics`, and
   one over all families; ``summary.json`` — the same numbers (and ``meta``) as JSON;
@@ -13,6 +15,7 @@
 * ``step_time.png`` — the per-episode median controller step time per agent (box plot, log y);
 * ``coverage.png`` — empirical coverage of the predicted ``beta``-ellipse per horizon step vs ``beta``.
 
+Without plots, plots left by an earlier write are removed (none of another run's survives).
 Plain Python ``csv``/``json`` and matplotlib's object API (Agg canvas, no pyplot state).
 """
 
@@ -26,11 +29,18 @@ from pathlib import Path
 from typing import Any
 
 from experiments.benchmark.metrics import Summary, summarize
-from experiments.benchmark.rollout import RECORD_FIELDS, EpisodeRecord
+from experiments.benchmark.rollout import RECORD_FIELDS, TIMING_FIELDS, EpisodeRecord
+from experiments.benchmark.store import PLOTS, read_records, sort_records, write_journals
 
-CSV_COLUMNS = RECORD_FIELDS
-"""The columns of ``episodes.csv``: the fields of :class:`EpisodeRecord`, in order."""
-PLOTS = ("rates.png", "step_time.png", "coverage.png")
+__all__ = [
+    "CSV_COLUMNS", "PLOTS", "TIMING_COLUMNS", "markdown_table", "read_records", "summary_markdown",
+    "summary_row", "write_episodes_csv", "write_report", "write_timings_csv",
+]  # fmt: skip
+
+CSV_COLUMNS = tuple(f for f in RECORD_FIELDS if f not in TIMING_FIELDS)
+"""The columns of ``episodes.csv``: the fields of :class:`EpisodeRecord` but the timings, in order."""
+TIMING_COLUMNS = ("agent", "family", "seed", *TIMING_FIELDS)
+"""The columns of ``timings.csv``."""
 
 
 # --- episodes --------------------------------------------------------------------------------
@@ -44,25 +54,23 @@ def _cell(name: str, value: Any) -> str:
     return repr(value) if isinstance(value, float) else str(value)
 
 
-def write_episodes_csv(records: Sequence[EpisodeRecord], path: str | Path) -> Path:
+def _write_csv(records: Sequence[EpisodeRecord], path: str | Path, columns: Sequence[str]) -> Path:
     path = Path(path)
     with path.open("w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(CSV_COLUMNS)
+        writer.writerow(columns)
         for rec in records:
             data = rec.to_dict()
-            writer.writerow([_cell(c, data.get(c)) for c in CSV_COLUMNS])
+            writer.writerow([_cell(c, data.get(c)) for c in columns])
     return path
 
 
-def write_episodes_json(records: Sequence[EpisodeRecord], path: str | Path) -> Path:
-    path = Path(path)
-    path.write_text(json.dumps([r.to_dict() for r in records], indent=1, default=repr) + "\n")
-    return path
+def write_episodes_csv(records: Sequence[EpisodeRecord], path: str | Path) -> Path:
+    return _write_csv(records, path, CSV_COLUMNS)
 
 
-def read_episodes_json(path: str | Path) -> list[EpisodeRecord]:
-    return [EpisodeRecord.from_dict(d) for d in json.loads(Path(path).read_text())]
+def write_timings_csv(records: Sequence[EpisodeRecord], path: str | Path) -> Path:
+    return _write_csv(records, path, TIMING_COLUMNS)
 
 
 # --- summary table ---------------------------------------------------------------------------
@@ -77,7 +85,7 @@ def _pair(a: float | None, b: float | None, digits: int = 2) -> str:
 
 
 SUMMARY_HEADER = (
-    "agent", "n", "success", "collision", "off-road", "timeout", "errors", "TTO mean / med [s]",
+    "agent", "n", "episodes", "success", "collision", "off-road", "timeout", "errors", "TTO mean / med [s]",
     "min clear. [m]", "fallback /step", "QP fail /step", "CC viol. (1-β)", "mean \\|Δa\\|",
     "mean \\|Δδ\\|", "step ms med / p95", "GP / QP ms",
 )  # fmt: skip
@@ -90,7 +98,7 @@ def summary_row(s: Summary) -> list[str]:
     else:
         violation = "–"
     return [
-        s.agent, str(s.n), s.success.percent(), s.collision.with_upper(), s.off_road.with_upper(),
+        s.agent, str(s.n), str(s.episodes), s.success.percent(), s.collision.with_upper(), s.off_road.with_upper(),
         s.timeout.percent(), str(s.errors), _pair(s.time_to_overtake_mean, s.time_to_overtake_median, 1),
         _num(s.min_clearance), _num(s.fallbacks_per_step, 3), _num(s.qp_failures_per_step, 3), violation,
         _num(s.mean_abs_da), _num(s.mean_abs_ddelta, 4), _pair(s.act_ms_median, s.act_ms_p95, 3),
@@ -121,7 +129,10 @@ def summary_markdown(summaries: Sequence[Summary], meta: Mapping[str, Any] | Non
             "",
         ]
     out += [
-        "Rates over all n episodes with 95 % intervals (Wilson; 0 of n: rule of three, ≤ 3/n). "
+        "Rates over the n distinct trials with 95 % intervals (Wilson; 0 of n: rule of three, ≤ 3/n). "
+        "errors (the agent raised, the episode ran over --episode-timeout, or its worker died twice) are "
+        "not trials: counted apart, never as failures. On a deterministic family (paper) episodes whose "
+        "records are identical apart from the seed are one trial; episodes: all records. "
         "collision / off-road: k/n (≤ 95 % upper bound). TTO: time to overtake over the successes. "
         "min clear.: least body clearance over all episodes. CC viol.: empirical rate at which the true "
         "TV position left the predicted β-ellipse, pooled over steps and horizon (nominal 1-β in "
@@ -269,11 +280,12 @@ def write_report(
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    records = sort_records(records)
     summaries = summarize(records, pool_families=True, agents=agents, families=families)
-    paths = {
-        "episodes.csv": write_episodes_csv(records, out / "episodes.csv"),
-        "episodes.json": write_episodes_json(records, out / "episodes.json"),
-    }
+    paths = write_journals(records, out)
+    paths["episodes.csv"] = write_episodes_csv(records, out / "episodes.csv")
+    paths["timings.csv"] = write_timings_csv(records, out / "timings.csv")
+    (out / "episodes.json").unlink(missing_ok=True)  # the former full-record file: not kept stale
     per_family = [s for s in summaries if s.family != "all"]
     shown = summaries if len({s.family for s in per_family}) > 1 else per_family
     (out / "summary.md").write_text(summary_markdown(shown, meta))
@@ -285,4 +297,7 @@ def write_report(
         paths["rates.png"] = plot_rates(per_family, out / "rates.png")
         paths["step_time.png"] = plot_step_time(records, out / "step_time.png", agents)
         paths["coverage.png"] = plot_coverage(summaries, out / "coverage.png")
+    else:
+        for name in PLOTS:
+            (out / name).unlink(missing_ok=True)
     return paths

@@ -3,101 +3,63 @@
     records = run_benchmark([("gp_smpc", {}), ("mpc", {})], ["blocking", "noisy"],
                             episodes=100, seed=0, workers=8, backend="pool")
 
-Every (agent, family, seed) is one :class:`Task`; tasks are grouped in chunks of consecutive
-episodes of the same agent and family (a worker builds that env and agent once, see
-:mod:`experiments.benchmark.rollout`). Each episode depends only on its (agent, options, family,
-seed), so the records are the same whatever the backend, worker count or chunking: they are
-returned sorted by (agent, family, seed); only the timing fields
+Every (agent, family, seed) is one :class:`~experiments.benchmark.tasks.Task`; tasks are grouped
+in chunks of consecutive episodes of the same agent and family (a worker builds that env and
+agent once, see :mod:`experiments.benchmark.rollout`). Each episode depends only on its (agent,
+options, family, seed), so the records are the same whatever the backend, worker count or
+chunking: they are returned sorted by (agent, family, seed); only the timing fields
 (:data:`~experiments.benchmark.rollout.TIMING_FIELDS`) differ between runs.
+
+Faults stay with the episode that caused them (:mod:`experiments.benchmark.supervisor`): an
+agent that raises gets an ``error`` record; an episode running over ``episode_timeout`` seconds
+gets its worker killed and an ``error`` record; a worker that dies has its episode retried once
+(a second death: an ``error`` record). ``on_record`` is called in this process with every record
+as it arrives (the command line appends it to ``episodes.jsonl``); ``skip`` names episodes
+already done (a resumed run).
 
 Workers limit BLAS/OpenMP and torch to one thread (:func:`agents.threads.limit_threads`) and
 render headless (``SDL_VIDEODRIVER=offscreen``): the problems are small, and threads only
 compete with the other workers. With ``workers=0`` the episodes run in the calling process,
-under the same thread limit, which is lifted when the run ends. The pool uses the ``spawn`` start method (no fork of a parent
-that may hold torch/OpenMP/Ray threads): a script that calls :func:`run_benchmark` must do so
-under ``if __name__ == "__main__":``. A worker that dies (or a task that cannot start) turns its
-episodes into ``error`` records with a warning; it does not stop the sweep.
+under the same thread limit, which is lifted when the run ends; there is no timeout then (a hung
+agent hangs the caller). The pool (:mod:`experiments.benchmark.pool`) uses the ``spawn`` start
+method: a script that calls :func:`run_benchmark` must do so under ``if __name__ == "__main__":``.
 
-Ray (``pip install -e ".[distributed]"``): ``address=None`` starts a local Ray with ``workers``
-CPUs; ``address="auto"`` (or ``"ray://host:10001"``) joins a running cluster, see
-``gp-overtake bench --help``. Each chunk is a ``@ray.remote`` task with one CPU.
+Ray (``pip install -e ".[distributed]"``, :mod:`experiments.benchmark.ray_backend`):
+``address=None`` starts a local Ray with ``workers`` CPUs; ``address="auto"`` (or
+``"ray://host:10001"``) joins a running cluster, see ``gp-overtake bench --help``. Each worker is
+a single-CPU actor.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import warnings
-from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from typing import Any, Literal, get_args
 
 from agents.threads import limit_threads
 from experiments.benchmark.families import episode_seeds, get_family
-from experiments.benchmark.rollout import EpisodeRecord, options_key, record_episode
+from experiments.benchmark.rollout import EpisodeRecord, options_key
+from experiments.benchmark.tasks import WORKER_ENV, Key, Task, run_task
+
+__all__ = [
+    "BACKENDS", "DEFAULT_EPISODE_TIMEOUT", "WORKER_ENV", "AgentSpec", "Backend", "Key", "Task",
+    "agent_labels", "available_agents", "check_agent", "make_tasks", "run_benchmark", "run_tasks",
+]  # fmt: skip
 
 Backend = Literal["pool", "ray"]
 BACKENDS: tuple[Backend, ...] = get_args(Backend)
 AgentSpec = tuple[str, Mapping[str, Any]]
 """``(registered agent name, options)``."""
-WORKER_ENV = {
-    "SDL_VIDEODRIVER": "offscreen",
-    "PYGAME_HIDE_SUPPORT_PROMPT": "1",
-    "MPLBACKEND": "Agg",
-    "OMP_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-    "MKL_NUM_THREADS": "1",
-}
-"""Environment of the workers (defaults set when a worker starts)."""
-
-
-@dataclass(frozen=True)
-class Task:
-    """One episode to run: which agent (and how to import it), which family and seed."""
-
-    label: str
-    """The record's ``agent`` label."""
-    agent_name: str
-    options: Mapping[str, Any]
-    target: str
-    """The registry entry (``"module:Class"``) of ``agent_name``, for workers that lack it."""
-    family: str
-    seed: int
-
-
-# --- worker side ---------------------------------------------------------------------------
-def _init_worker() -> None:
-    for key, value in WORKER_ENV.items():
-        os.environ.setdefault(key, value)
-    limit_threads(1)  # for the whole life of the worker
-
-
-def run_chunk(tasks: Sequence[Task]) -> list[dict[str, Any]]:
-    """Run ``tasks`` in this worker process; the records as dicts (picklable everywhere).
-
-    Sets the worker's environment defaults and keeps its thread limit (pool and Ray workers).
-    """
-    _init_worker()
-    return run_tasks(tasks, repin=True)
+DEFAULT_EPISODE_TIMEOUT = 300.0
+"""Seconds one episode may take before its worker is killed (the slowest agent needs ~10 s)."""
 
 
 def run_tasks(tasks: Sequence[Task], repin: bool = False) -> list[dict[str, Any]]:
-    """Run ``tasks`` one after the other; with ``repin`` re-apply the one-thread limit after each."""
-    import agents
-
-    out = []
-    for task in tasks:
-        if task.agent_name not in agents.AGENTS and task.target:
-            agents.register(task.agent_name, task.target)  # registered in the parent only (e.g. by a test)
-        record = record_episode(task.agent_name, task.options, task.family, task.seed, label=task.label)
-        out.append(record.to_dict())
-        if repin:
-            limit_threads(1)  # an agent may have imported torch meanwhile
-    return out
+    """Run ``tasks`` one after the other in this process; with ``repin`` re-apply the thread limit after each."""
+    return [run_task(task, repin=repin) for task in tasks]
 
 
-# --- parent side ---------------------------------------------------------------------------
 def agent_labels(agent_specs: Sequence[AgentSpec]) -> list[str]:
     """Record labels: the agent's name, or ``name{options}`` when a name is listed twice."""
     names = [name for name, _ in agent_specs]
@@ -158,7 +120,7 @@ def make_tasks(
 
 def _chunks(tasks: list[Task], workers: int, chunk_size: int | None) -> list[list[Task]]:
     if chunk_size is None:
-        # ~4 chunks per worker for load balance, at most 25 episodes each (progress updates).
+        # ~4 chunks per worker for load balance, at most 25 episodes each.
         chunk_size = max(1, min(25, math.ceil(len(tasks) / (4 * max(workers, 1)))))
     out: list[list[Task]] = []
     for task in tasks:  # consecutive tasks of one (agent, family) share a chunk
@@ -174,21 +136,20 @@ def _chunks(tasks: list[Task], workers: int, chunk_size: int | None) -> list[lis
     return out
 
 
-def _error_records(chunk: Sequence[Task], exc: BaseException) -> list[dict[str, Any]]:
-    text = f"{type(exc).__name__}: {exc}"
-    warnings.warn(
-        f"benchmark worker failed on {len(chunk)} episodes ({text}); recorded as errors. With the pool "
-        "backend, call run_benchmark from a script under `if __name__ == '__main__':` (spawn start method).",
-        RuntimeWarning,
-        stacklevel=3,
-    )
-    return [
-        EpisodeRecord(
-            agent=t.label, family=t.family, seed=t.seed, outcome="error", agent_name=t.agent_name,
-            agent_options=dict(t.options), error=f"worker failed: {text}",
-        ).to_dict()
-        for t in chunk
-    ]  # fmt: skip
+def check_run_options(
+    backend: str, address: str | None, workers: int | None, chunk_size: int | None, timeout: float | None
+) -> None:
+    """Raise ``ValueError`` for options that cannot work together (the command line checks the same)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if address is not None and backend != "ray":
+        raise ValueError("an address is for the Ray backend (--backend ray); the pool runs on this machine")
+    if workers is not None and workers < 0:
+        raise ValueError(f"workers must be >= 0, got {workers}")
+    if chunk_size is not None and chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    if timeout is not None and not timeout > 0:
+        raise ValueError(f"episode_timeout must be > 0 (or None for no limit), got {timeout}")
 
 
 def run_benchmark(
@@ -202,117 +163,73 @@ def run_benchmark(
     progress: bool = True,
     chunk_size: int | None = None,
     check: bool = True,
+    episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT,
+    on_record: Callable[[EpisodeRecord], None] | None = None,
+    skip: Collection[Key] = (),
 ) -> list[EpisodeRecord]:
-    """Run ``episodes`` seeded episodes of every family for every agent; records sorted by (agent, family, seed).
+    """Run ``episodes`` seeded episodes of every family for every agent; the new records sorted by (agent, family, seed).
 
-    ``agents``: ``(name, options)`` pairs (or bare names); ``workers``: processes (pool) or CPUs of a
-    local Ray (default ``os.cpu_count()``); ``workers=0`` runs in this process (no pool). With
-    ``check`` every agent is built once here first, so an unknown agent or option fails fast.
+    ``agents``: ``(name, options)`` pairs (or bare names); ``workers``: processes (pool) or actors
+    (Ray; default: ``os.cpu_count()`` here, the cluster's CPUs with an ``address``); ``workers=0``
+    runs in this process (no pool, no timeout). With ``check`` every agent is built once here
+    first, so an unknown agent or option fails fast. ``episode_timeout``: seconds per episode
+    (None: no limit). ``on_record`` gets each record as it arrives; episodes in ``skip`` (keys
+    ``(label, family, seed)``) are not run. On ``KeyboardInterrupt`` the workers are killed and
+    the interrupt propagates (what ``on_record`` got is all there is).
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    check_run_options(backend, address, workers, chunk_size, episode_timeout)
     specs: list[AgentSpec] = [(a, {}) if isinstance(a, str) else (a[0], dict(a[1] or {})) for a in agents]
     families = [get_family(f).name for f in families]
     if check:
         for name, options in specs:
             check_agent(name, options)
-    workers = (os.cpu_count() or 1) if workers is None else int(workers)
-    tasks = make_tasks(specs, families, episodes, seed)
-    chunks = _chunks(tasks, workers, chunk_size)
+    done = set(skip)
+    tasks = [t for t in make_tasks(specs, families, episodes, seed) if t.key not in done]
 
     from tqdm.auto import tqdm
 
+    records: list[EpisodeRecord] = []
     bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress, dynamic_ncols=True)
+
+    def collect(task: Task, data: dict[str, Any]) -> None:
+        record = EpisodeRecord.from_dict(data)
+        records.append(record)
+        if on_record is not None:
+            on_record(record)
+        bar.update(1)
+
     try:
-        if not tasks:
-            dicts: list[dict[str, Any]] = []
-        elif backend == "ray":
-            dicts = _run_ray(chunks, workers, address, bar)
-        elif workers == 0:  # in this process: one thread for the run, restored afterwards
-            dicts = []
-            with limit_threads(1):
-                for chunk in chunks:
-                    dicts.extend(run_tasks(chunk))
-                    bar.update(len(chunk))
-        else:
-            dicts = _run_pool(chunks, workers, bar)
+        if tasks:
+            _execute(tasks, backend, workers, address, chunk_size, episode_timeout, collect)
     finally:
         bar.close()
-    records = [EpisodeRecord.from_dict(d) for d in dicts]
     records.sort(key=lambda r: (r.agent, r.family, r.seed))
     return records
 
 
-def _run_pool(chunks: list[list[Task]], workers: int, bar: Any) -> list[dict[str, Any]]:
-    """Run the chunks in a spawn pool; chunks lost to a dying worker are retried in isolation.
+def _execute(
+    tasks: list[Task],
+    backend: Backend,
+    workers: int | None,
+    address: str | None,
+    chunk_size: int | None,
+    timeout: float | None,
+    collect: Callable[[Task, dict[str, Any]], None],
+) -> None:
+    from experiments.benchmark.supervisor import supervise
 
-    A worker that dies (segfault, ``os._exit``) breaks the whole pool: every unfinished chunk
-    fails. Those are rerun one at a time, each in a fresh single-process pool, so only the
-    chunk that really kills its worker ends up as ``error`` records.
-    """
-    import multiprocessing
-    from concurrent.futures.process import BrokenProcessPool
+    if backend == "ray":
+        from experiments.benchmark.ray_backend import RayBackend
 
-    ctx = multiprocessing.get_context("spawn")
-    out: list[dict[str, Any]] = []
-    broken: list[list[Task]] = []
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
-        futures = {pool.submit(run_chunk, chunk): chunk for chunk in chunks}
-        for future in as_completed(futures):
-            chunk = futures[future]
-            try:
-                out.extend(future.result())
-            except BrokenProcessPool:
-                broken.append(chunk)
-                continue
-            except Exception as exc:  # e.g. a task that cannot be pickled: record, don't crash
-                out.extend(_error_records(chunk, exc))
-            bar.update(len(chunk))
-    for chunk in broken:
-        with ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_init_worker) as pool:
-            try:
-                out.extend(pool.submit(run_chunk, chunk).result())
-            except Exception as exc:  # this chunk kills its worker
-                out.extend(_error_records(chunk, exc))
-        bar.update(len(chunk))
-    return out
+        ray_backend = RayBackend(workers, address)
+        chunks = _chunks(tasks, ray_backend.workers, chunk_size)
+        supervise(ray_backend, chunks, ray_backend.workers, collect, timeout=timeout)
+    elif workers == 0:  # in this process: one thread for the run, restored afterwards
+        with limit_threads(1):
+            for task in tasks:
+                collect(task, run_task(task, repin=False))
+    else:
+        from experiments.benchmark.pool import PoolBackend
 
-
-def _run_ray(chunks: list[list[Task]], workers: int, address: str | None, bar: Any) -> list[dict[str, Any]]:
-    try:
-        import ray
-    except ImportError as exc:
-        raise ImportError(
-            "the Ray backend needs ray: pip install -e '.[distributed]' (or pip install 'ray>=2.30')"
-        ) from exc
-    started = False
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = {
-            "runtime_env": {"env_vars": dict(WORKER_ENV)},
-            "include_dashboard": False,
-            "log_to_driver": False,
-            "configure_logging": False,
-        }
-        if address is None:
-            kwargs["num_cpus"] = max(workers, 1)
-        else:
-            kwargs["address"] = address
-        ray.init(**kwargs)
-        started = True
-    try:
-        remote = ray.remote(num_cpus=1, max_retries=0)(run_chunk)
-        pending = {remote.remote(chunk): chunk for chunk in chunks}
-        out: list[dict[str, Any]] = []
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                chunk = pending.pop(ref)
-                try:
-                    out.extend(ray.get(ref))
-                except Exception as exc:  # a task or its worker failed
-                    out.extend(_error_records(chunk, exc))
-                bar.update(len(chunk))
-        return out
-    finally:
-        if started:
-            ray.shutdown()
+        n = (os.cpu_count() or 1) if workers is None else workers
+        supervise(PoolBackend(), _chunks(tasks, n, chunk_size), n, collect, timeout=timeout)

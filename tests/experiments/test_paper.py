@@ -61,3 +61,28 @@ def test_paper_video_frames_come_from_the_episode(tmp_path):
     episode, config = paper.run_paper_episode("mpc", {}, seed=0, render=True)
     assert len(episode.frames) == episode.steps + 1
     assert np.asarray(episode.frames[0]).ndim == 3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "argv",
+    [["--agent", "rule", "--family", "noisy", "--seed", "3"], ["--agent", "idle", "--scenario", "weaver"]],
+)
+def test_paper_command_films_any_agent_on_any_family_or_scenario(argv, tmp_path, capsys):
+    out = tmp_path / "film"
+    code = paper.main([*argv, "--out", str(out), "--no-video", "--shots", "2,10"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == (0 if summary["outcome"] == "overtaken" else 1)
+    for name in ("shots.png", "states.png", "summary.md"):
+        assert (out / name).stat().st_size > 0, name
+    assert summary["cases"] is None and summary["qp_failures"] is None, "what the agent does not report"
+    assert summary["timing_ms"]["total"]["median"] > 0, "the act time stands in for the total"
+    where = "the noisy family" if "--family" in argv else "the weaver scenario"
+    assert summary["where"] == where and f"{argv[1]} on {where}" in capsys.readouterr().out
+
+
+def test_paper_command_rejects_unknown_names_in_one_line(tmp_path, capsys):
+    for argv in (["--agent", "nope"], ["--family", "nope"], ["--scenario", "nope"]):
+        with pytest.raises(SystemExit) as exit_info:
+            paper.main([*argv, "--out", str(tmp_path)])
+        assert exit_info.value.code == 2 and "unknown" in capsys.readouterr().err

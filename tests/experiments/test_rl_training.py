@@ -79,8 +79,11 @@ def test_cli_parses_the_documented_flags(tmp_path):
     assert args.families == ["blocking", "passive"] and args.hyperparams == {"sac": {"batch_size": 8}}
     defaults = train_cli.parse_args([])
     assert defaults.algo == list(ALGOS) and defaults.families == list(rl.EVAL_FAMILIES)
+    assert defaults.docs_dir is None, "the docs are written only when asked for"
     with pytest.raises(SystemExit):
         train_cli.parse_args(["--algo", "ppo", "sac", "--timesteps", "1", "2", "3"])
+    with pytest.raises(SystemExit):
+        train_cli.parse_args(["--timesteps", "0"])
 
 
 @pytest.mark.slow
@@ -144,3 +147,22 @@ def test_training_leaves_the_thread_settings_alone(tmp_path):
     )  # fmt: skip
     rl.train(cfg, out_dir=tmp_path, log_dir=tmp_path / "logs")
     assert torch.get_num_threads() == before
+
+
+@pytest.mark.slow
+def test_train_writes_only_into_out_and_takes_the_requested_steps(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a stray docs/rl would appear here
+    out, logs = tmp_path / "models", tmp_path / "logs"
+    # 200 steps with rollouts of 64 * 2 = 128: PPO alone would take 256.
+    argv = [
+        "--algo", "ppo", "--timesteps", "200", "--n-envs", "2", "--seed", "1", "--out", str(out),
+        "--log-dir", str(logs), "--eval-freq", "128", "--eval-episodes", "1",
+        "--hyperparams", json.dumps(TINY["ppo"]), "--quiet",
+    ]  # fmt: skip
+    assert train_cli.main(argv) == 0
+    meta = json.loads((out / "ppo.json").read_text())
+    assert meta["timesteps"] == 200 and meta["timesteps_requested"] == 200
+    assert meta["timesteps_learned_from"] == 128, "the partial last rollout is not learned from"
+    assert sorted(p.name for p in out.iterdir()) == ["ppo.json", "ppo.zip"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["logs", "models"], "nothing written elsewhere"
+    assert (logs / "ppo" / "learning_curve.png").stat().st_size > 0

@@ -63,17 +63,54 @@ def _records():
     return recs
 
 
-def test_summary_rates_and_intervals():
+def test_summary_rates_and_intervals_count_errors_apart():
     (s,) = summarize(_records())
-    assert (s.agent, s.family, s.n, s.errors) == ("a", "f", 10, 1)
-    assert s.success.k == 7 and s.success.rate == pytest.approx(0.7)
-    assert (s.success.lo, s.success.hi) == pytest.approx(wilson_interval(7, 10))
-    assert s.collision.k == 1 and (s.collision.lo, s.collision.hi) == pytest.approx(wilson_interval(1, 10))
-    assert s.off_road.k == 0 and s.off_road.hi == pytest.approx(0.3), "rule of three: 3/10"
-    assert s.timeout.rate == pytest.approx(0.1) and s.error.rate == pytest.approx(0.1)
-    total = s.success.rate + s.collision.rate + s.off_road.rate + s.timeout.rate + s.error.rate
+    assert (s.agent, s.family, s.n, s.errors, s.episodes) == ("a", "f", 9, 1, 10), "the error is no trial"
+    assert s.success.k == 7 and s.success.n == 9 and s.success.rate == pytest.approx(7 / 9)
+    assert (s.success.lo, s.success.hi) == pytest.approx(wilson_interval(7, 9))
+    assert s.collision.k == 1 and (s.collision.lo, s.collision.hi) == pytest.approx(wilson_interval(1, 9))
+    assert s.off_road.k == 0 and s.off_road.hi == pytest.approx(3 / 9), "rule of three: 3/n"
+    assert s.timeout.rate == pytest.approx(1 / 9)
+    total = s.success.rate + s.collision.rate + s.off_road.rate + s.timeout.rate
     assert total == pytest.approx(1.0)
+    assert not hasattr(s, "error"), "no error rate: errors are not outcomes of trials"
     assert s.error_messages == ["RuntimeError: boom"]
+
+
+def test_only_errors_give_no_trials():
+    (s,) = summarize([_rec("error", i) for i in range(3)])
+    assert (s.n, s.errors, s.episodes) == (0, 3, 3)
+    assert s.success.rate is None and s.collision.with_upper() == "0/0"
+
+
+def _paper(seed, outcome="overtaken", **kw):
+    return _rec(outcome, seed, **{"family": "paper", "min_clearance": 1.5, "time_to_overtake": 8.0, **kw})
+
+
+def test_repeated_episodes_of_a_deterministic_family_are_one_trial():
+    same = [_paper(s, act_ms_median=1.0 + s) for s in range(100)]  # timings differ, results do not
+    (s,) = summarize(same)
+    assert (s.n, s.episodes) == (1, 100) and s.success.fraction() == "1/1"
+    assert s.success.lo == 0.0, "one trial proves little: the interval spans [0, 1]"
+    assert s.act_ms_median == pytest.approx(50.5), "timings: every run is a measurement"
+    sampled = [_paper(s, min_clearance=1.0 + s / 100) for s in range(100)]  # a sampling agent differs
+    (s,) = summarize(sampled)
+    assert s.n == 100
+    mixed = [_paper(s) for s in range(50)] + [
+        _paper(s, "collision", min_clearance=0.0) for s in range(50, 60)
+    ]
+    (s,) = summarize(mixed)
+    assert (s.n, s.success.k, s.collision.k) == (2, 1, 1)
+
+
+def test_repeated_records_elsewhere_are_distinct_trials():
+    recs = [_rec("overtaken", s, family="blocking", min_clearance=1.5) for s in range(5)]
+    assert summarize(recs)[0].n == 5, "another seed is another start: the same numbers are a coincidence"
+    (s,) = summarize([_paper(s) for s in range(5)], deterministic=())
+    assert s.n == 5, "who declares no family deterministic counts every episode"
+    both = [_paper(s) for s in range(5)] + [_rec("overtaken", s, family="blocking") for s in range(5)]
+    pooled = [x for x in summarize(both, pool_families=True) if x.family == "all"]
+    assert pooled[0].n == 1 + 5
 
 
 def test_summary_time_steps_fallbacks():

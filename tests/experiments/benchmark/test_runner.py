@@ -77,15 +77,7 @@ def test_a_different_seed_gives_different_episodes(pool_two_workers):
     assert {r.seed for r in other}.isdisjoint({r.seed for r in mine})
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray not installed")
-def test_ray_backend_matches_the_pool(pool_two_workers):
-    t0 = time.perf_counter()
-    records = run_benchmark(AGENTS, FAMILIES, EPISODES, seed=7, workers=2, backend="ray", progress=False)
-    assert _comparable(records) == _comparable(pool_two_workers)
-    assert time.perf_counter() - t0 < 120
-
-
+@pytest.mark.slow  # a spawn pool
 def test_crashing_agent_is_recorded_and_the_sweep_goes_on(monkeypatch):
     # Registered in this process only: the runner passes the registry entry to its workers.
     monkeypatch.setitem(agents.AGENTS, "crash_test", "experiments.benchmark.testing:CrashAgent")
@@ -97,23 +89,77 @@ def test_crashing_agent_is_recorded_and_the_sweep_goes_on(monkeypatch):
     assert all("crashed at step 5" in r.error for r in crashed)
     assert all(r.outcome != "error" for r in records if r.agent == "rule")
     summary = {s.agent: s for s in summarize(records)}
-    assert summary["crash_test"].errors == 3 and summary["crash_test"].error.rate == 1.0
-    assert summary["crash_test"].success.k == 0 and summary["rule"].errors == 0
+    assert summary["crash_test"].errors == 3 and summary["crash_test"].episodes == 3
+    assert summary["crash_test"].n == 0, "errors are not trials"
+    assert summary["crash_test"].success.n == 0 and summary["rule"].errors == 0
 
 
-@pytest.mark.slow  # a spawn pool: the workers import the agents' dependencies
-def test_a_dying_worker_only_costs_its_own_episodes(monkeypatch):
-    monkeypatch.setitem(agents.AGENTS, "crash_test", "experiments.benchmark.testing:CrashAgent")
-    first = episode_seeds(0, "paper", 2)[0]  # only this episode kills its worker process
-    specs = [("crash_test", {"kill_process": True, "crash_seeds": (first,)}), ("rule", {})]
-    with pytest.warns(RuntimeWarning, match="worker failed"):
-        records = run_benchmark(specs, ["paper"], 2, seed=0, workers=2, chunk_size=1, progress=False)
-    by_key = {(r.agent, r.seed): r for r in records}
-    assert len(records) == 4
-    assert by_key[("crash_test", first)].outcome == "error"
-    assert "worker failed" in by_key[("crash_test", first)].error
-    others = [r for k, r in by_key.items() if k != ("crash_test", first)]
-    assert all(r.outcome != "error" for r in others), [r.error for r in others]
+FAULT_AGENTS = {
+    "crash_test": "experiments.benchmark.testing:CrashAgent",
+    "hang_test": "experiments.benchmark.testing:HangAgent",
+}
+
+
+def _faults(tmp_path, seed):
+    """On ``paper``: an agent that kills its worker (every try), one that does so on the first try
+    only (a flaky node: the retry succeeds), one that hangs, and ``rule``; all with chunks of 3."""
+    s = episode_seeds(seed, "paper", 3)
+    specs = [
+        ("crash_test", {"kill_process": True, "crash_seeds": [s[1]]}),
+        ("crash_test", {"kill_process": True, "crash_seeds": [s[0]], "once_file": str(tmp_path / "once")}),
+        ("hang_test", {"hang_seeds": [s[2]]}),
+        ("rule", {}),
+    ]
+    labels = agent_labels(specs)
+    expected_errors = {(labels[0], s[1]): "worker died: ", (labels[2], s[2]): "timeout: "}
+    return specs, expected_errors
+
+
+def _check_faults(records, expected_errors):
+    assert len(records) == 4 * 3
+    errors = {(r.agent, r.seed): r.error for r in records if r.outcome == "error"}
+    assert set(errors) == set(expected_errors), "a fault costs its own episode only; the flaky one is retried"
+    for key, prefix in expected_errors.items():
+        assert errors[key].startswith(prefix), errors[key]
+
+
+@pytest.mark.slow  # a spawn pool
+def test_faults_stay_with_their_episode_in_the_pool(monkeypatch, tmp_path):
+    for name, target in FAULT_AGENTS.items():
+        monkeypatch.setitem(agents.AGENTS, name, target)
+    specs, expected = _faults(tmp_path, seed=0)
+    t0 = time.perf_counter()
+    with pytest.warns(RuntimeWarning, match="worker died"):
+        records = run_benchmark(
+            specs, ["paper"], 3, seed=0, workers=2, chunk_size=3, episode_timeout=3.0, progress=False
+        )
+    _check_faults(records, expected)
+    assert "also on the retry" in next(r.error for r in records if r.error and "died" in r.error)
+    assert time.perf_counter() - t0 < 60
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray not installed")
+def test_ray_backend_matches_the_pool_and_bounds_faults(pool_two_workers, monkeypatch, tmp_path):
+    import ray
+
+    for name, target in FAULT_AGENTS.items():
+        monkeypatch.setitem(agents.AGENTS, name, target)
+    specs, expected = _faults(tmp_path, seed=7)
+    t0 = time.perf_counter()
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:  # one local Ray for both runs (the backend leaves a Ray it did not start running)
+        records = run_benchmark(AGENTS, FAMILIES, EPISODES, seed=7, workers=2, backend="ray", progress=False)
+        assert _comparable(records) == _comparable(pool_two_workers)
+        with pytest.warns(RuntimeWarning, match="worker died"):
+            faults = run_benchmark(
+                specs, ["paper"], 3, seed=7, workers=2, backend="ray", chunk_size=3, episode_timeout=3.0,
+                progress=False,
+            )  # fmt: skip
+        _check_faults(faults, expected)
+    finally:
+        ray.shutdown()
+    assert time.perf_counter() - t0 < 120
 
 
 def test_bad_arguments_fail_fast():
@@ -125,6 +171,12 @@ def test_bad_arguments_fail_fast():
         run_benchmark([("rule", {})], ["nope"], 1, workers=0, progress=False)
     with pytest.raises(ValueError, match="backend"):
         run_benchmark([("rule", {})], ["paper"], 1, backend="dask", progress=False)
+    with pytest.raises(ValueError, match="chunk_size"):
+        run_benchmark([("rule", {})], ["paper"], 1, chunk_size=0, progress=False)
+    with pytest.raises(ValueError, match="address is for the Ray backend"):
+        run_benchmark([("rule", {})], ["paper"], 1, address="auto", progress=False)
+    with pytest.raises(ValueError, match="episode_timeout"):
+        run_benchmark([("rule", {})], ["paper"], 1, episode_timeout=0, progress=False)
 
 
 def test_same_agent_twice_gets_option_labels():

@@ -17,6 +17,9 @@ its own start, hence its own trial.
   one-sided 95 % upper bound for zero events in ``n`` trials: ``(1 - p)^n = 0.05`` gives
   ``p ≈ 3/n``), and mirrored ``[1 - 3/n, 1]`` for ``k = n``. The Markdown report shows the
   collision rate as ``k/n (≤ upper bound)``.
+* **Safety from the true states**: besides collisions, ``near_miss`` (true body clearance
+  < 0.25 m without a collision) and ``planned_violation`` (a solved QP needed collision-row slack
+  > 0.05 m: soft rows must not hide a violation), as shares of the trials with intervals.
 * **Time to overtake** [s]: mean and median over the successful episodes.
 * **Fallbacks / QP failures**: per step = total count / total steps; per episode = mean count
   per episode; and the share of episodes with at least one (with its interval). Over the trials.
@@ -126,6 +129,10 @@ class Summary:
     success: RateCI
     collision: RateCI
     off_road: RateCI
+    near_miss: RateCI
+    """Trials with a near miss (true clearance < 0.25 m, no collision)."""
+    planned_violation: RateCI
+    """Trials in which a solved QP planned through the safety rectangle (slack > 0.05 m)."""
     timeout: RateCI
     errors: int
     """Episodes with outcome ``error``: not trials, counted apart."""
@@ -239,6 +246,8 @@ def summarize_group(
         agent=agent, family=family, n=n,
         success=rate_ci(count["overtaken"], n), collision=rate_ci(count["collision"], n),
         off_road=rate_ci(count["off_road"], n), timeout=rate_ci(count["timeout"], n),
+        near_miss=rate_ci(sum(r.near_miss for r in valid), n),
+        planned_violation=rate_ci(sum(r.planned_violation for r in valid), n),
         errors=errors_n, episodes=len(records), steps=steps,
         time_to_overtake_mean=_mean(tto), time_to_overtake_median=_median(tto),
         fallbacks_per_step=per_step("fallbacks"), fallbacks_per_episode=per_episode("fallbacks"),

@@ -85,7 +85,8 @@ def _pair(a: float | None, b: float | None, digits: int = 2) -> str:
 
 
 SUMMARY_HEADER = (
-    "agent", "n", "episodes", "success", "collision", "off-road", "timeout", "errors", "TTO mean / med [s]",
+    "agent", "n", "episodes", "success", "collision", "near miss", "planned viol.", "off-road", "timeout",
+    "errors", "TTO mean / med [s]",
     "min clear. [m]", "fallback /step", "QP fail /step", "CC viol. (1-β)", "mean \\|Δa\\|",
     "mean \\|Δδ\\|", "step ms med / p95", "GP / QP ms",
 )  # fmt: skip
@@ -98,7 +99,8 @@ def summary_row(s: Summary) -> list[str]:
     else:
         violation = "–"
     return [
-        s.agent, str(s.n), str(s.episodes), s.success.percent(), s.collision.with_upper(), s.off_road.with_upper(),
+        s.agent, str(s.n), str(s.episodes), s.success.percent(), s.collision.with_upper(),
+        s.near_miss.with_upper(), s.planned_violation.with_upper(), s.off_road.with_upper(),
         s.timeout.percent(), str(s.errors), _pair(s.time_to_overtake_mean, s.time_to_overtake_median, 1),
         _num(s.min_clearance), _num(s.fallbacks_per_step, 3), _num(s.qp_failures_per_step, 3), violation,
         _num(s.mean_abs_da), _num(s.mean_abs_ddelta, 4), _pair(s.act_ms_median, s.act_ms_p95, 3),
@@ -133,7 +135,9 @@ def summary_markdown(summaries: Sequence[Summary], meta: Mapping[str, Any] | Non
         "errors (the agent raised, the episode ran over --episode-timeout, or its worker died twice) are "
         "not trials: counted apart, never as failures. On a deterministic family (paper) episodes whose "
         "records are identical apart from the seed are one trial; episodes: all records. "
-        "collision / off-road: k/n (≤ 95 % upper bound). TTO: time to overtake over the successes. "
+        "collision / near miss / planned viol. / off-road: k/n (≤ 95 % upper bound); a near miss is a "
+        "true body clearance below 0.25 m without a collision, a planned violation an episode in which a "
+        "solved QP needed collision-row slack above 0.05 m. TTO: time to overtake over the successes. "
         "min clear.: least body clearance over all episodes. CC viol.: empirical rate at which the true "
         "TV position left the predicted β-ellipse, pooled over steps and horizon (nominal 1-β in "
         "brackets). Step time: median of per-episode medians / median of per-episode p95 of `agent.act`.",

@@ -90,6 +90,13 @@ class EpisodeRecord:
     """The registered agent name (``agent`` is the label)."""
     agent_options: dict[str, Any] = field(default_factory=dict)
     error: str | None = None
+    max_slack: float | None = None
+    """Largest collision-row slack of any solved QP in the episode [m]; None for agents without one."""
+    near_miss: bool = False
+    """The true bodies came closer than :data:`NEAR_MISS_CLEARANCE` without a collision."""
+    planned_violation: bool = False
+    """Some solved QP needed more than :data:`PLANNED_VIOLATION_SLACK` of collision-row slack:
+    the controller planned through its own safety rectangle (soft rows must not hide it)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -103,6 +110,11 @@ class EpisodeRecord:
         """The record without its timing fields (what must be identical between runs)."""
         return {k: v for k, v in self.to_dict().items() if k not in TIMING_FIELDS}
 
+
+NEAR_MISS_CLEARANCE = 0.25
+"""[m] A near miss: true body clearance below half the controller's ``eps_safe`` (0.5 m)."""
+PLANNED_VIOLATION_SLACK = 0.05
+"""[m] A planned violation: a solved QP used more collision-row slack than this."""
 
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(EpisodeRecord))
 """The record's field names, in order (the CSV columns; the order of the former hand-written list)."""
@@ -207,6 +219,7 @@ class StepLog:
     """The per-step diagnostics a record needs (a :func:`run_episode` callback)."""
 
     def __init__(self) -> None:
+        self.max_slack: float | None = None
         self.gp_ms: list[float] = []
         self.qp_ms: list[float] = []
         self.predictions: list[Prediction | None] = []
@@ -221,6 +234,10 @@ class StepLog:
         if "qp" in timings:
             self.qp_ms.append(float(timings["qp"]))
         self.predictions.append(_prediction(diag))
+        slack = _field(diag, "slack")
+        if slack is not None and np.any(np.isfinite(slack)):  # NaN: the QP was not solved
+            worst = float(np.nanmax(slack))
+            self.max_slack = worst if self.max_slack is None else max(self.max_slack, worst)
         if self.beta is None and _field(diag, "beta") is not None:
             self.beta = float(_field(diag, "beta"))
         self.last = diag
@@ -259,6 +276,9 @@ def fill_record(record: EpisodeRecord, episode: Episode, log: StepLog, length: f
     record.total_reward = episode.total_reward
     record.beta = log.beta
     record.coverage = coverage_counts(log.predictions, episode.tv_states)
+    record.max_slack = log.max_slack
+    record.near_miss = episode.outcome != "collision" and record.min_clearance < NEAR_MISS_CLEARANCE
+    record.planned_violation = log.max_slack is not None and log.max_slack > PLANNED_VIOLATION_SLACK
 
 
 # --- the episode ---------------------------------------------------------------------------

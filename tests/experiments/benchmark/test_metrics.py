@@ -168,3 +168,21 @@ def test_wilson_matches_scipy():
     for k, n in [(1, 3), (2, 7), (13, 40), (99, 100), (250, 1000)]:
         ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
         assert wilson_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-9)
+
+
+def test_near_misses_and_planned_violations_are_counted_per_trial():
+    from experiments.benchmark.metrics import summarize as summarize_records
+
+    def rec(seed, **kw):
+        base = dict(agent="a", family="blocking", seed=seed, outcome="overtaken", steps=10, min_clearance=1.0)
+        base.update(kw)
+        return EpisodeRecord(**base)
+
+    records = [
+        rec(0),
+        rec(1, min_clearance=0.1, near_miss=True),
+        rec(2, max_slack=0.3, planned_violation=True),
+        rec(3, outcome="collision", min_clearance=0.0),
+    ]
+    (s,) = [x for x in summarize_records(records) if x.family == "blocking"]
+    assert (s.near_miss.k, s.planned_violation.k, s.collision.k, s.n) == (1, 1, 1, 4)

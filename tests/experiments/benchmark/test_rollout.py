@@ -227,3 +227,22 @@ def test_record_matches_the_former_benchmark_loop(agent_name, family, seed):
 
 def test_outcome_literals_agree_with_the_episode_loop():
     assert set(OUTCOMES) == {*get_args(Outcome), "error"}
+
+
+def test_a_planned_violation_is_recorded_even_without_a_collision():
+    """Soft rows: the blocking seeds where a solved QP cut into the safety rectangle by > 5 cm."""
+    from experiments.benchmark.rollout import PLANNED_VIOLATION_SLACK, record_episode
+
+    records = [
+        record_episode("gp_smpc", {}, "multi_blocker", seed) for seed in episode_seeds(0, "multi_blocker", 12)
+    ]
+    assert all(r.outcome != "error" for r in records)
+    for r in records:
+        assert r.max_slack is not None and r.max_slack >= 0.0
+        assert r.planned_violation == (r.max_slack > PLANNED_VIOLATION_SLACK)
+        assert r.near_miss == (r.outcome != "collision" and r.min_clearance < 0.25)
+    assert any(r.planned_violation for r in records), (
+        "multi_blocker has planned violations behind 0 collisions"
+    )
+    rule = record_episode("rule", {}, "multi_blocker", 0)
+    assert rule.max_slack is None and not rule.planned_violation

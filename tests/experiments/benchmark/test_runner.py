@@ -94,6 +94,9 @@ def test_crashing_agent_is_recorded_and_the_sweep_goes_on(monkeypatch):
     assert summary["crash_test"].success.n == 0 and summary["rule"].errors == 0
 
 
+FAULT_TIMEOUT = 10.0
+"""Generous: a worker's first episode also imports and builds its env and agent, which on a loaded
+2-core machine took over 3 s and turned innocent episodes into timeouts."""
 FAULT_AGENTS = {
     "crash_test": "experiments.benchmark.testing:CrashAgent",
     "hang_test": "experiments.benchmark.testing:HangAgent",
@@ -131,7 +134,14 @@ def test_faults_stay_with_their_episode_in_the_pool(monkeypatch, tmp_path):
     t0 = time.perf_counter()
     with pytest.warns(RuntimeWarning, match="worker died"):
         records = run_benchmark(
-            specs, ["paper"], 3, seed=0, workers=2, chunk_size=3, episode_timeout=3.0, progress=False
+            specs,
+            ["paper"],
+            3,
+            seed=0,
+            workers=2,
+            chunk_size=3,
+            episode_timeout=FAULT_TIMEOUT,
+            progress=False,
         )
     _check_faults(records, expected)
     assert "also on the retry" in next(r.error for r in records if r.error and "died" in r.error)
@@ -153,7 +163,7 @@ def test_ray_backend_matches_the_pool_and_bounds_faults(pool_two_workers, monkey
         assert _comparable(records) == _comparable(pool_two_workers)
         with pytest.warns(RuntimeWarning, match="worker died"):
             faults = run_benchmark(
-                specs, ["paper"], 3, seed=7, workers=2, backend="ray", chunk_size=3, episode_timeout=3.0,
+                specs, ["paper"], 3, seed=7, workers=2, backend="ray", chunk_size=3, episode_timeout=FAULT_TIMEOUT,
                 progress=False,
             )  # fmt: skip
         _check_faults(faults, expected)

@@ -20,41 +20,6 @@ from types import TracebackType
 from typing import Any
 
 
-class limit_threads:  # noqa: N801 - used like a function, as threadpoolctl.threadpool_limits
-    """Limit BLAS/OpenMP (via threadpoolctl) and torch, if it is loaded, to ``n`` threads.
-
-    Takes effect at construction; as a context manager it restores the previous limits on exit.
-    """
-
-    def __init__(self, n: int = 1) -> None:
-        if n < 1:
-            raise ValueError(f"thread limit must be >= 1, got {n}")
-        import threadpoolctl
-
-        torch = sys.modules.get("torch")  # only touch torch if something already imported it
-        # Read torch's count first: limiting its OpenMP runtime below can change what it reports.
-        self._torch_before: int | None = None if torch is None else torch.get_num_threads()
-        self._blas = threadpoolctl.threadpool_limits(limits=n)
-        if torch is not None:
-            torch.set_num_threads(n)
-
-    def __enter__(self) -> limit_threads:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.restore()
-
-    def restore(self) -> None:
-        """Put the previous limits back."""
-        self._blas.restore_original_limits()
-        torch = sys.modules.get("torch")
-        if torch is not None and self._torch_before is not None:
-            torch.set_num_threads(self._torch_before)
-            self._torch_before = None
-
-
 class ThreadScope:
     """A reusable, cheap scope: ``with scope:`` limits the threads to ``n`` and restores them after.
 
@@ -74,23 +39,23 @@ class ThreadScope:
     def __getstate__(self) -> dict[str, Any]:
         return {"n": self.n, "_controller": None, "_active": None, "_torch_before": None}
 
-    def __enter__(self) -> ThreadScope:
+    def apply(self) -> None:
+        """Set the limits (what entering the scope does)."""
         if self.n is None:
-            return self
+            return
         if self._controller is None:
             import threadpoolctl
 
             self._controller = threadpoolctl.ThreadpoolController()
-        torch = sys.modules.get("torch")
+        torch = sys.modules.get("torch")  # only touch torch if something already imported it
+        # Read torch's count first: limiting its OpenMP runtime below can change what it reports.
         self._torch_before = None if torch is None else torch.get_num_threads()
         self._active = self._controller.limit(limits=self.n)
         if torch is not None and self._torch_before != self.n:
             torch.set_num_threads(self.n)
-        return self
 
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
+    def restore(self) -> None:
+        """Put the previous limits back (what leaving the scope does)."""
         if self._active is not None:
             self._active.restore_original_limits()
             self._active = None
@@ -98,3 +63,26 @@ class ThreadScope:
         if torch is not None and self._torch_before is not None:
             torch.set_num_threads(self._torch_before)
             self._torch_before = None
+
+    def __enter__(self) -> ThreadScope:
+        self.apply()
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.restore()
+
+
+class limit_threads(ThreadScope):  # noqa: N801 - used like a function, as threadpoolctl.threadpool_limits
+    """Limit BLAS/OpenMP (via threadpoolctl) and torch, if it is loaded, to ``n`` threads.
+
+    Takes effect at construction; as a context manager it restores the previous limits on exit.
+    """
+
+    def __init__(self, n: int = 1) -> None:
+        super().__init__(n)
+        self.apply()
+
+    def __enter__(self) -> limit_threads:
+        return self  # already applied

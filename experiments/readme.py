@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from experiments.benchmark.families import family_table
+from gp_overtake_env.docs import replace_region
 
 
 def _ablations() -> str:
@@ -27,16 +28,8 @@ def _ablations() -> str:
 
 REGIONS: dict[str, Callable[[], str]] = {"families": family_table, "paper-ablations": _ablations}
 SLOW = ("paper-ablations",)
+__all__ = ["REGEN_COMMAND", "REGIONS", "main", "replace_region"]
 REGEN_COMMAND = "python -m experiments.readme --write README.md"
-
-
-def replace_region(text: str, name: str, content: str) -> str:
-    """``text`` with the marked region ``name`` replaced by ``content`` (ValueError if unmarked)."""
-    begin, end = f"<!-- BEGIN generated:{name} -->", f"<!-- END generated:{name} -->"
-    i, j = text.find(begin), text.find(end)
-    if i < 0 or j < i:
-        raise ValueError(f"no region {begin} ... {end} in the file")
-    return text[: i + len(begin)] + "\n\n" + content + "\n" + text[j:]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

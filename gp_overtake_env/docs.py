@@ -192,13 +192,27 @@ def markers(name: str) -> tuple[str, str]:
     return f"<!-- BEGIN generated:{name} -->", f"<!-- END generated:{name} -->"
 
 
-def region(name: str) -> str:
-    """The full marked region for table ``name``: begin marker, table, end marker.
+def marked(name: str, content: str) -> str:
+    """The full marked region ``name`` around ``content``: begin marker, content, end marker.
 
-    Blank lines around the table keep Markdown from reading a marker as a table row.
+    Blank lines around the content keep Markdown from reading a marker as a table row.
     """
     begin, end = markers(name)
-    return f"{begin}\n\n{TABLES[name]()}\n\n{end}"
+    return f"{begin}\n\n{content.rstrip(chr(10))}\n\n{end}"
+
+
+def region(name: str) -> str:
+    """The full marked region for table ``name``."""
+    return marked(name, TABLES[name]())
+
+
+def replace_region(text: str, name: str, content: str) -> str:
+    """``text`` with its marked region ``name`` holding ``content``; ValueError if it has no markers."""
+    match = _region_pattern(name).search(text)
+    if match is None:
+        begin, end = markers(name)
+        raise ValueError(f"no marked region {begin} ... {end}; add the markers first")
+    return text[: match.start()] + marked(name, content) + text[match.end() :]
 
 
 def _region_pattern(name: str) -> re.Pattern[str]:
@@ -220,9 +234,7 @@ def update_regions(text: str, names: Sequence[str] = tuple(TABLES)) -> str:
         lines = "\n".join(f"  {b}\n  {e}" for b, e in map(markers, missing))
         raise ValueError(f"no marked region for {', '.join(missing)}; add the markers first:\n{lines}")
     for name in names:
-        match = _region_pattern(name).search(text)  # again: earlier replacements moved it
-        assert match is not None
-        text = text[: match.start()] + region(name) + text[match.end() :]
+        text = replace_region(text, name, TABLES[name]())
     return text
 
 

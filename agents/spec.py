@@ -1,8 +1,8 @@
 """What a controller may know of its episode: :class:`ControllerSpec`.
 
 An agent is handed its own vehicle (size, axle distances, input and rate bounds, references),
-the road (its width), the control period and the sensor model — the things a racing team
-knows of its own car and track — and nothing of the opponent's configuration (behaviour,
+the road (its width), the control period and the configured sensor model — the things a racing
+team knows of its own car and track — and nothing of the opponent's configuration (behaviour,
 gains, start). The names are those of :class:`gp_overtake_env.OvertakeConfig`. Agents rebuild
 their internals (QP, constraint generator, filter, predictor) only when the spec changes, so a
 seeded family whose episodes differ only in the opponent and the start reuses them.
@@ -38,7 +38,11 @@ class ControllerSpec:
     ev_d_ref: float = 0.0
     ev_phi_ref: float = 0.0
     sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-    """The sensor model: std of the noise on the measured TV state ``[x, vx, y, vy]``."""
+    """The sensor model as configured: std of the noise on the measured TV state ``[x, vx, y, vy]``.
+
+    A team knows its sensor only roughly: the MPC agents take this as the *prior* of their own
+    online estimate (:class:`agents.smpc.estimation.SensorNoiseEstimator`) unless told to trust
+    it (``sensor_noise="config"``)."""
 
     @classmethod
     def from_config(cls, config: OvertakeConfig) -> ControllerSpec:
@@ -61,5 +65,5 @@ class ControllerSpec:
 
     @property
     def noisy(self) -> bool:
-        """Is the TV measurement noisy?"""
+        """Does the configured sensor model have noise?"""
         return any(v > 0 for v in self.sensor_noise_std)

@@ -2,6 +2,8 @@
 
     gp-overtake paper  [...]   reproduce the paper's overtake      (experiments.paper)
     gp-overtake bench  [...]   benchmark the controllers           (experiments.benchmark.cli)
+    gp-overtake calibrate [...]  calibration study of the TV prediction (experiments.calibration)
+    gp-overtake difficulty [...] sweep speed advantage x lateral authority (experiments.difficulty)
     gp-overtake train  [...]   train / evaluate the RL baselines   (experiments.train_cli)
     gp-overtake render [...]   render a frame with a demo overlay  (experiments.render)
 
@@ -23,6 +25,14 @@ from experiments.headless import headless_defaults
 COMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("experiments.paper", "reproduce the paper's overtake (GP-SMPC on the paper scenario)"),
     "bench": ("experiments.benchmark.cli", "benchmark the controllers over the scenario families"),
+    "calibrate": (
+        "experiments.calibration",
+        "calibration study of the TV prediction per family and horizon step",
+    ),
+    "difficulty": (
+        "experiments.difficulty",
+        "sweep the speed advantage and the TV's lateral authority, paired",
+    ),
     "train": ("experiments.train_cli", "train and evaluate the RL baselines (stable-baselines3)"),
     "render": ("experiments.render", "render one frame of the paper scenario with a demo overlay"),
 }

@@ -7,6 +7,10 @@
 A region is marked ``<!-- BEGIN generated:NAME -->`` / ``<!-- END generated:NAME -->`` (the env's
 tables use the same markers, :mod:`gp_overtake_env.docs`). ``--skip-slow`` leaves the ablation
 table (twelve paper episodes) alone.
+
+Two more regions hold the results of studies too long to rerun here (:data:`RESULT_REGIONS`):
+the study writes them with :func:`write_region` when given ``--readme README.md``, and this
+command leaves them alone.
 """
 
 from __future__ import annotations
@@ -28,8 +32,19 @@ def _ablations() -> str:
 
 REGIONS: dict[str, Callable[[], str]] = {"families": family_table, "paper-ablations": _ablations}
 SLOW = ("paper-ablations",)
-__all__ = ["REGEN_COMMAND", "REGIONS", "main", "replace_region"]
+__all__ = ["REGEN_COMMAND", "REGIONS", "RESULT_REGIONS", "main", "replace_region", "write_region"]
 REGEN_COMMAND = "python -m experiments.readme --write README.md"
+RESULT_REGIONS: dict[str, str] = {
+    "calibration": "gp-overtake calibrate --readme README.md",
+    "difficulty": "gp-overtake difficulty --readme README.md",
+}
+"""Regions written by a study's run (name -> the command that writes them), not by this module."""
+
+
+def write_region(path: Path, name: str, content: str) -> None:
+    """Replace the marked region ``name`` of the file ``path`` with ``content``; ValueError without markers."""
+    text = path.read_text(encoding="utf-8")
+    path.write_text(replace_region(text, name, content), encoding="utf-8")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

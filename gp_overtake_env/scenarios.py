@@ -10,19 +10,26 @@ contradicts itself (:meth:`~gp_overtake_env.config.OvertakeConfig.check_start`) 
 :data:`SCENARIOS` maps each name to its :class:`Scenario`, whose ``description`` says what it
 is (``python -m gp_overtake_env.docs scenarios`` prints them as a table). ``blocking`` is
 another name for ``random``.
+
+A randomised preset also takes parameters in its name, ``NAME[key=value,...]``
+(:data:`SCENARIO_PARAMETERS`): ``blocking[speed_advantage=4]`` is ``blocking`` with the TV's
+speed set to ``ev_v_ref - 4`` (:func:`with_speed_advantage`). Every other draw is the preset's
+own, in the same order, so episode ``seed`` of the variant starts like episode ``seed`` of the
+preset but for that speed; the presets themselves are unchanged.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
 
 from gp_overtake_env.config import OvertakeConfig
-from gp_overtake_env.errors import UnknownScenarioError
+from gp_overtake_env.errors import ConfigError, UnknownScenarioError
 
 Randomizer = Callable[[np.random.Generator, OvertakeConfig], dict[str, Any]]
 """Draws config fields from the env's generator, given the episode's base config."""
@@ -166,10 +173,77 @@ SCENARIOS: dict[str, Scenario] = {
 """Every preset by name; ``blocking`` is the same preset as ``random``."""
 
 
-def get_scenario(name: str) -> Scenario:
-    """The preset called ``name``; :class:`UnknownScenarioError` (listing the valid ones) otherwise."""
-    try:
-        return SCENARIOS[name]
-    except KeyError:
+SCENARIO_PARAMETERS: dict[str, str] = {
+    "speed_advantage": "the EV's reference speed minus the TV's speed [m/s]: the TV starts at "
+    "``ev_v_ref - speed_advantage`` (and, with ``tv_vx_ref`` unset, keeps it); the rest is drawn as the preset draws it",
+}
+"""The parameters a randomised preset takes in its name (``blocking[speed_advantage=4]``)."""
+
+
+def _speed_advantage_start(
+    base: Randomizer, speed_advantage: float, rng: np.random.Generator, config: OvertakeConfig
+) -> dict[str, Any]:
+    out = base(rng, config)  # all of the preset's draws, in its order: the same stream of numbers
+    x, _, y, vy = out["tv_init"]
+    speed = config.ev_v_ref - speed_advantage
+    if speed < 0.0:
+        raise ConfigError(
+            f"speed_advantage={speed_advantage:g} puts the TV at {speed:g} m/s (ev_v_ref {config.ev_v_ref:g}): "
+            "it must leave a TV speed >= 0"
+        )
+    out["tv_init"] = (x, speed, y, vy)
+    return out
+
+
+def with_speed_advantage(base: Scenario, speed_advantage: float) -> Scenario:
+    """``base`` with the TV's start speed ``ev_v_ref - speed_advantage`` (see :data:`SCENARIO_PARAMETERS`).
+
+    Only for a randomised preset whose randomiser draws ``tv_init`` (all of them do); a
+    ``tv_init`` set in the env's config still wins over the draw, and with it over this speed.
+    """
+    if base.randomizer is None:
+        raise UnknownScenarioError(
+            f"scenario {base.name!r} is deterministic and takes no parameters: set tv_init in the config instead"
+        )
+    if not math.isfinite(speed_advantage):
+        raise UnknownScenarioError(f"speed_advantage must be finite, got {speed_advantage!r}")
+    return Scenario(
+        f"{base.name}[speed_advantage={speed_advantage:g}]",
+        f"{base.description}; TV speed ``ev_v_ref − {speed_advantage:g}``",
+        base.overrides,
+        partial(_speed_advantage_start, base.randomizer, float(speed_advantage)),
+    )
+
+
+def _parametrised(name: str) -> Scenario:
+    """``NAME[key=value,...]`` -> the preset with those parameters; UnknownScenarioError naming the problem."""
+    base_name, _, rest = name.partition("[")
+    if not rest.endswith("]") or base_name not in SCENARIOS:
         valid = ", ".join(SCENARIOS)
-        raise UnknownScenarioError(f"unknown scenario {name!r}; valid scenarios are: {valid}") from None
+        raise UnknownScenarioError(
+            f"unknown scenario {name!r}; valid scenarios are: {valid} "
+            f"(a randomised one may take parameters: NAME[{'=..., '.join(SCENARIO_PARAMETERS)}=...])"
+        )
+    params: dict[str, float] = {}
+    for item in filter(None, (part.strip() for part in rest[:-1].split(","))):
+        key, sep, value = (s.strip() for s in item.partition("="))
+        if key not in SCENARIO_PARAMETERS or not sep:
+            raise UnknownScenarioError(
+                f"scenario {name!r}: unknown parameter {item!r}; valid: {', '.join(SCENARIO_PARAMETERS)} (key=value)"
+            )
+        try:
+            params[key] = float(value)
+        except ValueError:
+            raise UnknownScenarioError(f"scenario {name!r}: {key} must be a number, got {value!r}") from None
+    scenario = SCENARIOS[base_name]
+    if "speed_advantage" in params:
+        scenario = with_speed_advantage(scenario, params["speed_advantage"])
+    return replace(scenario, name=name)  # as asked for (``blocking``'s own preset is called ``random``)
+
+
+def get_scenario(name: str) -> Scenario:
+    """The preset called ``name``, or a parametrised one (``blocking[speed_advantage=4]``, see the
+    module doc); :class:`UnknownScenarioError` (listing the valid ones) otherwise."""
+    if name in SCENARIOS:
+        return SCENARIOS[name]
+    return _parametrised(name)

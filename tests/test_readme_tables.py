@@ -37,3 +37,14 @@ def test_readme_experiment_table_is_current(name):
     assert replace_region(text, name, REGIONS[name]()) == text, (
         f"README's {name!r} table is stale: run {REGEN_COMMAND}"
     )
+
+
+@pytest.mark.parametrize("name", ["calibration", "difficulty"])
+def test_readme_marks_each_study_region_once(name):
+    """The study tables come from runs too long for a test: only their place is checked (and who writes it)."""
+    from experiments.readme import RESULT_REGIONS
+
+    text = README.read_text(encoding="utf-8")
+    begin, end = docs.markers(name)
+    assert text.count(begin) == 1 and text.count(end) == 1, f"README.md must mark the {name!r} region once"
+    assert name in RESULT_REGIONS and "--readme README.md" in RESULT_REGIONS[name]

@@ -26,7 +26,7 @@ Threads: this module never changes torch's global thread count; the caller pins 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -277,3 +277,128 @@ def fit_hyperparameters(
             noise_var=np.exp(lp[2]) * sf2,
         )
     return GPHyperparameters(lengthscales=np.exp(lp[0]), signal_var=np.exp(lp[1]), noise_var=np.exp(lp[2]))
+
+
+def fit_shared_hyperparameters(
+    datasets: Sequence[tuple[np.ndarray, np.ndarray]],
+    prior: GPHyperparameters,
+    *,
+    init: GPHyperparameters | None = None,
+    iters: int = 200,
+    jitter: float = 1e-8,
+    bounds: FitBounds | None = None,
+    max_points: int | None = None,
+) -> tuple[GPHyperparameters, float]:
+    """Tied hyperparameters that maximise the *summed* marginal likelihood of several data sets.
+
+    Each data set ``(X (n_b, D), Y (n_b, 4))`` is one episode: the online GP starts empty in every
+    episode, so the episodes are independent draws from one GP prior with shared hyperparameters
+    and the objective is ``sum_b log p(Y_b | X_b) + log prior`` (not one GP on the pooled data,
+    which would treat two episodes' points at nearby inputs as the same function). The model is
+    the tied one of :func:`fit_hyperparameters` (one lengthscale vector and noise ratio, a signal
+    variance per output), with the same box and prior around ``prior`` (the configured centre).
+
+    Episodes are padded to a common size with identity rows and zero targets, which adds nothing
+    to the objective; ``max_points`` keeps the newest rows of each. Returns the fit and the mean
+    negative log marginal likelihood per point (prior excluded) at the fit.
+    """
+    sets = [(np.asarray(X, float), np.asarray(Y, float)) for X, Y in datasets]
+    sets = [(X[-max_points:], Y[-max_points:]) if max_points else (X, Y) for X, Y in sets]
+    sets = [(X, Y) for X, Y in sets if len(X) >= 2]
+    if not sets:
+        raise ValueError("fit_shared_hyperparameters needs at least one data set with 2 or more points")
+    dim = prior.input_dim
+    for X, Y in sets:
+        if X.ndim != 2 or X.shape[1] != dim or Y.shape != (X.shape[0], OUTPUT_DIM):
+            raise ValueError(f"each X must be (n, {dim}) and Y (n, {OUTPUT_DIM}); got {X.shape}, {Y.shape}")
+    b = bounds or FitBounds()
+    n_max = max(len(X) for X, _ in sets)
+    B = len(sets)
+    Xp = np.zeros((B, n_max, dim))
+    Yp = np.zeros((B, n_max, OUTPUT_DIM))
+    mask = np.zeros((B, n_max))
+    for i, (X, Y) in enumerate(sets):
+        Xp[i, : len(X)], Yp[i, : len(X)], mask[i, : len(X)] = X, Y, 1.0
+    Xt, Yt, mt = (torch.from_numpy(a) for a in (Xp, Yp, mask))
+    pair = mt[:, :, None] * mt[:, None, :]  # 1 where both points are real
+    pad_eye = torch.diag_embed(1.0 - mt)  # identity on the padded rows
+    eye = torch.eye(n_max, dtype=torch.float64)
+    counts = mt.sum(1)  # (B,)
+    total = float(counts.sum())
+
+    centres, starts = _log_parameters(prior, True), _log_parameters(init or prior, True)
+    widths = [math.log(b.ell_factor), math.log(b.signal_factor), math.log(b.noise_factor)]
+    stds = [b.ell_prior_std, b.signal_prior_std, b.noise_prior_std]
+    c_t = [torch.from_numpy(np.asarray(c, dtype=np.float64)) for c in centres]
+    us = [
+        torch.from_numpy(np.asarray(w * np.arctanh(np.clip((np.asarray(s, float) - c) / w, -0.999, 0.999))))
+        .to(torch.float64)
+        .requires_grad_(True)
+        for s, c, w in zip(starts, centres, widths, strict=True)
+    ]
+
+    def logs() -> list[torch.Tensor]:
+        return [c + w * torch.tanh(u / w) for c, w, u in zip(c_t, widths, us, strict=True)]
+
+    def data_nll(lp: list[torch.Tensor]) -> torch.Tensor:
+        log_ell, log_sf2, log_ratio = lp
+        Xs = Xt * torch.exp(-log_ell)
+        sq = (Xs * Xs).sum(-1)
+        d2 = (sq[:, :, None] + sq[:, None, :] - 2.0 * Xs @ Xs.mT).clamp_min(0.0)
+        A = pair * torch.exp(-0.5 * d2) + (log_ratio.exp() + jitter) * eye * mt[:, None, :] + pad_eye
+        ys = Yt * torch.exp(-0.5 * log_sf2)
+        return (
+            _GaussianNLL.apply(A, ys)
+            + 0.5 * total * log_sf2.sum()
+            - 0.5 * (n_max - counts).sum() * 4 * _LOG_2PI
+        )
+
+    def objective() -> torch.Tensor:
+        lp = logs()
+        penalty = sum((0.5 * ((p - c) / s) ** 2).sum() for p, c, s in zip(lp, c_t, stds, strict=True))
+        return (data_nll(lp) + penalty) / total
+
+    lbfgs = torch.optim.LBFGS(us, lr=1.0, max_iter=iters, line_search_fn="strong_wolfe")
+
+    def closure() -> torch.Tensor:
+        lbfgs.zero_grad()
+        loss = objective()
+        loss.backward()
+        return loss
+
+    lbfgs.step(closure)
+    with torch.no_grad():
+        lp = logs()
+        value = float(data_nll(lp)) / total
+        lp_np = [p.numpy().copy() for p in lp]
+    sf2 = np.exp(lp_np[1])
+    fitted = GPHyperparameters(
+        lengthscales=np.tile(np.exp(lp_np[0]), (OUTPUT_DIM, 1)),
+        signal_var=sf2,
+        noise_var=np.exp(lp_np[2]) * sf2,
+    )
+    return fitted, value
+
+
+def signal_variance_mle(
+    datasets: Sequence[tuple[np.ndarray, np.ndarray]], h: GPHyperparameters, jitter: float = 1e-8
+) -> np.ndarray:
+    """Per-output signal variances that maximise the summed likelihood given ``h``'s kernel shape.
+
+    For the tied model ``K_d = sf2_d A`` (``A = R + (ratio + jitter) I``, lengthscales and ratio
+    taken from output 0 of ``h``) the maximiser is closed-form:
+    ``sf2_d = sum_b y_bd^T A_b^{-1} y_bd / sum_b n_b``. Returns ``(4,)`` (possibly 0 for an
+    output whose targets are all 0: the caller floors it).
+    """
+    ell = np.asarray(h.lengthscales)[0]
+    ratio = float(h.noise_var[0] / h.signal_var[0])
+    num, count = np.zeros(OUTPUT_DIM), 0
+    for X, Y in datasets:
+        Xs = np.asarray(X, float) / ell
+        d2 = ((Xs[:, None, :] - Xs[None, :, :]) ** 2).sum(-1)
+        A = np.exp(-0.5 * d2) + (ratio + jitter) * np.eye(len(Xs))
+        L = np.linalg.cholesky(A)
+        w = np.linalg.solve(L, np.asarray(Y, float))
+        num += (w * w).sum(0)
+        count += len(Xs)
+    return num / max(count, 1)

@@ -6,39 +6,53 @@
 
 Each control step (:meth:`SMPCAgent.act`):
 
-1. estimate the TV state (Kalman filter when the env has sensor noise, see ``state_estimator``);
+1. estimate the sensor noise from the measurements (:class:`~agents.smpc.estimation.SensorNoiseEstimator`,
+   the configured value only its prior) and the TV state (a Kalman filter while that estimate is
+   above 0, see ``state_estimator``; on noise-free data the estimate is exactly 0 and there is
+   no filter);
 2. the predictor observes the step (the GP adds one data point) and predicts the TV over the
    horizon, its EV inputs taken from the previous plan shifted by one step;
 3. the constraint generator turns the TV mean and variance into one half-plane per step
    (cases A-E, tightened by ``beta``), :mod:`agents.smpc.constraints`;
-4. the QP (:mod:`agents.smpc.qp`) is updated about the current state and solved;
-5. solved: apply ``u_0``. Not solved: apply the previous optimal sequence shifted by one step
-   (the paper's rule) and, once that is used up, a safe fallback (brake at the rate limit,
-   hold the lane). Every fallback is counted in the diagnostics.
+4. the QP (:mod:`agents.smpc.qp`) is updated about the current state and solved; a plan that
+   comes near the road edge is rolled out with the EV's own nonlinear model and, if it would
+   leave the road in reality, re-solved with the road bound tightened by the excess;
+5. solved: apply ``u_0``. Not solved (counted in ``qp_failures``): the previous optimal sequence
+   shifted by one step (the paper's rule) if it keeps the EV on the road from where it is now;
+   else the QP once more with the collision rows relaxed to what braking and holding the lane
+   achieves; else that brake-and-hold-lane input itself (:meth:`SMPCAgent._fallback`). Every
+   fallback is counted (``fallback_shifted``, ``fallback_safe``).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
 from agents.base import Agent, Diagnostics
-from agents.gp.kernels import GPHyperparameters
 from agents.smpc.constraints import ConstraintGenerator, ConstraintGeometry, SafetyRectangle
-from agents.smpc.estimation import TVKalmanFilter
+from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter, changed_materially
+from agents.smpc.fallback import (
+    ROAD_CHECK_BAND,
+    ROAD_TOLERANCE,
+    brake_and_hold_lane,
+    relax_rows,
+    rollout_ev,
+)
 from agents.smpc.options import FixedSMPCOptions, GPSMPCOptions, MPCOptions, SMPCOptions
+from agents.smpc.prediction_model import linearize_discretize
 from agents.smpc.predictors import (
     ConstantVelocityPredictor,
     FixedGaussianPredictor,
     GPPredictor,
     TVPredictor,
 )
-from agents.smpc.qp import OvertakeQP, VehicleLimits
+from agents.smpc.qp import OvertakeQP, QPResult, VehicleLimits
 from agents.spec import ControllerSpec
 from agents.threads import ThreadScope
 from gp_overtake_env.overlay import Overlay
@@ -83,8 +97,15 @@ class SMPCDiagnostics(Diagnostics):
     """``none``, ``shifted_plan`` or ``safe``."""
     slack: np.ndarray
     """``(N,)`` the QP's collision-row slacks [m] (NaN when not solved)."""
+    recovery_status: str = ""
+    """After a failed solve: the status of the relaxed re-solve (``""`` if none ran)."""
+    road_check: str = ""
+    """``""``: the plan stays on the road; else the status of the re-solve with tightened road
+    bounds (its rollout left the road), ``kept: <status>`` when that failed and the plan was kept."""
     gp_size: int = 0
     """Data points in the GP (0 for predictors without one)."""
+    sensor_noise_estimate: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    """``(4,)`` the sensor-noise std ``[x, vx, y, vy]`` the step used (estimated, or the configured one)."""
 
 
 class SMPCAgent(Agent):
@@ -122,12 +143,71 @@ class SMPCAgent(Agent):
                 brake_decel=-spec.ev_u_min[0],
             ),
         )  # fmt: skip
-        estimator = opt.estimator.state_estimator
-        use_filter = estimator == "kalman" or (estimator == "auto" and spec.noisy)
-        self.tv_filter = (
-            TVKalmanFilter(spec.dt, opt.estimator.filter_accel_std, spec.tv_noise_std) if use_filter else None
-        )
+        self.noise_estimator = self._make_noise_estimator(spec)
+        self._initial_noise_std = self._prior_noise_std(spec)
+        self.noise_std = self._initial_noise_std.copy()
+        self._told_noise_std = self.noise_std.copy()  # what the predictor was last told
+        self.tv_filter: TVKalmanFilter | None = None
+        self._sync_filter(self.noise_std)
         self.predictor = self._make_predictor(spec)
+
+    # --- sensor noise and the filter ---------------------------------------------------------
+    def _prior_noise_std(self, spec: ControllerSpec) -> np.ndarray:
+        """The noise std before any measurement: the explicit prior, else the spec's sensor model."""
+        opt = self.options.estimator
+        if opt.sensor_noise == "estimate" and opt.sensor_noise_prior is not None:
+            return np.broadcast_to(np.asarray(opt.sensor_noise_prior, dtype=float), (4,)).copy()
+        return spec.tv_noise_std
+
+    def _make_noise_estimator(self, spec: ControllerSpec) -> SensorNoiseEstimator | None:
+        opt = self.options.estimator
+        if opt.sensor_noise == "config":
+            return None
+        return SensorNoiseEstimator(
+            spec.dt,
+            self._prior_noise_std(spec),
+            prior_weight=opt.noise_prior_weight,
+            noise_floor=opt.noise_floor,
+        )
+
+    def _sync_filter(self, noise_std: np.ndarray) -> None:
+        """Filter (or not) according to ``state_estimator`` and the noise std; R follows it.
+
+        With ``auto`` the filter exists only while some channel's noise is above 0: it switches on
+        (starting from the next measurement) when noise is detected, also if the prior said
+        noise-free, and off when the data show the measurement is exact.
+        """
+        opt = self.options.estimator
+        wanted = opt.state_estimator == "kalman" or (
+            opt.state_estimator == "auto" and bool(np.any(noise_std > 0))
+        )
+        if not wanted:
+            self.tv_filter = None
+        elif self.tv_filter is None:
+            self.tv_filter = TVKalmanFilter(self.spec.dt, opt.filter_accel_std, noise_std)
+        else:
+            self.tv_filter.set_measurement_std(noise_std)
+
+    def _estimate_error_var(self) -> np.ndarray:
+        """Variance ``(4,)`` of the error of the TV estimates the predictor learns from.
+
+        Filtered: the filter's steady-state covariance at the current noise estimate; raw
+        measurements: the noise variance itself (0 when noise-free).
+        """
+        if self.tv_filter is not None:
+            return np.diag(self.tv_filter.steady_state_covariance()).copy()
+        return np.square(self.noise_std)
+
+    def _observe_noise(self, z: np.ndarray) -> None:
+        """Update the noise estimate with measurement ``z``; the filter follows it every step, the
+        predictor only on a material change (the GP refactorises when told)."""
+        if self.noise_estimator is None:
+            return
+        self.noise_std = self.noise_estimator.update(z)
+        self._sync_filter(self.noise_std)
+        if changed_materially(self._told_noise_std, self.noise_std):
+            self._told_noise_std = self.noise_std.copy()
+            self.predictor.set_estimate_error(self._estimate_error_var())
 
     def _make_predictor(self, spec: ControllerSpec) -> TVPredictor:
         return ConstantVelocityPredictor(spec.dt, self.options.qp.horizon)
@@ -145,8 +225,14 @@ class SMPCAgent(Agent):
         self._rng = np.random.default_rng(seed)
         self.predictor.reset(self._rng)
         self.constraints.reset()
+        if self.noise_estimator is not None:
+            self.noise_estimator.reset()
+        self.noise_std = self._initial_noise_std.copy()
+        self._sync_filter(self.noise_std)
         if self.tv_filter is not None:
             self.tv_filter.reset()
+        self._told_noise_std = self.noise_std.copy()
+        self.predictor.set_estimate_error(self._estimate_error_var())
         self._u_prev = np.zeros(2)
         self._plan_states: np.ndarray | None = None
         self._plan_inputs: np.ndarray | None = None
@@ -168,6 +254,7 @@ class SMPCAgent(Agent):
         t_start = time.perf_counter()
         ev = obs[:4].copy()
         n = self.horizon
+        self._observe_noise(obs[4:])
         if self.tv_filter is not None:
             tv, _ = self.tv_filter.update(obs[4:])
         else:
@@ -185,20 +272,16 @@ class SMPCAgent(Agent):
         t_cons = time.perf_counter()
 
         result = self.qp.solve(ev, self._u_prev, cons.rows)
-        t_qp = time.perf_counter()
-
+        recovery, road_check = "", ""
         if result.solved:
+            result, road_check = self._kept_on_road(ev, cons.rows, result)
             self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
             action, fallback = result.inputs[0].copy(), "none"
         else:
             self.counters["qp_failures"] += 1
-            self._plan_age += 1
-            if self._plan_inputs is not None and self._plan_age < n:
-                action, fallback = self._plan_inputs[self._plan_age].copy(), "shifted_plan"
-                self.counters["fallback_shifted"] += 1
-            else:
-                action, fallback = self._safe_input(ev), "safe"
-                self.counters["fallback_safe"] += 1
+            action, fallback, recovery = self._fallback(ev, cons.rows)
+            self.counters["fallback_shifted" if fallback == "shifted_plan" else "fallback_safe"] += 1
+        t_qp = time.perf_counter()
         self._u_prev = action
         self._step += 1
 
@@ -216,9 +299,10 @@ class SMPCAgent(Agent):
             tv_estimate=tv, tv_mean=prediction.mean, tv_var=var, tv_samples=prediction.samples,
             constraint_rows=cons.rows, case=cons.case, side=cons.side, rectangles=cons.rectangles,
             levelled=cons.levelled, beta=self.options.constraints.beta, eta=self.options.constraints.eta,
-            solver_status=result.status, solved=result.solved, fallback=fallback,
+            solver_status=result.status, solved=result.solved, fallback=fallback, recovery_status=recovery,
+            road_check=road_check,
             slack=result.slack if result.solved else np.full(n, np.nan),
-            gp_size=0 if gp is None else int(gp.n),
+            gp_size=0 if gp is None else int(gp.n), sensor_noise_estimate=self.noise_std.copy(),
         )  # fmt: skip
         return action
 
@@ -243,13 +327,63 @@ class SMPCAgent(Agent):
         """EV states ``(N, 4)`` for the TV predictor's inputs at steps 0..N-1."""
         return expected[: self.horizon]
 
-    def _safe_input(self, ev: np.ndarray) -> np.ndarray:
-        """Brake as hard as the rate bound allows and steer the heading back to the road's."""
-        spec = self.spec
-        du = spec.ev_du_max
-        a = max(spec.ev_u_min[0], self._u_prev[0] - du[0])
-        delta = float(np.clip(-ev[2], self._u_prev[1] - du[1], self._u_prev[1] + du[1]))
-        return np.array([a, float(np.clip(delta, spec.ev_u_min[1], spec.ev_u_max[1]))])
+    def _kept_on_road(self, ev: np.ndarray, rows: np.ndarray, result: QPResult) -> tuple[QPResult, str]:
+        """The solved plan, re-solved once if the EV's own model says it leaves the road.
+
+        The QP plans with the model linearised at the current state; a plan that swerves at the
+        road bound (heading and speed changing together) can leave the road by centimetres in
+        reality, and the next steps then start from a state with no way back. Plans that come
+        within ``ROAD_CHECK_BAND`` of the bound are rolled out with the nonlinear model; where the
+        rollout passes the bound, the bound is tightened by that excess and the QP re-solved.
+        If the re-solve fails the plan is kept (its first input is still the best there is) and
+        the status says so; no plan far from the edge pays for any of it.
+        """
+        limit = self.spec.d_max - self.options.qp.road_margin  # the QP's own bound
+        if float(np.max(np.abs(result.states[1:, 1]))) < limit - ROAD_CHECK_BAND:
+            return result, ""
+        excess = np.abs(rollout_ev(ev, result.inputs, self.spec)[:, 1]) - limit
+        if float(np.max(excess)) <= ROAD_TOLERANCE:
+            return result, ""
+        bounds = np.maximum(limit - np.maximum(excess, 0.0), 0.0)
+        tightened = self.qp.solve(ev, self._u_prev, rows, road_bounds=bounds)
+        if tightened.solved:
+            return tightened, tightened.status
+        return result, f"kept: {tightened.status}"
+
+    # --- when the QP fails ---------------------------------------------------------------------
+    def _fallback(self, ev: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, str, str]:
+        """``(action, fallback, recovery_status)`` after a failed solve.
+
+        1. ``shifted_plan`` (the paper's rule): the previous optimal inputs shifted by one step,
+           if any are left and, rolled out from the *current* state with the EV's own (nonlinear)
+           model, they keep it on the road (a plan made at an older state can drift off it).
+        2. ``safe``: the QP re-solved once with each collision row relaxed just enough that the
+           brake-and-hold-lane trajectory satisfies it (so the problem is feasible whenever that
+           trajectory is: as safe as braking, better where the QP can do more), accepted if it
+           solves and its rollout stays on the road; ``recovery_status`` is its solver status.
+        3. ``safe``: else the brake-and-hold-lane input itself.
+
+        The failed solve is counted by the caller, each fallback here by its counter.
+        """
+        n = self.horizon
+        self._plan_age += 1
+        if self._plan_inputs is not None and self._plan_age < n:
+            shifted = self._plan_inputs[self._plan_age :]
+            if self._stays_on_road(rollout_ev(ev, shifted, self.spec)):
+                return shifted[0].copy(), "shifted_plan", ""
+        safe_inputs, _ = brake_and_hold_lane(ev, self._u_prev, self.spec, n)
+        model = linearize_discretize(ev, self.spec.dt, self.spec.l_f, self.spec.l_r)
+        relaxed = relax_rows(rows, model.rollout(safe_inputs)[1:])
+        result = self.qp.solve(ev, self._u_prev, relaxed)
+        if result.solved and self._stays_on_road(rollout_ev(ev, result.inputs, self.spec)):
+            self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
+            return result.inputs[0].copy(), "safe", result.status
+        # Not stored as a plan: recomputed at every failing step, the hold-lane input is feedback.
+        return safe_inputs[0].copy(), "safe", result.status
+
+    def _stays_on_road(self, states: np.ndarray) -> bool:
+        """Do the EV states ``(k, 4)`` keep its centre within the road (the env's off-road limit)?"""
+        return bool(np.all(np.abs(states[:, 1]) <= self.spec.d_max))
 
     # --- drawing -----------------------------------------------------------------------------
     def overlay(self) -> Overlay | None:
@@ -300,29 +434,11 @@ class GPSMPCAgent(SMPCAgent):
     predictor: GPPredictor
 
     def _make_predictor(self, spec: ControllerSpec) -> GPPredictor:
-        gp = self.options.gp
-        hyperparameters = gp.hyperparameters
-        if hyperparameters is None and self.tv_filter is not None:
-            hyperparameters = noise_aware_hyperparameters(self.tv_filter)
-        return GPPredictor(spec.dt, self.horizon, gp, hyperparameters)
+        # The GP starts from the configured hyperparameters (or its defaults); the sensor noise
+        # reaches it through ``set_estimate_error`` (at reset and when the estimate moves).
+        return GPPredictor(spec.dt, self.horizon, self.options.gp)
 
     def _predictor_ev_plan(self, ev: np.ndarray, expected: np.ndarray) -> np.ndarray:
         if self.options.gp.ev_input == "constant":  # the ablation: hold the current EV state
             return np.tile(ev, (self.horizon, 1))
         return super()._predictor_ev_plan(ev, expected)
-
-
-def noise_aware_hyperparameters(tv_filter: TVKalmanFilter) -> GPHyperparameters:
-    """Default GP hyperparameters whose noise covers the filtered estimate's error.
-
-    The GP learns from deltas of consecutive *estimates*; each carries the filter's error, so a
-    target's noise variance is about ``2 diag(P)`` (steady state). With the near-noise-free
-    default the GP would interpolate that noise and extrapolate wildly along the horizon. One
-    noise/signal ratio for all four outputs (the largest) keeps them sharing one Cholesky factor.
-    """
-    default = GPHyperparameters()
-    target_noise = 2.0 * np.diag(tv_filter.steady_state_covariance())
-    ratio = max(float(np.max((default.noise_var + target_noise) / default.signal_var)), 1e-12)
-    return GPHyperparameters(
-        lengthscales=default.lengthscales, signal_var=default.signal_var, noise_var=ratio * default.signal_var
-    )

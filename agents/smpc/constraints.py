@@ -38,7 +38,8 @@ at step ``k`` it is levelled to horizontal once the EV's predicted ``s_k`` reach
 (the EV is alongside). A side counts as blocked when the rectangle's edge on that side comes
 within ``block_margin`` of the road limit at any step. With ``side_memory`` the chosen pass
 side is kept until it is blocked while the other side is open (and for at least
-``switch_dwell`` steps after a switch), and locked once the gap is
+``switch_dwell`` steps after a switch; never against the EV's own sideways motion when the
+switch cannot be completed, :meth:`ConstraintGenerator.side_reachable`), and locked once the gap is
 below ``lock_gap`` or the EV is inside the rectangle's rear extent (without memory B and D
 alternate and the QP keeps failing). A row is levelled only if the EV can be beside the corner
 by that step (``lateral_reach`` per step); otherwise it inclines through the corner of the
@@ -86,7 +87,8 @@ class ConstraintTuning:
     lock_gap: float = 7.0
     """The pass side is locked below this gap [m]."""
     lateral_reach: float = 1.0
-    """[m per step] How far sideways the EV is assumed to get per step when deciding to level."""
+    """[m per step] How far sideways the EV is assumed to get per step when deciding to level a row,
+    or whether a switch against its own sideways motion can be completed."""
     switch_dwell: int = 5
     """Steps after a side switch during which the side is kept (no flip-flopping on a noisy prediction)."""
     side_memory: bool = True
@@ -227,10 +229,14 @@ class ConstraintGenerator:
         self.steps_since_switch += 1
         if not self.locked and self.steps_since_switch > st.switch_dwell:
             here, there = (room_left, room_right) if self.side == "left" else (room_right, room_left)
-            # Blocked by the road edge: pass on the other side, if that one is open. When both
-            # are blocked, keep the side: flipping between two blocked sides only swerves.
-            if here < st.block_margin <= there:
-                self.side = "right" if self.side == "left" else "left"
+            # Blocked by the road edge: pass on the other side, if that one is open and the EV
+            # can still get there. When both are blocked, keep the side: flipping between two
+            # blocked sides only swerves. Switching while heading the other way, or so late that
+            # the EV would cross right behind the TV, demands a jump the QP can only "meet" with
+            # slack and a swerve into the road edge (the fast weaver's first steps).
+            other = "right" if self.side == "left" else "left"
+            if here < st.block_margin <= there and self.side_reachable(other, ev_state, ev_s_pred, rect):
+                self.side = other
                 self.steps_since_switch = 0
         side = self.side
         case = {("left", True): "B", ("right", False): "C", ("right", True): "D", ("left", False): "E"}[
@@ -259,10 +265,43 @@ class ConstraintGenerator:
                     rows[k] = (-sign, 0.0, sign * corner_d[k])
                     continue
                 through_s = body_corner_s[k]
-            # Inclined through the corner; steep enough that (s0, d0) satisfies it with margin:
-            # sign * (corner_d - d) + slope * (s - through_s) <= 0.
-            needed = (sign * (corner_d[k] - d0) + st.slope_margin) / (through_s - s0)
-            slope = max(st.c_sd, needed)
+            slope = self._slope(corner_d[k], through_s, s0, d0, sign)
+            # Inclined through the corner: sign * (corner_d - d) + slope * (s - through_s) <= 0.
             norm = math.hypot(1.0, slope)
             rows[k] = (-sign / norm, slope / norm, (sign * corner_d[k] - slope * through_s) / norm)
         return ConstraintSet(rows, case, side, rect, levelled)
+
+    def _slope(self, corner_d: float, through_s: float, s0: float, d0: float, sign: float) -> float:
+        """Slope of the line through ``(through_s, corner_d)``: at least ``c_sd`` and steep enough
+        that the EV's current ``(s0, d0)`` satisfies it with ``slope_margin``."""
+        st = self.tuning
+        return max(st.c_sd, (sign * (corner_d - d0) + st.slope_margin) / (through_s - s0))
+
+    def side_reachable(
+        self, side: str, ev_state: np.ndarray, ev_s_pred: np.ndarray, rect: SafetyRectangle
+    ) -> bool:
+        """May the pass side switch to ``side``, given where the EV is heading?
+
+        A switch *against* the EV's own sideways motion is refused when it cannot be completed:
+        the EV's heading carries it ``away = tan(phi)`` times a step's travel per step away from
+        ``side``; if that is more than ``lateral_reach`` (it is committed to the other side) and
+        the distance to ``side``'s rear corner plus one step of that motion cannot be covered at
+        ``lateral_reach`` per step by the first step at which the EV's predicted ``s`` reaches
+        the corner, the switch would only ask the QP for a swerve across the road (met with slack,
+        ending at the road edge). A switch that is merely late is allowed: its rows incline through
+        the TV's body (get beside it or stay behind it, the QP brakes). Never alongside within the
+        horizon: allowed.
+        """
+        sign = 1.0 if side == "left" else -1.0
+        s0, d0, phi0 = float(ev_state[0]), float(ev_state[1]), float(ev_state[2])
+        step_s = max(float(ev_s_pred[0]) - s0, 0.0)
+        away = max(0.0, -sign * math.tan(phi0) * step_s)
+        reach = self.tuning.lateral_reach
+        if away <= reach:
+            return True
+        alongside = np.flatnonzero(ev_s_pred >= rect.center_x - rect.rear)
+        if len(alongside) == 0:
+            return True
+        k = int(alongside[0])
+        still_to_go = sign * (float(rect.center_y[k] + sign * rect.half_width[k]) - d0)
+        return still_to_go + away <= reach * (k + 1)

@@ -10,10 +10,13 @@ group              class                                 names
                                                          max_iter, polish
 ``constraints``    :class:`~agents.smpc.constraints.      beta, tighten, eps_safe, c_a, far_gap,
                    ConstraintTuning`                     front_margin, c_sd, slope_margin, …
-``estimator``      :class:`EstimatorOptions`             state_estimator, filter_accel_std
+``estimator``      :class:`EstimatorOptions`             state_estimator, filter_accel_std,
+                                                         sensor_noise, sensor_noise_prior,
+                                                         noise_prior_weight, noise_floor
 ``gp``             :class:`GPOptions` (``gp_smpc``)       n_samples, capacity, prior_mean, sampler,
                                                          fit_every, fit_iters, ev_input,
-                                                         hyperparameters
+                                                         hyperparameters, paired_draws,
+                                                         warmup_points, warmup_accel_std
 =================  ====================================  =======================================
 """
 
@@ -25,9 +28,10 @@ from typing import Literal, get_args
 from agents.gp.kernels import GPHyperparameters
 from agents.smpc.constraints import ConstraintTuning
 from agents.smpc.qp import QPTuning
-from agents.validation import check_int, check_pair
+from agents.validation import check_bool, check_int, check_pair, check_real
 
 StateEstimator = Literal["auto", "kalman", "none"]
+SensorNoise = Literal["estimate", "config"]
 PriorMean = Literal["constant_velocity", "zero"]
 Sampler = Literal["batched", "naive", "pathwise"]
 EVInput = Literal["shifted_plan", "constant"]
@@ -42,16 +46,44 @@ def check_choice(name: str, value: object, choices: object) -> None:
 
 @dataclass(frozen=True)
 class EstimatorOptions:
-    """How the TV state is estimated from the (possibly noisy) measurement."""
+    """How the TV state is estimated from the (possibly noisy) measurement.
+
+    The sensor's noise level is estimated online by default
+    (:class:`~agents.smpc.estimation.SensorNoiseEstimator`): the env's configured
+    ``sensor_noise_std`` is privileged information a real car does not have exactly, so it is
+    only the estimate's prior (``sensor_noise="config"`` reads it as the truth, the old behaviour).
+    """
 
     state_estimator: StateEstimator = "auto"
-    """``auto``: a Kalman filter when the sensor model is noisy; ``kalman``; ``none``."""
+    """``auto``: a Kalman filter while the sensor noise (estimate) is above 0; ``kalman``; ``none``."""
     filter_accel_std: tuple[float, float] = (1.0, 0.4)
     """The filter's white TV acceleration ``(longitudinal, lateral)`` [m/s^2]."""
+    sensor_noise: SensorNoise = "estimate"
+    """``estimate``: the noise std from the measurements, the prior below; ``config``: the
+    controller spec's ``sensor_noise_std`` as the truth."""
+    sensor_noise_prior: float | tuple[float, float, float, float] | None = None
+    """Prior of the estimate: a std for all of ``[x, vx, y, vy]`` or one each; None: the spec's
+    ``sensor_noise_std``. 0 means "noise-free", which the first noisy residual refutes."""
+    noise_prior_weight: float = 10.0
+    """Weight of a non-zero prior, in pseudo-steps (measurements' worth)."""
+    noise_floor: float = 1e-3
+    """[m] An axis whose exact double-integrator residuals have an RMS at or below this is noise-free."""
 
     def __post_init__(self) -> None:
         check_choice("state_estimator", self.state_estimator, StateEstimator)
+        check_choice("sensor_noise", self.sensor_noise, SensorNoise)
         check_pair("filter_accel_std", self.filter_accel_std, low_open=True)
+        prior = self.sensor_noise_prior
+        if prior is not None:
+            if isinstance(prior, (tuple, list)):
+                if len(prior) != 4:
+                    raise ValueError(f"sensor_noise_prior must be a number or 4 numbers, got {prior!r}")
+                for i, value in enumerate(prior):
+                    check_real(f"sensor_noise_prior[{i}]", value, low=0.0)
+            else:
+                check_real("sensor_noise_prior", prior, low=0.0)
+        check_real("noise_prior_weight", self.noise_prior_weight, low=0.0)
+        check_real("noise_floor", self.noise_floor, low=0.0, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -74,13 +106,23 @@ class GPOptions:
     """EV part of the GP input along the horizon: the previous plan shifted, or ``constant``
     (the current EV state held over the horizon, an ablation)."""
     hyperparameters: GPHyperparameters | None = None
-    """Kernel hyperparameters; None for the defaults (noise-aware under sensor noise)."""
+    """Kernel hyperparameters; None for the shipped offline fit (:mod:`agents.gp.shipped`)."""
+    paired_draws: bool = True
+    """Draw ``(dx, dvx)`` and ``(dy, dvy)`` with one normal each (consistent double-integrator
+    samples, see :class:`~agents.smpc.predictors.GPPredictor`); False: four independent draws."""
+    warmup_points: int = 10
+    """Below this many GP points the prediction is the fixed Gaussian model (safe while learning)."""
+    warmup_accel_std: tuple[float, float] = (1.0, 0.4)
+    """The warm-up model's white TV acceleration ``(longitudinal, lateral)`` [m/s^2]."""
 
     def __post_init__(self) -> None:
         check_int("n_samples", self.n_samples, low=2, high=10_000)  # a sample variance needs two
         check_int("capacity", self.capacity, low=1, high=5_000)
         check_int("fit_every", self.fit_every, low=0)
         check_int("fit_iters", self.fit_iters, low=1)
+        check_int("warmup_points", self.warmup_points, low=0)
+        check_bool("paired_draws", self.paired_draws)
+        check_pair("warmup_accel_std", self.warmup_accel_std)
         check_choice("prior_mean", self.prior_mean, PriorMean)
         check_choice("sampler", self.sampler, Sampler)
         check_choice("ev_input", self.ev_input, EVInput)

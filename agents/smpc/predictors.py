@@ -52,6 +52,14 @@ class TVPredictor(ABC):
         """The current EV state and TV estimate (learning predictors add a data point)."""
         return None  # the fixed predictors learn nothing
 
+    def set_estimate_error(self, var: np.ndarray) -> None:
+        """The variance ``(4,)`` of the error of the TV estimates passed to :meth:`observe`.
+
+        The agent calls it at reset and whenever its sensor-noise estimate changes; learning
+        predictors account for it in their data (the fixed ones ignore it).
+        """
+        return None
+
     @abstractmethod
     def predict(self, tv_state: np.ndarray, ev_plan: np.ndarray) -> TVPrediction:
         """Prediction from ``tv_state``; ``ev_plan (N, 4)``: the EV's expected states at steps 0..N-1."""
@@ -92,40 +100,76 @@ class FixedGaussianPredictor(TVPredictor):
 
 
 class GPPredictor(TVPredictor):
-    """The paper's learned predictor: online GP + sequential posterior sampling."""
+    """The paper's learned predictor: online GP + sequential posterior sampling.
+
+    Beyond the paper (each measured in the README's calibration study):
+
+    * **Shipped hyperparameters**: by default the offline marginal-likelihood fit
+      (:mod:`agents.gp.shipped`, made by ``python -m experiments.gp_fit`` on training seeds).
+    * **Paired draws** (``paired_draws``): the residual of the constant-velocity prior over one
+      step is ``B u`` for the TV's (unknown) input ``u``, so ``dx = dt/2 * dvx`` and
+      ``dy = dt/2 * dvy`` exactly. With one kernel for all outputs the posteriors of the two are
+      scaled copies, and drawing both with *one* standard normal keeps every sampled trajectory
+      a trajectory of the double integrator (independent draws give it position jumps that no
+      input explains).
+    * **Warm-up** (``warmup_points``): until the GP holds that many points its prediction is the
+      fixed, conservative constant-velocity-plus-white-acceleration model
+      (:class:`FixedGaussianPredictor` with ``warmup_accel_std``), not an almost empty GP.
+    * **Estimate error** (:meth:`set_estimate_error`): the GP learns from deltas of *estimated*
+      states, so their error (variance ``v`` per state) enters every target with about ``2 v``;
+      it is added to the noise (one ratio for all outputs, the largest, so the outputs keep one
+      shared Cholesky factor).
+    """
 
     def __init__(
         self, dt: float, horizon: int, options: GPOptions, hyperparameters: GPHyperparameters | None = None
     ) -> None:
-        """``hyperparameters`` (default ``options.hyperparameters``, else the defaults) start the GP."""
+        """``hyperparameters`` (default ``options.hyperparameters``, else the shipped fit) start the GP."""
         super().__init__(dt, horizon)
         from agents.gp import gp_features, require_torch
         from agents.gp import prior_mean as make_prior_mean
+        from agents.gp.shipped import shipped_hyperparameters
 
         require_torch()
 
         self.options = options
         self._features = gp_features
         self.prior = make_prior_mean(options.prior_mean, dt)
-        self.initial_hyperparameters = hyperparameters or options.hyperparameters or GPHyperparameters()
+        self.initial_hyperparameters = hyperparameters or options.hyperparameters or shipped_hyperparameters()
+        self._estimate_var = np.zeros(4)
+        self.hyperparameters = self.initial_hyperparameters
+        """The hyperparameters in use at the start of an episode (the initial ones plus the estimate error)."""
         self.gp = self._make_gp()
         self.n_samples = options.n_samples
         self.sampler = options.sampler
         self.fit_every = options.fit_every
         self.fit_iters = options.fit_iters
+        self.warmup = FixedGaussianPredictor(dt, horizon, options.warmup_accel_std)
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
         self._steps = 0
 
     def _make_gp(self) -> OnlineGP:
         from agents.gp.online_gp import OnlineGP
 
-        return OnlineGP(self.initial_hyperparameters, capacity=self.options.capacity)
+        return OnlineGP(self.hyperparameters, capacity=self.options.capacity)
 
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)
         self.gp = self._make_gp()
         self._previous = None
         self._steps = 0
+
+    def set_estimate_error(self, var: np.ndarray) -> None:
+        var = np.broadcast_to(np.asarray(var, dtype=float), (4,))
+        if not np.all(np.isfinite(var)) or np.any(var < 0):
+            raise ValueError(f"estimate-error variance must be finite and >= 0, got {var}")
+        self._estimate_var = var.copy()
+        h = with_estimate_error(self.initial_hyperparameters, var)
+        old_ratio = float(self.hyperparameters.noise_var[0] / self.hyperparameters.signal_var[0])
+        new_ratio = float(h.noise_var[0] / h.signal_var[0])
+        self.hyperparameters = h
+        if abs(new_ratio / old_ratio - 1.0) > 0.05:  # refactorise only for a material change
+            self.gp.set_hyperparameters(h)
 
     def observe(self, ev_state: np.ndarray, tv_state: np.ndarray) -> None:
         t0 = time.perf_counter()
@@ -139,10 +183,11 @@ class GPPredictor(TVPredictor):
             from agents.gp import fit_hyperparameters
 
             # Tied outputs keep one shared Cholesky factor for the four GPs (4x cheaper sampling).
-            # Warm-started from the last fit; prior and bounds stay around the configured values.
+            # Warm-started from the last fit; prior and bounds stay around the configured values
+            # (never around the last fit: the bounds would drift from refit to refit).
             fitted = fit_hyperparameters(
                 self.gp.X, self.gp.Y, self.gp.hyperparameters, iters=self.fit_iters, tie_outputs=True,
-                prior=self.initial_hyperparameters,
+                prior=self.hyperparameters,
             )  # fmt: skip
             self.gp.set_hyperparameters(fitted)
         self.timings = {"gp_update": (time.perf_counter() - t0) * 1e3}
@@ -151,11 +196,33 @@ class GPPredictor(TVPredictor):
         from agents.gp import sample_tv_trajectories, trajectory_statistics
 
         t0 = time.perf_counter()
+        if self.gp.n < self.options.warmup_points:
+            prediction = self.warmup.predict(tv_state, ev_plan)
+            self.timings["sampling"] = (time.perf_counter() - t0) * 1e3
+            return prediction
         eps = self.rng.standard_normal((self.horizon, self.n_samples, 4))
+        if self.options.paired_draws:
+            eps[..., 0] = eps[..., 1]  # dx with dvx, dy with dvy: one input u per axis (class doc)
+            eps[..., 2] = eps[..., 3]
         samples = sample_tv_trajectories(
             self.gp, np.asarray(tv_state, float), ev_plan, eps, self.prior, dt=self.dt,
-            method=self.sampler, rng=self.rng,
+            method=self.sampler, rng=self.rng, features=self._features,
         )  # fmt: skip
         mean, var, _ = trajectory_statistics(samples)
         self.timings["sampling"] = (time.perf_counter() - t0) * 1e3
         return TVPrediction(mean=mean, var=var, samples=samples)
+
+
+def with_estimate_error(h: GPHyperparameters, var: np.ndarray) -> GPHyperparameters:
+    """``h`` with the noise raised by ``2 var`` (the targets' share of the estimate error).
+
+    One noise/signal ratio for all four outputs (the largest), so that they keep sharing one
+    Cholesky factor; with ``var = 0`` this returns ``h`` itself.
+    """
+    var = np.asarray(var, dtype=float)
+    if not np.any(var > 0):
+        return h
+    ratio = float(np.max((h.noise_var + 2.0 * var) / h.signal_var))
+    return GPHyperparameters(
+        lengthscales=h.lengthscales, signal_var=h.signal_var, noise_var=ratio * h.signal_var
+    )

@@ -269,7 +269,7 @@ class OvertakeQP:
         return vals[self._perm]
 
     def _bounds(
-        self, model: DiscreteModel, u_prev: np.ndarray, rows: np.ndarray
+        self, model: DiscreteModel, u_prev: np.ndarray, rows: np.ndarray, road: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         n = self.tuning.horizon
         lo, hi = np.empty(self.n_con), np.empty(self.n_con)
@@ -284,6 +284,8 @@ class OvertakeQP:
         state_hi = np.array([inf, self.limits.d_max, inf, inf])
         lo[b : b + self.n_x] = np.tile(state_lo, n)
         hi[b : b + self.n_x] = np.tile(state_hi, n)
+        if road is not None:  # per-step road bounds |d_k| <= road[k-1]
+            lo[b + 1 : b + self.n_x : NX], hi[b + 1 : b + self.n_x : NX] = -road, road
         lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_min, n)
         hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_max, n)
         lo[b + self.n_x + self.n_u : b + self.n_var] = 0.0
@@ -331,10 +333,18 @@ class OvertakeQP:
             self.reset(*self._setup_point)
             self.solve_count = count
 
-    def solve(self, xi0: np.ndarray, u_prev: np.ndarray, collision_rows: np.ndarray) -> QPResult:
+    def solve(
+        self,
+        xi0: np.ndarray,
+        u_prev: np.ndarray,
+        collision_rows: np.ndarray,
+        road_bounds: np.ndarray | None = None,
+    ) -> QPResult:
         """Solve about the current state ``xi0`` given the last applied input and ``(N, 3)`` rows.
 
         ``collision_rows[k-1] = (q_y, q_x, q_t)`` for step ``k``; an all-zero row is inactive.
+        ``road_bounds (N,)``: per-step bounds ``|d_k| <= road_bounds[k-1]``, each at most
+        ``limits.d_max`` (default: ``limits.d_max`` at every step).
         """
         if self._solver is None:
             self.reset(xi0, u_prev)
@@ -353,7 +363,14 @@ class OvertakeQP:
         rows = rows.copy()
         rows[:, 2] += rows[:, 1] * s0
         model = linearize_discretize(xi_rel, self.limits.dt, self.limits.l_f, self.limits.l_r)
-        lo, hi = self._bounds(model, u_prev, rows)
+        road = None
+        if road_bounds is not None:
+            road = np.minimum(np.asarray(road_bounds, dtype=float), self.limits.d_max)
+            if road.shape != (self.tuning.horizon,) or not np.all(road >= 0.0):
+                raise ValueError(
+                    f"road_bounds must be (N,) = ({self.tuning.horizon},) and >= 0, got {road!r}"
+                )
+        lo, hi = self._bounds(model, u_prev, rows, road)
         if self._solver is None:
             raise RuntimeError("OvertakeQP.solve before reset(): OSQP is set up in reset")
         self._solver.update(q=self._linear_cost(u_prev), Ax=self._constraint_values(model, rows), l=lo, u=hi)

@@ -11,12 +11,17 @@ summary table is printed at the end.
     gp-overtake bench --out outputs/bench                  # make bench: all agents, 100 episodes
     gp-overtake bench --agents rule,idle,mpc --families blocking,passive --episodes 20
     gp-overtake bench --agents gp_smpc,smpc_fixed --agent-options '{"gp_smpc": {"beta": 0.99}}'
+    gp-overtake bench --agents gp_smpc,gp_smpc:hard,mpc,mpc:hard   # soft vs hard collision rows
     gp-overtake bench --out outputs/bench --resume         # continue an interrupted run
     gp-overtake bench --out outputs/bench --compare outputs/bench_again   # same results?
 
 ``--agents`` defaults to every registered agent that can be built here; one that cannot (e.g.
 an RL agent without its trained model) is skipped with a note. An agent named explicitly that
-cannot be built is an error.
+cannot be built is an error. An entry ``NAME:VARIANT`` runs the agent in a variant
+(:mod:`experiments.benchmark.entries`): ``gp_smpc:hard`` is ``gp_smpc`` with hard collision rows
+(``soft_collision=False``, the paper's rule), labelled ``gp_smpc[hard]``; ``:soft`` names the
+default. ``--agent-options`` keys are agent names (all their entries) or entries
+(``"gp_smpc:hard"``, that one). Every row of the summary says which collision rows it used.
 
 Faults: an episode running over ``--episode-timeout`` seconds (default 300) has its worker
 killed and becomes an ``error`` record; a worker that dies has its episode retried once; errors
@@ -54,6 +59,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import agents
+from experiments.benchmark.entries import AgentEntry, AgentEntryError, resolve_entries, split_entry
 from experiments.benchmark.errors import SetupError
 from experiments.benchmark.families import FAMILIES
 from experiments.benchmark.runner import BACKENDS, DEFAULT_EPISODE_TIMEOUT, available_agents, check_agent
@@ -92,7 +98,11 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
-        "--agents", type=_csv_list, default=None, help="comma-separated agent names (default: all buildable)"
+        "--agents",
+        type=_csv_list,
+        default=None,
+        help="comma-separated agents, NAME or NAME:VARIANT (hard, soft: collision rows), e.g. gp_smpc,gp_smpc:hard "
+        "(default: all buildable)",
     )
     p.add_argument(
         "--families",
@@ -180,34 +190,51 @@ def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> ar
     return args
 
 
-def select_agents(args: argparse.Namespace) -> list[str]:
-    """The agents to run: explicit ones must build; the default skips unbuildable ones with a note."""
+def select_entries(args: argparse.Namespace) -> list[AgentEntry]:
+    """The agent entries to run (:mod:`~experiments.benchmark.entries`): explicit ones must build;
+    the default (every registered agent) skips unbuildable ones with a note."""
     options = args.agent_options or {}
-    unknown = [n for n in options if n not in agents.AGENTS]
+    unknown = [k for k in options if split_option_key(k) not in agents.AGENTS]
     if unknown:
         raise UsageError(
             f"--agent-options names unknown agent(s) {unknown}; registered: {', '.join(agents.AGENTS)}"
         )
     if args.agents is None:
-        names, skipped = available_agents()
+        texts, skipped = available_agents()
         for name, reason in skipped.items():
             print(f"note: skipping agent {name!r} (cannot be built here: {reason})", file=sys.stderr)
-        if not names:
+        if not texts:
             raise UsageError("no registered agent can be built")
     else:
-        names = args.agents
-        for name in names:
+        texts = args.agents
+    try:
+        for text in texts:
+            name, _ = split_entry(text)
             if name not in agents.AGENTS:
                 raise UsageError(f"unknown agent {name!r}; registered agents are: {', '.join(agents.AGENTS)}")
-    for name in names:
+        entries = resolve_entries(texts, options)
+    except AgentEntryError as exc:
+        raise UsageError(str(exc)) from None
+    for entry in entries:
         try:
-            check_agent(name, options.get(name, {}))
+            check_agent(entry.name, entry.options)
         except Exception as exc:
-            raise UsageError(f"agent {name!r} cannot be built: {type(exc).__name__}: {exc}") from exc
-    for name in options:
-        if name not in names:
-            print(f"note: --agent-options for {name!r} ignored (agent not selected)", file=sys.stderr)
-    return names
+            raise UsageError(f"agent {entry.spec!r} cannot be built: {type(exc).__name__}: {exc}") from exc
+    selected = {e.name for e in entries} | {e.spec for e in entries}
+    for key in options:
+        if key not in selected:
+            print(f"note: --agent-options for {key!r} ignored (agent not selected)", file=sys.stderr)
+    return entries
+
+
+def split_option_key(key: str) -> str:
+    """The agent name of an ``--agent-options`` key (``gp_smpc`` or ``gp_smpc:hard``)."""
+    return key.partition(":")[0]
+
+
+def select_agents(args: argparse.Namespace) -> list[str]:
+    """The entries of :func:`select_entries` as written (``gp_smpc``, ``gp_smpc:hard``)."""
+    return [e.spec for e in select_entries(args)]
 
 
 def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:

@@ -17,6 +17,7 @@ families, the same for every agent (all agents face the same episodes), and pref
 
 from __future__ import annotations
 
+import json
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -26,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 
 from gp_overtake_env.errors import OvertakeError, UnknownScenarioError
-from gp_overtake_env.scenarios import SCENARIOS
+from gp_overtake_env.scenarios import get_scenario
 
 
 class UnknownFamilyError(OvertakeError, ValueError):
@@ -35,30 +36,51 @@ class UnknownFamilyError(OvertakeError, ValueError):
 
 @dataclass(frozen=True)
 class Family:
-    """A scenario family: an env scenario preset plus config overrides."""
+    """A scenario family: an env scenario preset (possibly parametrised, ``blocking[speed_advantage=4]``)
+    plus config overrides."""
 
     name: str
     scenario: str
     config: Mapping[str, Any] = field(default_factory=dict)
     description: str = ""
+    seeds_from: str | None = None
+    """The family name its episode seeds derive from (default: its own, :func:`episode_seeds`).
+    Families that share it face the same seeds: with a parametrised preset, the same starts but
+    for the parameter (common random numbers along a sweep)."""
+    max_episode_steps: int | None = None
+    """The episode's step limit (default: the registered one, 150)."""
 
     def __post_init__(self) -> None:
-        if self.scenario in SCENARIOS and not self.description:
-            object.__setattr__(self, "description", SCENARIOS[self.scenario].description)
-        if self.scenario not in SCENARIOS:
-            raise UnknownScenarioError(
-                f"family {self.name!r}: unknown env scenario {self.scenario!r}; valid: {', '.join(SCENARIOS)}"
+        try:
+            scenario = get_scenario(self.scenario)
+        except UnknownScenarioError as exc:
+            raise UnknownScenarioError(f"family {self.name!r}: {exc}") from None
+        if not self.description:
+            object.__setattr__(self, "description", scenario.description)
+        if self.max_episode_steps is not None and self.max_episode_steps < 1:
+            raise ValueError(
+                f"family {self.name!r}: max_episode_steps must be >= 1, got {self.max_episode_steps}"
             )
 
     @property
     def deterministic(self) -> bool:
         """All episodes start alike (the scenario has no randomiser)."""
-        return SCENARIOS[self.scenario].deterministic
+        return get_scenario(self.scenario).deterministic
+
+    def key(self) -> str:
+        """A canonical string of everything that makes the family's episodes (cache key)."""
+        return json.dumps(
+            [self.name, self.scenario, dict(self.config), self.max_episode_steps],
+            sort_keys=True,
+            default=repr,
+        )
 
     def make_env(self, **kwargs: Any) -> gym.Env:
         """``gym.make("Overtake-v0", scenario=..., config=...)`` for this family."""
         import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
 
+        if self.max_episode_steps is not None:
+            kwargs.setdefault("max_episode_steps", self.max_episode_steps)
         return gym.make("Overtake-v0", scenario=self.scenario, config=dict(self.config), **kwargs)
 
 
@@ -101,12 +123,14 @@ def get_family(name: str | Family) -> Family:
 
 
 def episode_seeds(seed: int, family: str | Family, episodes: int) -> list[int]:
-    """The ``episodes`` episode seeds of ``family`` for benchmark seed ``seed`` (see the module doc)."""
+    """The ``episodes`` episode seeds of ``family`` for benchmark seed ``seed`` (see the module doc;
+    a family with :attr:`~Family.seeds_from` gets the seeds of that name)."""
     if episodes < 0:
         raise ValueError(f"episodes must be >= 0, got {episodes}")
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
-    name = get_family(family).name
+    fam = get_family(family)
+    name = fam.seeds_from or fam.name
     if episodes == 0:
         return []
     sequence = np.random.SeedSequence([int(seed), zlib.crc32(name.encode())])

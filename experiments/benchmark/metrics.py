@@ -29,6 +29,13 @@ its own start, hence its own trial.
   **violation rate** ``1 - coverage``, to be compared with the nominal ``1 - beta``; per-``k``
   coverage is kept for the plot. Its interval treats the entries as independent, which they
   are not (successive predictions overlap), so it is optimistic: read it as a rough guide.
+* **Calibration** (SPEC §8, :mod:`experiments.benchmark.calibration`): per horizon step ``k``
+  the records' ``calibration`` tables summed over the trials: ``n`` entries (steps with >= 20 GP
+  points; all steps for an agent without a GP), the share outside the ``β``-ellipse for ``β`` in
+  0.9 / 0.95 / 0.99 with its interval (:func:`rate_ci`; optimistic, as above), and the RMS of
+  ``z = (true - μ) / σ`` per axis (1 when calibrated) — :class:`CalibrationAtK`, never only pooled over ``k``.
+* **Collision rows**: ``soft`` / ``hard`` as the records say (``mixed`` if they differ), None
+  for agents without them.
 * **Input rate**: mean ``|Δa|`` and ``|Δδ|`` per step, pooled over all steps.
 * **Controller step time** [ms]: the median of the per-episode medians of ``agent.act`` and
   the median of the per-episode 95th percentiles (the typical tail; per-step times are not
@@ -45,6 +52,7 @@ from collections.abc import Collection, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
+from experiments.benchmark.calibration import CALIBRATION_BETAS, pool_tables, rms_z
 from experiments.benchmark.rollout import EpisodeRecord
 
 Z95 = 1.959963984540054
@@ -119,6 +127,41 @@ def _mean(values: Sequence[float]) -> float | None:
 
 
 @dataclass
+class CalibrationAtK:
+    """The calibration of one group at horizon step ``k`` (see the module doc)."""
+
+    k: int
+    n: int
+    """Counted entries (prediction steps with the truth at ``t + k`` known)."""
+    violation: dict[str, RateCI]
+    """Per ``β`` (key ``"0.9"``, ``"0.95"``, ``"0.99"``): share of true positions outside the ``β``-ellipse."""
+    rms_zx: float | None
+    rms_zy: float | None
+
+
+def calibration_per_k(
+    records: Iterable[EpisodeRecord], betas: Sequence[float] = CALIBRATION_BETAS
+) -> list[CalibrationAtK]:
+    """The records' calibration tables pooled per ``k`` (empty if none has one)."""
+    table = pool_tables(r.calibration for r in records)
+    if table is None:
+        return []
+    rms = rms_z(table)
+    out = []
+    for k, row in enumerate(table, start=1):
+        n = int(row[0])
+        violation = {f"{b:g}": rate_ci(int(row[1 + j]), n) for j, b in enumerate(betas)}
+        zx, zy = (None if math.isnan(v) else float(v) for v in rms[k - 1])
+        out.append(CalibrationAtK(k=k, n=n, violation=violation, rms_zx=zx, rms_zy=zy))
+    return out
+
+
+def _collision_rows(records: Sequence[EpisodeRecord]) -> str | None:
+    modes = {r.collision_rows for r in records if r.collision_rows is not None}
+    return None if not modes else modes.pop() if len(modes) == 1 else "mixed"
+
+
+@dataclass
 class Summary:
     """The metrics of one (agent, family) group (see the module doc)."""
 
@@ -167,6 +210,10 @@ class Summary:
     mean_speed: float | None = None
     error_messages: list[str] = field(default_factory=list)
     """Distinct error texts (first few)."""
+    collision_rows: str | None = None
+    """``soft`` / ``hard`` collision rows (``mixed``: records differ), None for agents without them."""
+    calibration: list[CalibrationAtK] = field(default_factory=list)
+    """Per horizon step ``k = 1..N`` (SPEC §8); empty for agents without stochastic predictions."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -264,7 +311,8 @@ def summarize_group(
         qp_ms_median=_median([r.qp_ms_median for r in measured if r.qp_ms_median is not None]),
         min_clearance=min(clearances) if clearances else None,
         min_clearance_median=_median(clearances), mean_speed=weighted("mean_speed"),
-        error_messages=errors[:5],
+        error_messages=errors[:5], collision_rows=_collision_rows(records),
+        calibration=calibration_per_k(valid),
     )  # fmt: skip
 
 

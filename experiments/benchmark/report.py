@@ -6,14 +6,17 @@
   sorted (:mod:`experiments.benchmark.store`, which also appends to them during a run);
 * ``episodes.csv`` — one row per episode, a column per :class:`EpisodeRecord` field except the
   timings (:data:`CSV_COLUMNS`; ``coverage`` as ``"c1/t1 c2/t2 ..."`` per horizon step,
-  ``agent_options`` as JSON): identical between two runs of the same parameters;
+  ``agent_options`` and ``calibration`` as JSON): identical between two runs of the same parameters;
 * ``timings.csv`` — ``agent, family, seed`` and the timing fields (:data:`TIMING_COLUMNS`);
 * ``summary.md`` — a Markdown table per family (agents as rows) with the metrics of
   :mod:`experiments.benchmark.metrics`, and
   one over all families; ``summary.json`` — the same numbers (and ``meta``) as JSON;
 * ``rates.png`` — success and collision rate per family and agent with their 95 % intervals;
 * ``step_time.png`` — the per-episode median controller step time per agent (box plot, log y);
-* ``coverage.png`` — empirical coverage of the predicted ``beta``-ellipse per horizon step vs ``beta``.
+* ``coverage.png`` — empirical coverage of the predicted ``beta``-ellipse per horizon step vs ``beta``;
+* ``calibration.csv`` (always), ``calibration.png`` and ``calibration_z.png`` — the per-family,
+  per-``k`` calibration of SPEC §8 (:mod:`experiments.benchmark.calibration_report`), whose
+  table and verdicts also close ``summary.md``.
 
 Without plots, plots left by an earlier write are removed (none of another run's survives).
 Plain Python ``csv``/``json`` and matplotlib's object API (Agg canvas, no pyplot state).
@@ -28,7 +31,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from experiments.benchmark.metrics import Summary, summarize
+from experiments.benchmark.calibration_report import (
+    calibration_markdown,
+    plot_calibration,
+    plot_rms_z,
+    write_calibration_csv,
+)
+from experiments.benchmark.metrics import RateCI, Summary, summarize
 from experiments.benchmark.rollout import RECORD_FIELDS, TIMING_FIELDS, EpisodeRecord
 from experiments.benchmark.store import PLOTS, read_records, sort_records, write_journals
 
@@ -49,7 +58,7 @@ def _cell(name: str, value: Any) -> str:
         return ""
     if name == "coverage":
         return " ".join(f"{c}/{t}" for c, t in value)
-    if name == "agent_options":
+    if name in ("agent_options", "calibration"):
         return json.dumps(value, sort_keys=True, default=repr)
     return repr(value) if isinstance(value, float) else str(value)
 
@@ -85,11 +94,16 @@ def _pair(a: float | None, b: float | None, digits: int = 2) -> str:
 
 
 SUMMARY_HEADER = (
-    "agent", "n", "episodes", "success", "collision", "near miss", "planned viol.", "off-road", "timeout",
-    "errors", "TTO mean / med [s]",
-    "min clear. [m]", "fallback /step", "QP fail /step", "CC viol. (1-β)", "mean \\|Δa\\|",
+    "agent", "n", "episodes", "success", "collision", "near miss", "planned viol.", "off-road",
+    "timeout", "errors", "TTO mean / med [s]",
+    "min clear. [m]", "rows", "fallback /step (eps.)", "QP fail /step (eps.)", "CC viol. (1-β)", "mean \\|Δa\\|",
     "mean \\|Δδ\\|", "step ms med / p95", "GP / QP ms",
 )  # fmt: skip
+
+
+def _per_step(rate: float | None, episodes: RateCI) -> str:
+    """``0.012 (3/20)``: events per step and the episodes with at least one."""
+    return f"{_num(rate, 3)} ({episodes.fraction()})"
 
 
 def summary_row(s: Summary) -> list[str]:
@@ -102,7 +116,8 @@ def summary_row(s: Summary) -> list[str]:
         s.agent, str(s.n), str(s.episodes), s.success.percent(), s.collision.with_upper(),
         s.near_miss.with_upper(), s.planned_violation.with_upper(), s.off_road.with_upper(),
         s.timeout.percent(), str(s.errors), _pair(s.time_to_overtake_mean, s.time_to_overtake_median, 1),
-        _num(s.min_clearance), _num(s.fallbacks_per_step, 3), _num(s.qp_failures_per_step, 3), violation,
+        _num(s.min_clearance), s.collision_rows or "–", _per_step(s.fallbacks_per_step, s.fallback_episodes),
+        _per_step(s.qp_failures_per_step, s.qp_failure_episodes), violation,
         _num(s.mean_abs_da), _num(s.mean_abs_ddelta, 4), _pair(s.act_ms_median, s.act_ms_p95, 3),
         _pair(s.gp_ms_median, s.qp_ms_median, 3),
     ]  # fmt: skip
@@ -138,11 +153,18 @@ def summary_markdown(summaries: Sequence[Summary], meta: Mapping[str, Any] | Non
         "collision / near miss / planned viol. / off-road: k/n (≤ 95 % upper bound); a near miss is a "
         "true body clearance below 0.25 m without a collision, a planned violation an episode in which a "
         "solved QP needed collision-row slack above 0.05 m. TTO: time to overtake over the successes. "
-        "min clear.: least body clearance over all episodes. CC viol.: empirical rate at which the true "
-        "TV position left the predicted β-ellipse, pooled over steps and horizon (nominal 1-β in "
-        "brackets). Step time: median of per-episode medians / median of per-episode p95 of `agent.act`.",
+        "min clear.: least body clearance over all episodes. rows: the MPC's collision rows, soft (L1 slack, "
+        "the default) or hard (`soft_collision=False`, the paper's rule: an infeasible QP falls back to the "
+        "shifted plan, then to braking), – for agents without. fallback / QP fail: per step, and in brackets "
+        "the episodes with at least one. CC viol.: empirical rate at which the true "
+        "TV position left the agent's own β-ellipse, pooled over all steps and the horizon (nominal 1-β in "
+        "brackets); the per-k calibration of SPEC §8 is below. Step time: median of per-episode medians / "
+        "median of per-episode p95 of `agent.act`.",
         "",
     ]
+    calibration = calibration_markdown(summaries)
+    if calibration:
+        out += [calibration, ""]
     errors = [s for s in summaries if s.error_messages and s.family != "all"]
     if errors:
         out += ["## Errors", ""]
@@ -297,10 +319,13 @@ def write_report(
     payload = {"meta": dict(meta or {}), "summaries": [s.to_dict() for s in summaries]}
     (out / "summary.json").write_text(json.dumps(payload, indent=1, default=repr) + "\n")
     paths["summary.json"] = out / "summary.json"
+    paths["calibration.csv"] = write_calibration_csv(per_family, out / "calibration.csv")
     if plots:
         paths["rates.png"] = plot_rates(per_family, out / "rates.png")
         paths["step_time.png"] = plot_step_time(records, out / "step_time.png", agents)
         paths["coverage.png"] = plot_coverage(summaries, out / "coverage.png")
+        paths["calibration.png"] = plot_calibration(per_family, out / "calibration.png")
+        paths["calibration_z.png"] = plot_rms_z(per_family, out / "calibration_z.png")
     else:
         for name in PLOTS:
             (out / name).unlink(missing_ok=True)

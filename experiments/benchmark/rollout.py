@@ -27,7 +27,14 @@ loop) and measures, on the *true* states of ``info``:
   ``beta`` under the Gaussian prediction). Entries with ``σx_k = 0`` or ``σy_k = 0`` are skipped
   (a deterministic prediction has no region). ``coverage[k-1] = [covered, total]``; None for
   agents without such predictions. Predictions whose horizon runs past the episode's end are
-  censored (only the steps within it count).
+  censored (only the steps within it count). All steps count, at the agent's own ``beta``;
+* ``calibration``: the SPEC §8 calibration table (:mod:`experiments.benchmark.calibration`):
+  per ``k = 1..N`` ``[n, out_0.9, out_0.95, out_0.99, sum z_x², sum z_y²]`` over the steps whose
+  GP holds >= 20 points (an agent whose ``gp_size`` is 0 at every step has no GP: all its steps
+  count) — the share outside the ``β``-ellipse for ``β`` in 0.9, 0.95, 0.99 and the per-axis
+  RMS of ``z = (true - μ) / σ``. None exactly when ``coverage`` is None;
+* ``collision_rows``: ``soft`` or ``hard``, the agent's ``soft_collision`` option (MPC agents);
+  None for agents without collision rows.
 
 Env and agent are cached per process (key: agent name, options, family): a worker builds each
 once and only resets it per episode. An agent that raised is dropped from the cache.
@@ -47,6 +54,7 @@ import numpy as np
 
 from agents.base import Agent, Diagnostics
 from agents.episode import Episode, Step, run_episode
+from experiments.benchmark.calibration import CALIBRATION_BETAS, calibration_counts, squared_z
 from experiments.benchmark.families import Family, get_family
 from gp_overtake_env.geometry import ev_pose, rectangle_clearance, tv_pose
 
@@ -97,6 +105,11 @@ class EpisodeRecord:
     planned_violation: bool = False
     """Some solved QP needed more than :data:`PLANNED_VIOLATION_SLACK` of collision-row slack:
     the controller planned through its own safety rectangle (soft rows must not hide it)."""
+    calibration: list[list[float]] | None = None
+    """Per horizon step ``k = 1..N``: ``[n, out_0.9, out_0.95, out_0.99, sum_zx2, sum_zy2]``
+    (:func:`~experiments.benchmark.calibration.calibration_counts`; counts as integers)."""
+    collision_rows: str | None = None
+    """``soft`` / ``hard`` (the ``soft_collision`` option), None for an agent without collision rows."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -132,7 +145,7 @@ _CACHE: dict[tuple[str, str, str], tuple[gym.Env, Agent]] = {}
 def _cached(agent_name: str, options: Mapping[str, Any], family: Family) -> tuple[gym.Env, Agent]:
     import agents
 
-    key = (agent_name, options_key(options), family.name)
+    key = (agent_name, options_key(options), family.key())
     if key not in _CACHE:
         env = family.make_env()
         try:
@@ -145,7 +158,7 @@ def _cached(agent_name: str, options: Mapping[str, Any], family: Family) -> tupl
 
 
 def _drop(agent_name: str, options: Mapping[str, Any], family: Family) -> None:
-    entry = _CACHE.pop((agent_name, options_key(options), family.name), None)
+    entry = _CACHE.pop((agent_name, options_key(options), family.key()), None)
     if entry is not None:
         with contextlib.suppress(Exception):  # closing a broken env
             entry[0].close()
@@ -154,7 +167,9 @@ def _drop(agent_name: str, options: Mapping[str, Any], family: Family) -> None:
 def clear_cache() -> None:
     """Close and forget every cached env and agent of this process."""
     for key in list(_CACHE):
-        _drop(key[0], json.loads(key[1]), get_family(key[2]))
+        env, _ = _CACHE.pop(key)
+        with contextlib.suppress(Exception):  # closing a broken env
+            env.close()
 
 
 # --- diagnostics access ------------------------------------------------------------------
@@ -177,38 +192,77 @@ def _prediction(diag: Diagnostics | Mapping[str, Any] | None) -> Prediction | No
     return mean[:, [0, 2]].copy(), np.sqrt(np.maximum(var[:, [0, 2]], 0.0)), float(eta)
 
 
+def stack_predictions(
+    predictions: list[Prediction | None],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``(means (T, N+1, 2), stds (T, N+1, 2), etas (T,))`` of the per-step predictions, NaN where a
+    step has none (or a shorter horizon); None if no step has one."""
+    horizon = max((len(p[0]) - 1 for p in predictions if p is not None), default=0)
+    if horizon == 0:
+        return None
+    shape = (len(predictions), horizon + 1, 2)
+    means, stds, etas = np.full(shape, np.nan), np.full(shape, np.nan), np.full(len(predictions), np.nan)
+    for t, pred in enumerate(predictions):
+        if pred is not None:
+            mean, std, eta = pred
+            means[t, : len(mean)], stds[t, : len(std)], etas[t] = mean, std, eta
+    return means, stds, etas
+
+
 def coverage_counts(predictions: list[Prediction | None], tv_true: np.ndarray) -> list[list[int]] | None:
     """Per-horizon-step ``[covered, total]`` of the predictions made at steps ``t = 0..T-1``.
 
     ``predictions[t]`` is ``(mean, std, eta)`` of the TV position ``(x, y)`` at ``t + 0..N`` (or
     None); ``tv_true[j]`` the true TV state after ``j`` steps. See the module doc.
     """
-    horizon = max((len(p[0]) - 1 for p in predictions if p is not None), default=0)
-    if horizon == 0:
+    stacked = stack_predictions(predictions)
+    if stacked is None:
         return None
-    counts = np.zeros((horizon, 2), dtype=np.int64)
-    last = len(tv_true) - 1
-    for t, pred in enumerate(predictions):
-        if pred is None:
-            continue
-        mean, std, eta = pred
-        n_k = min(len(mean) - 1, last - t)
-        if n_k <= 0:
-            continue
-        ks = np.arange(1, n_k + 1)
-        sx, sy = std[ks, 0], std[ks, 1]
-        valid = (sx > 0.0) & (sy > 0.0) & np.isfinite(sx) & np.isfinite(sy)
-        if not valid.any():
-            continue
-        truth = tv_true[t + ks][:, [0, 2]]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r2 = ((truth[:, 0] - mean[ks, 0]) / sx) ** 2 + ((truth[:, 1] - mean[ks, 1]) / sy) ** 2
-        inside = valid & (r2 <= eta)
-        counts[ks - 1, 0] += inside
-        counts[ks - 1, 1] += valid
+    means, stds, etas = stacked
+    valid, zx2, zy2 = squared_z(means, stds, np.asarray(tv_true, dtype=float)[:, [0, 2]])
+    inside = valid & (zx2 + zy2 <= etas[:, None])
+    counts = np.column_stack([inside.sum(axis=0), valid.sum(axis=0)]).astype(np.int64)
     if counts[:, 1].sum() == 0:
         return None
     return counts.tolist()
+
+
+def calibration_record(
+    predictions: list[Prediction | None], gp_sizes: list[int | None], tv_true: np.ndarray
+) -> list[list[float]] | None:
+    """The record's ``calibration`` table of one episode (see the module doc); None without predictions.
+
+    ``gp_sizes[t]``: the agent's ``gp_size`` at step ``t`` (None: it reports none). An agent whose
+    ``gp_size`` is 0 (or None) at every step has no GP: every step counts.
+    """
+    stacked = stack_predictions(predictions)
+    if stacked is None:
+        return None
+    means, stds, _ = stacked
+    sizes = np.array([0 if s is None else s for s in gp_sizes], dtype=float)
+    table = calibration_counts(
+        means, stds, np.asarray(tv_true, dtype=float)[:, [0, 2]], sizes if sizes.any() else None
+    )
+    n_counts = 1 + len(CALIBRATION_BETAS)
+    return [[*(int(v) for v in row[:n_counts]), *(float(v) for v in row[n_counts:])] for row in table]
+
+
+def _gp_size(diag: Diagnostics | Mapping[str, Any] | None) -> int | None:
+    size = _field(diag, "gp_size")
+    if size is None:
+        return None
+    return int(np.min(size))  # several opponents: (K,); the least-informed GP decides
+
+
+def _collision_rows(agent: Agent) -> str | None:
+    """``soft`` / ``hard`` from the agent's flat ``soft_collision`` option; None if it has none."""
+    from agents.base import flat_options
+
+    try:
+        soft = flat_options(agent.options).get("soft_collision")
+    except TypeError:  # options that are not a dataclass: no such option
+        return None
+    return None if soft is None else ("soft" if soft else "hard")
 
 
 def _median(values: list[float]) -> float | None:
@@ -223,6 +277,7 @@ class StepLog:
         self.gp_ms: list[float] = []
         self.qp_ms: list[float] = []
         self.predictions: list[Prediction | None] = []
+        self.gp_sizes: list[int | None] = []
         self.beta: float | None = None
         self.last: Diagnostics | None = None
 
@@ -234,6 +289,7 @@ class StepLog:
         if "qp" in timings:
             self.qp_ms.append(float(timings["qp"]))
         self.predictions.append(_prediction(diag))
+        self.gp_sizes.append(_gp_size(diag))
         slack = _field(diag, "slack")
         if slack is not None and np.any(np.isfinite(slack)):  # NaN: the QP was not solved
             worst = float(np.nanmax(slack))
@@ -276,6 +332,8 @@ def fill_record(record: EpisodeRecord, episode: Episode, log: StepLog, length: f
     record.total_reward = episode.total_reward
     record.beta = log.beta
     record.coverage = coverage_counts(log.predictions, episode.tv_states)
+    if record.coverage is not None:
+        record.calibration = calibration_record(log.predictions, log.gp_sizes, episode.tv_states)
     record.max_slack = log.max_slack
     record.near_miss = episode.outcome != "collision" and record.min_clearance < NEAR_MISS_CLEARANCE
     record.planned_violation = log.max_slack is not None and log.max_slack > PLANNED_VIOLATION_SLACK
@@ -315,3 +373,4 @@ def measure(env: gym.Env, agent: Agent, seed: int, record: EpisodeRecord) -> Non
     episode = run_episode(env, agent, seed, callback=log)
     cfg: Any = env.unwrapped
     fill_record(record, episode, log, cfg.config.veh_length, cfg.config.veh_width)
+    record.collision_rows = _collision_rows(agent)

@@ -38,19 +38,22 @@ from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from typing import Any, Literal, get_args
 
 from agents.threads import limit_threads
-from experiments.benchmark.families import episode_seeds, get_family
+from experiments.benchmark.entries import AgentEntry, parse_entry
+from experiments.benchmark.families import FAMILIES, Family, episode_seeds, get_family
 from experiments.benchmark.rollout import EpisodeRecord, options_key
 from experiments.benchmark.tasks import WORKER_ENV, Key, Task, run_task
 
 __all__ = [
-    "BACKENDS", "DEFAULT_EPISODE_TIMEOUT", "WORKER_ENV", "AgentSpec", "Backend", "Key", "Task",
-    "agent_labels", "available_agents", "check_agent", "make_tasks", "run_benchmark", "run_tasks",
+    "BACKENDS", "DEFAULT_EPISODE_TIMEOUT", "WORKER_ENV", "AgentLike", "AgentSpec", "Backend", "Key", "Task",
+    "agent_labels", "as_entry", "available_agents", "check_agent", "make_tasks", "run_benchmark", "run_tasks",
 ]  # fmt: skip
 
 Backend = Literal["pool", "ray"]
 BACKENDS: tuple[Backend, ...] = get_args(Backend)
 AgentSpec = tuple[str, Mapping[str, Any]]
 """``(registered agent name, options)``."""
+AgentLike = AgentSpec | AgentEntry | str
+"""What names an agent of a run (:func:`as_entry`)."""
 DEFAULT_EPISODE_TIMEOUT = 300.0
 """Seconds one episode may take before its worker is killed (the slowest agent needs ~10 s)."""
 
@@ -60,12 +63,26 @@ def run_tasks(tasks: Sequence[Task], repin: bool = False) -> list[dict[str, Any]
     return [run_task(task, repin=repin) for task in tasks]
 
 
-def agent_labels(agent_specs: Sequence[AgentSpec]) -> list[str]:
-    """Record labels: the agent's name, or ``name{options}`` when a name is listed twice."""
-    names = [name for name, _ in agent_specs]
-    labels = []
-    for name, options in agent_specs:
-        labels.append(name if names.count(name) == 1 else f"{name}{options_key(options)}")
+def as_entry(agent: AgentLike) -> AgentEntry:
+    """An :class:`~experiments.benchmark.entries.AgentEntry` of ``agent``: an entry, ``(name, options)``
+    or a string (``"gp_smpc"``, ``"gp_smpc:hard"``)."""
+    if isinstance(agent, AgentEntry):
+        return agent
+    if isinstance(agent, str):
+        return parse_entry(agent)
+    name, options = agent
+    return AgentEntry(name, None, dict(options or {}))
+
+
+def agent_labels(agent_specs: Sequence[AgentLike]) -> list[str]:
+    """Record labels: the entry's label (``gp_smpc``, ``gp_smpc[hard]``), followed by its options
+    (``gp_smpc{"beta": 0.99}``) when that label is listed twice."""
+    entries = [as_entry(a) for a in agent_specs]
+    bases = [e.label for e in entries]
+    labels = [
+        base if bases.count(base) == 1 else f"{base}{options_key(e.user_options())}"
+        for base, e in zip(bases, entries, strict=True)
+    ]
     if len(set(labels)) != len(labels):
         raise ValueError(f"agents listed twice with the same options: {labels}")
     return labels
@@ -98,21 +115,28 @@ def available_agents(names: Iterable[str] | None = None) -> tuple[list[str], dic
 
 
 def make_tasks(
-    agent_specs: Sequence[AgentSpec], families: Sequence[str], episodes: int, seed: int
+    agent_specs: Sequence[AgentLike], families: Sequence[str | Family], episodes: int, seed: int
 ) -> list[Task]:
-    """One task per (agent, family, episode seed), in that order."""
+    """One task per (agent, family, episode seed), in that order.
+
+    A :class:`~experiments.benchmark.families.Family` that is not the registered one of its name
+    (e.g. a cell of a sweep) travels with its tasks, so that every worker can build it.
+    """
     import agents
 
-    labels = agent_labels(agent_specs)
+    entries = [as_entry(a) for a in agent_specs]
+    labels = agent_labels(entries)
     tasks: list[Task] = []
-    for (name, options), label in zip(agent_specs, labels, strict=True):
-        target = agents.AGENTS.get(name, "")
+    for entry, label in zip(entries, labels, strict=True):
+        target = agents.AGENTS.get(entry.name, "")
         for family in families:
-            for s in episode_seeds(seed, family, episodes):
+            fam = get_family(family)
+            definition = None if FAMILIES.get(fam.name) == fam else fam
+            for s in episode_seeds(seed, fam, episodes):
                 tasks.append(
                     Task(
-                        label=label, agent_name=name, options=dict(options), target=target,
-                        family=get_family(family).name, seed=s,
+                        label=label, agent_name=entry.name, options=dict(entry.options), target=target,
+                        family=fam.name, seed=s, family_def=definition,
                     )
                 )  # fmt: skip
     return tasks
@@ -153,8 +177,8 @@ def check_run_options(
 
 
 def run_benchmark(
-    agents: Sequence[AgentSpec | str],
-    families: Sequence[str],
+    agents: Sequence[AgentLike],
+    families: Sequence[str | Family],
     episodes: int,
     seed: int = 0,
     workers: int | None = None,
@@ -169,7 +193,8 @@ def run_benchmark(
 ) -> list[EpisodeRecord]:
     """Run ``episodes`` seeded episodes of every family for every agent; the new records sorted by (agent, family, seed).
 
-    ``agents``: ``(name, options)`` pairs (or bare names); ``workers``: processes (pool) or actors
+    ``agents``: ``(name, options)`` pairs, entries (:mod:`~experiments.benchmark.entries`) or strings
+    (``"mpc"``, ``"gp_smpc:hard"``); ``families``: names or :class:`Family` objects; ``workers``: processes (pool) or actors
     (Ray; default: ``os.cpu_count()`` here, the cluster's CPUs with an ``address``); ``workers=0``
     runs in this process (no pool, no timeout). With ``check`` every agent is built once here
     first, so an unknown agent or option fails fast. ``episode_timeout``: seconds per episode
@@ -178,13 +203,13 @@ def run_benchmark(
     the interrupt propagates (what ``on_record`` got is all there is).
     """
     check_run_options(backend, address, workers, chunk_size, episode_timeout)
-    specs: list[AgentSpec] = [(a, {}) if isinstance(a, str) else (a[0], dict(a[1] or {})) for a in agents]
-    families = [get_family(f).name for f in families]
+    entries = [as_entry(a) for a in agents]
+    fams = [get_family(f) for f in families]
     if check:
-        for name, options in specs:
-            check_agent(name, options)
+        for entry in entries:
+            check_agent(entry.name, entry.options)
     done = set(skip)
-    tasks = [t for t in make_tasks(specs, families, episodes, seed) if t.key not in done]
+    tasks = [t for t in make_tasks(entries, fams, episodes, seed) if t.key not in done]
 
     from tqdm.auto import tqdm
 

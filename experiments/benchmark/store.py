@@ -37,10 +37,10 @@ from experiments.benchmark.tasks import Key
 RUN_FILE = "run.json"
 EPISODES_JSONL = "episodes.jsonl"
 TIMINGS_JSONL = "timings.jsonl"
-PLOTS = ("rates.png", "step_time.png", "coverage.png")
+PLOTS = ("rates.png", "step_time.png", "coverage.png", "calibration.png", "calibration_z.png")
 OUTPUT_FILES = (
     RUN_FILE, EPISODES_JSONL, TIMINGS_JSONL, "episodes.csv", "timings.csv", "summary.md", "summary.json",
-    "episodes.json", *PLOTS,
+    "calibration.csv", "episodes.json", *PLOTS,
 )  # fmt: skip
 """Every file a sweep writes (``episodes.json``: of earlier versions): what ``--overwrite`` removes."""
 COMPARED = ("agents", "families", "episodes", "seed", "code")

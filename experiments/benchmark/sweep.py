@@ -22,13 +22,14 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from experiments.benchmark.cli import DEFAULTS, UsageError, select_agents
+from experiments.benchmark.cli import DEFAULTS, UsageError, select_entries
+from experiments.benchmark.entries import AgentEntry, split_entry
 from experiments.benchmark.errors import SetupError, WorkerStartError
 from experiments.benchmark.families import FAMILIES
 from experiments.benchmark.metrics import summarize
 from experiments.benchmark.report import markdown_table, summary_row, write_report
 from experiments.benchmark.rollout import EpisodeRecord
-from experiments.benchmark.runner import AgentSpec, agent_labels, make_tasks, run_benchmark
+from experiments.benchmark.runner import agent_labels, make_tasks, run_benchmark
 from experiments.benchmark.store import (
     EPISODES_JSONL,
     RunStore,
@@ -51,21 +52,31 @@ def compare(out: Path, other: Path) -> int:
     return EXIT_OK if same else EXIT_ERRORS
 
 
-def _resolve(args: argparse.Namespace, old: dict[str, Any] | None) -> tuple[list[AgentSpec], dict[str, Any]]:
+def _old_entry(agent: dict[str, Any]) -> AgentEntry:
+    """The entry of one ``run.json`` agent (``entry`` is there only with a variant)."""
+    name, variant = split_entry(str(agent.get("entry", agent["name"])))
+    return AgentEntry(name, variant, dict(agent.get("options") or {}))
+
+
+def _resolve(args: argparse.Namespace, old: dict[str, Any] | None) -> tuple[list[AgentEntry], dict[str, Any]]:
     """The agents and the record-making parameters: flags, else ``run.json`` (resume), else defaults."""
-    old_agents = (old or {}).get("agents") or []
-    old_options = {a["name"]: a.get("options", {}) for a in old_agents if isinstance(a, dict)}
-    if args.agents is None and old_agents:
-        args.agents = [a["name"] for a in old_agents]
+    old_entries = [_old_entry(a) for a in (old or {}).get("agents") or [] if isinstance(a, dict)]
+    if args.agents is None and old_entries:
+        args.agents = [e.spec for e in old_entries]
     if args.agent_options is None:
+        old_options = {e.spec: e.user_options() for e in old_entries}
         args.agent_options = {k: v for k, v in old_options.items() if v} if old else DEFAULTS["agent_options"]
-    names = select_agents(args)
-    specs: list[AgentSpec] = [(n, args.agent_options.get(n, {})) for n in names]
-    labels = agent_labels(specs)
+    entries = select_entries(args)
+    labels = agent_labels(entries)
     params: dict[str, Any] = {
         "agents": [
-            {"label": label, "name": n, "options": dict(o)}
-            for (n, o), label in zip(specs, labels, strict=True)
+            {
+                "label": label,
+                "name": e.name,
+                "options": dict(e.options),
+                **({"entry": e.spec} if e.variant else {}),
+            }
+            for e, label in zip(entries, labels, strict=True)
         ],
         "families": args.families or (old or {}).get("families") or list(FAMILIES),
         "code": code_fingerprint(),
@@ -78,7 +89,7 @@ def _resolve(args: argparse.Namespace, old: dict[str, Any] | None) -> tuple[list
         raise UsageError(
             f"unknown family {', '.join(unknown)} in the run; valid families are: {', '.join(FAMILIES)}"
         )
-    return specs, params
+    return entries, params
 
 
 @contextmanager

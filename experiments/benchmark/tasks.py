@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from agents.threads import limit_threads
+from experiments.benchmark.families import Family
 from experiments.benchmark.rollout import EpisodeRecord, record_episode
 
 WORKER_ENV = {
@@ -39,6 +40,8 @@ class Task:
     """The registry entry (``"module:Class"``) of ``agent_name``, for workers that lack it."""
     family: str
     seed: int
+    family_def: Family | None = None
+    """The family itself when it is not the registered one of that name (a sweep's cell)."""
 
     @property
     def key(self) -> Key:
@@ -66,7 +69,8 @@ def run_task(task: Task, repin: bool = True) -> dict[str, Any]:
     if task.agent_name not in agents.AGENTS and task.target:
         agents.register(task.agent_name, task.target)  # registered in the parent only (e.g. by a test)
     try:
-        record = record_episode(task.agent_name, task.options, task.family, task.seed, label=task.label)
+        family = task.family_def if task.family_def is not None else task.family
+        record = record_episode(task.agent_name, task.options, family, task.seed, label=task.label)
         out = record.to_dict()
     except Exception as exc:  # record_episode only lets through what is not the agent's fault
         out = task.error_record(f"{type(exc).__name__}: {exc}")

@@ -17,6 +17,8 @@ WRAPPERS = {
     "reproduce_paper.py": "experiments.paper",
     "train_rl.py": "experiments.train_cli",
     "render_frame.py": "experiments.render",
+    "calibration_study.py": "experiments.calibration",
+    "difficulty_sweep.py": "experiments.difficulty",
 }
 
 

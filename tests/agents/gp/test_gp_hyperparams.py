@@ -77,11 +77,11 @@ def test_online_refits_stay_inside_the_bounds_around_the_configured_defaults():
 
     import agents
     import gp_overtake_env  # noqa: F401
-    from agents.gp import FitBounds, GPHyperparameters
+    from agents.gp import FitBounds
 
     env = gym.make("Overtake-v0", scenario="multi_blocker")
     agent = agents.make("gp_smpc", env, fit_every=5, fit_iters=10)
-    default, bounds = GPHyperparameters(), FitBounds()
+    default, bounds = agent.predictor.hyperparameters, FitBounds()  # the configured (shipped) values
     fits = []
     for seed in range(3):
         episode = agents.run_episode(
@@ -90,7 +90,7 @@ def test_online_refits_stay_inside_the_bounds_around_the_configured_defaults():
         assert episode.outcome != "off_road"
     tied_ratio = np.log(default.noise_var / default.signal_var).mean()
     for h in fits:
-        ell = np.log(h.lengthscales) - np.log(default.lengthscales).mean(axis=0)
+        ell = np.log(h.lengthscales) - np.log(default.lengthscales)
         assert np.all(np.abs(ell) <= np.log(bounds.ell_factor) + 1e-9)
         assert np.all(
             np.abs(np.log(h.signal_var / default.signal_var)) <= np.log(bounds.signal_factor) + 1e-9

@@ -148,7 +148,7 @@ def test_usage_errors_exit_2_with_one_line_and_run_nothing(argv, message, tmp_pa
 def test_out_is_checked_first_and_fast(tmp_path, capsys, monkeypatch):
     import experiments.benchmark.sweep as sweep
 
-    monkeypatch.setattr(sweep, "select_agents", lambda *a: pytest.fail("checked --out before the agents"))
+    monkeypatch.setattr(sweep, "select_entries", lambda *a: pytest.fail("checked --out before the agents"))
     afile = tmp_path / "file"
     afile.write_text("x")
     for out, message in ((afile, "is a file, not a directory"), (afile / "sub", "not a writable directory")):

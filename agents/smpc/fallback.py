@@ -1,0 +1,133 @@
+"""Keeping the EV on the road when a plan or the QP fails: rollouts with the EV's own model.
+
+The MPC plans with the bicycle model linearised at the current state; these helpers use the
+nonlinear model itself (:func:`gp_overtake_env.dynamics.ev_advance`, which a team knows of its
+own car) to check plans against the road and to compute the fallback when the QP fails:
+
+* :func:`rollout_ev` — the states an input sequence really leads to;
+* :func:`hold_lane_input` / :func:`brake_and_hold_lane` — brake at the rate limit and hold the
+  lane without leaving the road (a small search over the admissible steering angles);
+* :func:`relax_rows` — collision rows relaxed just enough for a given trajectory to meet them
+  (the brake-and-hold one: a re-solve that is feasible whenever braking is).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from agents.spec import ControllerSpec
+from gp_overtake_env.dynamics import ev_advance
+
+ROLLOUT_SUBSTEPS = 4
+"""RK4 substeps per control period for the rollouts with the EV's own model (50 ms at 0.2 s)."""
+ROAD_CHECK_BAND = 1.0
+"""[m] Plans that come this close to the QP's road bound are checked with the nonlinear model."""
+ROAD_TOLERANCE = 0.005
+"""[m] ...and re-solved if that rollout passes the bound by more (half the QP's road margin)."""
+HOLD_MARGIN = 1.0
+"""[m] The hold-lane steering prefers the EV's centre at least this far inside the road limit."""
+STEER_CANDIDATES = 9
+"""Steering angles the hold-lane search tries (evenly over the rate-limited range)."""
+LOOKAHEAD = 3
+"""Steps each candidate is rolled out for."""
+RELAX_MARGIN = 0.01
+"""[m] A relaxed collision row holds the brake-and-hold trajectory with this much to spare."""
+
+
+def rollout_ev(ev: np.ndarray, inputs: np.ndarray, spec: ControllerSpec) -> np.ndarray:
+    """EV states ``(len(inputs), 4)`` after each input, from ``ev``, with the nonlinear model."""
+    state = tuple(float(z) for z in ev)
+    out = np.empty((len(inputs), 4))
+    for k, (a, delta) in enumerate(inputs):
+        s, d, phi, v = state
+        state = ev_advance(
+            s, d, phi, v, float(a), float(delta), spec.dt, ROLLOUT_SUBSTEPS, spec.l_f, spec.l_r
+        )
+        out[k] = state
+    return out
+
+
+def hold_lane_input(ev: np.ndarray, u_prev: np.ndarray, spec: ControllerSpec) -> np.ndarray:
+    """Brake as hard as the rate bound allows; steer to hold the lane without leaving the road.
+
+    The steering angle is the best of ``STEER_CANDIDATES`` within the steering bounds and rate,
+    each rolled out with the EV's own model for ``LOOKAHEAD`` steps (then :func:`_heading_steer`)
+    and scored by :func:`_lane_cost`: leaving the road costs most, then being outside the lane
+    band ``d_max - HOLD_MARGIN``, then the heading. A search, not a law: near the road edge the
+    slip angle moves the car sideways at once while the heading lags, which a steering law on
+    the heading alone gets wrong (and one proportional to it overshoots at speed).
+    """
+    du = spec.ev_du_max
+    a = max(spec.ev_u_min[0], float(u_prev[0]) - du[0])
+    lo = max(spec.ev_u_min[1], float(u_prev[1]) - du[1])
+    hi = min(spec.ev_u_max[1], float(u_prev[1]) + du[1])
+    state = (float(ev[0]), float(ev[1]), float(ev[2]), float(ev[3]))
+    best, best_cost = lo, math.inf
+    for i in range(STEER_CANDIDATES):
+        delta = lo + (hi - lo) * i / (STEER_CANDIDATES - 1)
+        cost = _lane_cost(_hold_rollout(state, a, delta, spec), spec)
+        if cost < best_cost:
+            best, best_cost = delta, cost
+    return np.array([a, best])
+
+
+def _hold_rollout(
+    state: tuple[float, float, float, float], a: float, delta: float, spec: ControllerSpec
+) -> list[tuple[float, float, float, float]]:
+    """``LOOKAHEAD`` states: ``[a, delta]`` for one step, then braking and :func:`_heading_steer`
+    (Python floats: this runs ``STEER_CANDIDATES`` times per fallback step)."""
+    out = []
+    for k in range(LOOKAHEAD):
+        if k > 0:
+            a, delta = max(spec.ev_u_min[0], a - spec.ev_du_max[0]), _heading_steer(state, delta, spec)
+        state = ev_advance(*state, a, delta, spec.dt, ROLLOUT_SUBSTEPS, spec.l_f, spec.l_r)
+        out.append(state)
+    return out
+
+
+def _heading_steer(
+    state: tuple[float, float, float, float], delta_prev: float, spec: ControllerSpec
+) -> float:
+    """The steering angle that brings the heading to 0 in one period (kinematic bicycle at the
+    current speed), clipped to the steering bounds and rate."""
+    phi, v = state[2], state[3]
+    du = spec.ev_du_max[1]
+    delta = delta_prev
+    if v > 1e-6:
+        sin_alpha = min(max(-phi * spec.l_r / (v * spec.dt), -1.0), 1.0)
+        delta = math.atan(math.tan(math.asin(sin_alpha)) * (spec.l_f + spec.l_r) / spec.l_r)
+    delta = min(max(delta, delta_prev - du), delta_prev + du)
+    return min(max(delta, spec.ev_u_min[1]), spec.ev_u_max[1])
+
+
+def _lane_cost(states: list[tuple[float, float, float, float]], spec: ControllerSpec) -> float:
+    """Off-road metres (weight 1e4), metres outside the lane band (1e2, squared), heading^2."""
+    band = max(spec.d_max - HOLD_MARGIN, 0.0)
+    cost = 0.0
+    for _, d, phi, _ in states:
+        cost += 1e4 * max(abs(d) - spec.d_max, 0.0) + 1e2 * max(abs(d) - band, 0.0) ** 2 + phi * phi
+    return cost
+
+
+def brake_and_hold_lane(
+    ev: np.ndarray, u_prev: np.ndarray, spec: ControllerSpec, horizon: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(inputs (N, 2), states (N+1, 4))``: :func:`hold_lane_input` applied in closed loop."""
+    inputs, states = np.empty((horizon, 2)), np.empty((horizon + 1, 4))
+    states[0], u = ev, np.asarray(u_prev, dtype=float)
+    for k in range(horizon):
+        u = inputs[k] = hold_lane_input(states[k], u, spec)
+        states[k + 1] = rollout_ev(states[k], u[None, :], spec)[0]
+    return inputs, states
+
+
+def relax_rows(rows: np.ndarray, states: np.ndarray) -> np.ndarray:
+    """Collision rows ``(N, 3)`` relaxed so that the EV states ``(N, 4)`` at steps 1..N meet each
+    one with ``RELAX_MARGIN`` to spare; rows those states already meet are unchanged."""
+    value = rows[:, 0] * states[:, 1] + rows[:, 1] * states[:, 0] + rows[:, 2]
+    active = np.any(rows[:, :2] != 0.0, axis=1)
+    relaxed = rows.copy()
+    relaxed[:, 2] -= np.where(active, np.maximum(value + RELAX_MARGIN, 0.0), 0.0)
+    return relaxed

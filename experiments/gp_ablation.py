@@ -1,0 +1,125 @@
+"""Ablation of the GP opponent model's calibration, replayed open-loop on held-out episodes.
+
+``python -m experiments.gp_ablation --corpus outputs/gp/heldout.npz [--write README.md]``
+
+Each variant's predictor is fed the recorded stream of every held-out episode
+(:func:`experiments.gp_corpus.replay`; the corpus is recorded with :func:`~experiments.gp_corpus.record_corpus`
+on benchmark seed 2026, which neither the fit (seed 1) nor the benchmark (seed 0) uses), and its
+per-k calibration table is computed with :func:`experiments.benchmark.calibration.calibration_counts`
+(steps with a GP of >= 20 points). Open loop isolates the model: every variant sees the same EV
+behaviour (the closed-loop numbers are the calibration study's, ``experiments.calibration``).
+
+Variants, each changing one thing from the row above:
+
+=======================  ===============================================================
+``0.1.0``                hand-set hyperparameters, independent draws of the four outputs
+``shipped fit``          the offline marginal-likelihood fit (:mod:`experiments.gp_fit`)
+``+ paired draws``       ``(dx, dvx)`` and ``(dy, dvy)`` drawn with one normal (the default)
+``+ online refit``       the default refit by marginal likelihood every 5 steps (bounded)
+=======================  ===============================================================
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from experiments.benchmark.calibration import calibration_counts, pool_tables, rms_z, violation_shares
+from experiments.gp_corpus import RecordedEpisode, load_corpus, replay
+
+REGION = "gp-ablation"
+
+
+def variants() -> dict[str, Callable[[], Any]]:
+    """Name -> predictor factory (see the module doc)."""
+    from agents.gp import GPHyperparameters
+    from agents.smpc.options import GPOptions
+    from agents.smpc.predictors import GPPredictor
+
+    def make(hyperparameters: Any = None, **options: Any) -> Callable[[], GPPredictor]:
+        return lambda: GPPredictor(0.2, 10, GPOptions(**options), hyperparameters)
+
+    return {
+        "0.1.0": make(GPHyperparameters(), paired_draws=False),
+        "shipped fit": make(paired_draws=False),
+        "+ paired draws": make(),
+        "+ online refit": make(fit_every=5),
+    }
+
+
+def episode_table(factory: Callable[[], Any], episode: RecordedEpisode) -> np.ndarray:
+    """The calibration table of one replayed episode."""
+    predictor = factory()
+    estimate_var = episode.extra_var[-1, 0]  # the filter's steady-state variance, 0 without noise
+    if np.any(estimate_var > 0):
+        predictor.set_estimate_error(estimate_var)
+    mean, var, sizes = replay(predictor, episode, seed=episode.seed)
+    std = np.sqrt(np.maximum(var, 0.0))
+    return calibration_counts(mean[:, :, [0, 2]], std[:, :, [0, 2]], episode.tv_true[:, [0, 2]], sizes)
+
+
+def ablation(
+    corpus: Sequence[RecordedEpisode], names: Sequence[str] | None = None
+) -> dict[tuple[str, str], np.ndarray]:
+    """``(variant, family) -> pooled table`` over the corpus."""
+    out: dict[tuple[str, str], np.ndarray] = {}
+    for name, factory in variants().items():
+        if names and name not in names:
+            continue
+        for family in dict.fromkeys(e.family for e in corpus):
+            tables = [episode_table(factory, e) for e in corpus if e.family == family]
+            pooled = pool_tables(tables)
+            if pooled is not None:
+                out[(name, family)] = pooled
+    return out
+
+
+def markdown(results: dict[tuple[str, str], np.ndarray]) -> str:
+    """Per family and variant: β=0.95 violation at k = 1, 5, 10 and its range; 0.9/0.99 pooled; RMS z."""
+    lines = [
+        "| family | variant | viol. 95 % at k=1 / 5 / 10 | min–max over k | 90 % / 99 % (all k) | RMS z_y k=1 / 5 / 10 | RMS z_x k=5 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    families = list(dict.fromkeys(f for _, f in results))
+    for family in families:
+        for (name, fam), table in results.items():
+            if fam != family:
+                continue
+            share = 100 * violation_shares(table)  # (N, 3)
+            z = rms_z(table)  # (N, 2)
+            total = table.sum(axis=0)
+            pooled = 100 * total[1:4] / max(total[0], 1)
+            lines.append(
+                f"| {family} | {name} | {share[0, 1]:.1f} / {share[4, 1]:.1f} / {share[9, 1]:.1f} "
+                f"| {share[:, 1].min():.1f}–{share[:, 1].max():.1f} | {pooled[0]:.1f} / {pooled[2]:.1f} "
+                f"| {z[0, 1]:.2f} / {z[4, 1]:.2f} / {z[9, 1]:.2f} | {z[4, 0]:.2f} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.gp_ablation", description=__doc__.split("\n\n")[0]
+    )
+    p.add_argument(
+        "--corpus", type=Path, required=True, help="a held-out corpus .npz (experiments.gp_corpus)"
+    )
+    p.add_argument("--variants", default="", help="comma-separated subset of the variants")
+    p.add_argument("--write", type=Path, default=None, help="replace the README region with the table")
+    args = p.parse_args(argv)
+    corpus = load_corpus(args.corpus)
+    table = markdown(ablation(corpus, [v for v in args.variants.split(",") if v]))
+    print(table)
+    if args.write is not None:
+        from gp_overtake_env.docs import replace_region
+
+        args.write.write_text(replace_region(args.write.read_text(), REGION, table))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

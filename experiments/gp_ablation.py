@@ -1,6 +1,6 @@
 """Ablation of the GP opponent model's calibration, replayed open-loop on held-out episodes.
 
-``python -m experiments.gp_ablation --corpus outputs/gp/heldout.npz [--write README.md]``
+``python -m experiments.gp_ablation --corpus outputs/gp/heldout.npz [--readme README.md]``
 
 Each variant's predictor is fed the recorded stream of every held-out episode
 (:func:`experiments.gp_corpus.replay`; the corpus is recorded with :func:`~experiments.gp_corpus.record_corpus`
@@ -12,7 +12,7 @@ behaviour (the closed-loop numbers are the calibration study's, ``experiments.ca
 Variants, each changing one thing from the row above:
 
 =======================  ===============================================================
-``0.1.0``                hand-set hyperparameters, independent draws of the four outputs
+``hand-set (0.2.0)``     hand-set hyperparameters, independent draws of the four outputs
 ``shipped fit``          the offline marginal-likelihood fit (:mod:`experiments.gp_fit`)
 ``+ paired draws``       ``(dx, dvx)`` and ``(dy, dvy)`` drawn with one normal (the default)
 ``+ online refit``       the default refit by marginal likelihood every 5 steps (bounded)
@@ -44,7 +44,7 @@ def variants() -> dict[str, Callable[[], Any]]:
         return lambda: GPPredictor(0.2, 10, GPOptions(**options), hyperparameters)
 
     return {
-        "0.1.0": make(GPHyperparameters(), paired_draws=False),
+        "hand-set (0.2.0)": make(GPHyperparameters(), paired_draws=False),
         "shipped fit": make(paired_draws=False),
         "+ paired draws": make(),
         "+ online refit": make(fit_every=5),
@@ -109,15 +109,15 @@ def main(argv: list[str] | None = None) -> int:
         "--corpus", type=Path, required=True, help="a held-out corpus .npz (experiments.gp_corpus)"
     )
     p.add_argument("--variants", default="", help="comma-separated subset of the variants")
-    p.add_argument("--write", type=Path, default=None, help="replace the README region with the table")
+    p.add_argument("--readme", type=Path, default=None, help="also write the README's marked region")
     args = p.parse_args(argv)
     corpus = load_corpus(args.corpus)
     table = markdown(ablation(corpus, [v for v in args.variants.split(",") if v]))
     print(table)
-    if args.write is not None:
+    if args.readme is not None:
         from gp_overtake_env.docs import replace_region
 
-        args.write.write_text(replace_region(args.write.read_text(), REGION, table))
+        args.readme.write_text(replace_region(args.readme.read_text(), REGION, table))
     return 0
 
 

@@ -37,6 +37,8 @@ REGEN_COMMAND = "python -m experiments.readme --write README.md"
 RESULT_REGIONS: dict[str, str] = {
     "calibration": "gp-overtake calibrate --readme README.md",
     "difficulty": "gp-overtake difficulty --readme README.md",
+    "safety-rows": "python -m experiments.safety_table outputs/bench_rows --readme README.md",
+    "gp-ablation": "python -m experiments.gp_ablation --corpus outputs/gp/heldout.npz --readme README.md",
 }
 """Regions written by a study's run (name -> the command that writes them), not by this module."""
 

@@ -39,7 +39,7 @@ def test_readme_experiment_table_is_current(name):
     )
 
 
-@pytest.mark.parametrize("name", ["calibration", "difficulty"])
+@pytest.mark.parametrize("name", ["calibration", "difficulty", "safety-rows", "gp-ablation"])
 def test_readme_marks_each_study_region_once(name):
     """The study tables come from runs too long for a test: only their place is checked (and who writes it)."""
     from experiments.readme import RESULT_REGIONS

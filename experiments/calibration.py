@@ -42,7 +42,14 @@ from experiments.benchmark.families import FAMILIES
 from experiments.benchmark.metrics import Summary, summarize
 from experiments.benchmark.report import write_report
 from experiments.benchmark.runner import agent_labels
-from experiments.benchmark.study import RunOptions, add_run_flags, check_run_flags, run_code, run_study
+from experiments.benchmark.study import (
+    RunOptions,
+    add_run_flags,
+    check_run_flags,
+    finish_study,
+    run_code,
+    run_study,
+)
 from experiments.headless import headless_defaults
 
 DEFAULT_AGENTS = ("gp_smpc", "smpc_fixed")
@@ -139,23 +146,10 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     print("\n" + overview_markdown(summaries) + "\n")
     for s in calibrated(summaries):
         print(f"{s.family} / {s.agent}: " + "; ".join(f"β = {v.beta:g}: {v.text()}" for v in verdicts(s)))
-    if args.readme is not None:
-        from experiments.readme import write_region
-
-        try:
-            write_region(args.readme, REGION, region_text(summaries, meta))
-        except ValueError as exc:
-            print(f"{name}: error: {args.readme}: {exc}", file=sys.stderr)
-            return 2
-        print(f"wrote the {REGION!r} region of {args.readme}")
-    errored = sum(r.outcome == "error" for r in records)
-    print(f"{len(records)} episodes in {wall:.1f} s -> {args.out / 'calibration.md'}")
-    if errored:
-        print(
-            f"error: {errored} episodes errored (not counted): see {args.out / 'summary.md'}", file=sys.stderr
-        )
-        return 1
-    return 0
+    return finish_study(
+        name, args.readme, REGION, lambda: region_text(summaries, meta), records, wall,
+        args.out / 'calibration.md', args.out / "summary.md",
+    )  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -48,7 +48,14 @@ from experiments.benchmark.errors import SetupError
 from experiments.benchmark.families import FAMILIES, Family, get_family
 from experiments.benchmark.report import write_report
 from experiments.benchmark.runner import agent_labels
-from experiments.benchmark.study import RunOptions, add_run_flags, check_run_flags, run_code, run_study
+from experiments.benchmark.study import (
+    RunOptions,
+    add_run_flags,
+    check_run_flags,
+    finish_study,
+    run_code,
+    run_study,
+)
 from experiments.headless import headless_defaults
 from gp_overtake_env.config import OvertakeConfig
 from gp_overtake_env.scenarios import get_scenario
@@ -218,23 +225,10 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     )
     table = write_outputs(records, cells, labels, args.out, meta, plots=not args.no_plots)
     print("\n" + table + "\n")
-    if args.readme is not None:
-        from experiments.readme import write_region
-
-        try:
-            write_region(args.readme, REGION, region_text(records, cells, labels, meta))
-        except ValueError as exc:
-            print(f"{name}: error: {args.readme}: {exc}", file=sys.stderr)
-            return 2
-        print(f"wrote the {REGION!r} region of {args.readme}")
-    errored = sum(r.outcome == "error" for r in records)
-    print(f"{len(records)} episodes in {wall:.1f} s -> {args.out / 'difficulty.md'}")
-    if errored:
-        print(
-            f"error: {errored} episodes errored (not counted): see {args.out / 'summary.md'}", file=sys.stderr
-        )
-        return 1
-    return 0
+    return finish_study(
+        name, args.readme, REGION, lambda: region_text(records, cells, labels, meta), records, wall,
+        args.out / 'difficulty.md', args.out / "summary.md",
+    )  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -228,3 +228,35 @@ def run_code(out: Path) -> str:
     """The code fingerprint recorded in ``out/run.json`` (what made the records), or ``?``."""
     params = RunStore(out).read_params() or {}
     return str(params.get("code", "?"))
+
+
+def finish_study(
+    name: str,
+    readme: Path | None,
+    region: str,
+    region_text: Any,
+    records: Sequence[EpisodeRecord],
+    wall: float,
+    report: Path,
+    summary: Path,
+) -> int:
+    """The common end of a study's ``main``: write the README region (if asked), report, exit status.
+
+    ``region_text`` is a zero-argument callable giving the region's content (only called with a
+    README). Returns 2 if the README has no such region, 1 if some episodes errored, else 0.
+    """
+    if readme is not None:
+        from experiments.readme import write_region
+
+        try:
+            write_region(readme, region, region_text())
+        except ValueError as exc:
+            print(f"{name}: error: {readme}: {exc}", file=sys.stderr)
+            return 2
+        print(f"wrote the {region!r} region of {readme}")
+    errored = sum(r.outcome == "error" for r in records)
+    print(f"{len(records)} episodes in {wall:.1f} s -> {report}")
+    if errored:
+        print(f"error: {errored} episodes errored (not counted): see {summary}", file=sys.stderr)
+        return 1
+    return 0

@@ -36,6 +36,7 @@ from experiments.benchmark.calibration_report import (
     overview_markdown,
     verdicts,
 )
+from experiments.benchmark.cli import csv_list
 from experiments.benchmark.entries import AgentEntryError, resolve_entries
 from experiments.benchmark.errors import SetupError
 from experiments.benchmark.families import FAMILIES
@@ -60,10 +61,6 @@ DEFAULT_EPISODES = 100
 REGION = "calibration"
 
 
-def _csv(text: str) -> list[str]:
-    return [s.strip() for s in text.split(",") if s.strip()]
-
-
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=prog or "gp-overtake calibrate",
@@ -71,9 +68,9 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
         epilog=(__doc__ or "").split("\n\n", 2)[2],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--agents", type=_csv, default=list(DEFAULT_AGENTS),
+    p.add_argument("--agents", type=csv_list, default=list(DEFAULT_AGENTS),
                    help=f"agents, NAME or NAME:VARIANT (default {','.join(DEFAULT_AGENTS)})")  # fmt: skip
-    p.add_argument("--families", type=_csv, default=list(DEFAULT_FAMILIES),
+    p.add_argument("--families", type=csv_list, default=list(DEFAULT_FAMILIES),
                    help=f"families (default {','.join(DEFAULT_FAMILIES)})")  # fmt: skip
     add_run_flags(p, "outputs/calibration", DEFAULT_EPISODES, HELD_OUT_SEED)
     return p

@@ -43,6 +43,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from experiments.benchmark.cli import csv_list
 from experiments.benchmark.entries import AgentEntryError, resolve_entries
 from experiments.benchmark.errors import SetupError
 from experiments.benchmark.families import FAMILIES, Family, get_family
@@ -152,10 +153,6 @@ def _floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}") from None
 
 
-def _csv(text: str) -> list[str]:
-    return [s.strip() for s in text.split(",") if s.strip()]
-
-
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=prog or "gp-overtake difficulty",
@@ -167,9 +164,9 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
                    help="speed advantages Δv [m/s] (default 2,4,6,8,10)")  # fmt: skip
     p.add_argument("--uy", type=_floats, default=list(DEFAULT_LATERAL_LIMITS),
                    help="TV lateral input limits |u_y|max [m/s²] (default 0.4,0.8,1.2,1.6)")  # fmt: skip
-    p.add_argument("--opponents", type=_csv, default=list(DEFAULT_OPPONENTS),
+    p.add_argument("--opponents", type=csv_list, default=list(DEFAULT_OPPONENTS),
                    help="opponent families (default blocking; e.g. blocking,multi_blocker)")  # fmt: skip
-    p.add_argument("--agents", type=_csv, default=list(DEFAULT_AGENTS),
+    p.add_argument("--agents", type=csv_list, default=list(DEFAULT_AGENTS),
                    help=f"agents, NAME or NAME:VARIANT; the first is paired against the others "
                    f"(default {','.join(DEFAULT_AGENTS)})")  # fmt: skip
     add_run_flags(p, "outputs/difficulty", DEFAULT_EPISODES, 0)

@@ -1,6 +1,7 @@
 """Ablation of the GP opponent model's calibration, replayed open-loop on held-out episodes.
 
 ``python -m experiments.gp_ablation --corpus outputs/gp/heldout.npz [--readme README.md]``
+(records the held-out corpus first when the file is missing)
 
 Each variant's predictor is fed the recorded stream of every held-out episode
 (:func:`experiments.gp_corpus.replay`; the corpus is recorded with :func:`~experiments.gp_corpus.record_corpus`
@@ -29,9 +30,12 @@ from typing import Any
 import numpy as np
 
 from experiments.benchmark.calibration import calibration_counts, pool_tables, rms_z, violation_shares
-from experiments.gp_corpus import RecordedEpisode, load_corpus, replay
+from experiments.gp_corpus import RecordedEpisode, load_corpus, record_corpus, replay, save_corpus
 
 REGION = "gp-ablation"
+HELD_OUT_SEED = 2026
+"""Benchmark seed of the held-out episodes: neither the fit's (1) nor the benchmark's (0)."""
+HELD_OUT_FAMILIES = ("blocking", "multi_blocker", "late_blocker", "weaver", "passive", "noisy")
 
 
 def variants() -> dict[str, Callable[[], Any]]:
@@ -106,11 +110,19 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m experiments.gp_ablation", description=__doc__.split("\n\n")[0]
     )
     p.add_argument(
-        "--corpus", type=Path, required=True, help="a held-out corpus .npz (experiments.gp_corpus)"
-    )
+        "--corpus", type=Path, required=True,
+        help="the held-out corpus .npz (recorded here first if missing: HELD_OUT_SEED, --episodes per family)",
+    )  # fmt: skip
+    p.add_argument("--episodes", type=int, default=12, help="episodes per family when recording (default 12)")
     p.add_argument("--variants", default="", help="comma-separated subset of the variants")
     p.add_argument("--readme", type=Path, default=None, help="also write the README's marked region")
     args = p.parse_args(argv)
+    if not args.corpus.exists():
+        from experiments.benchmark.families import episode_seeds
+
+        recorded = record_corpus(HELD_OUT_FAMILIES, lambda f: episode_seeds(HELD_OUT_SEED, f, args.episodes))
+        args.corpus.parent.mkdir(parents=True, exist_ok=True)
+        save_corpus(args.corpus, recorded)
     corpus = load_corpus(args.corpus)
     table = markdown(ablation(corpus, [v for v in args.variants.split(",") if v]))
     print(table)

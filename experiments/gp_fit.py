@@ -55,14 +55,13 @@ def training_datasets(
     corpus: Sequence[RecordedEpisode], dt: float = 0.2
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per episode, the GP's ``(X, Y)`` exactly as :class:`~agents.smpc.predictors.GPPredictor` builds them."""
-    from agents.gp import gp_features, training_pair
     from agents.gp import prior_mean as make_prior
+    from agents.gp import training_pair
 
     prior = make_prior("constant_velocity", dt)
     out = []
     for e in corpus:
         X, Y = training_pair(e.ev[:-1], e.tv_estimate[:-1], e.tv_estimate[1:], prior)
-        assert np.allclose(X, gp_features(e.ev[:-1], e.tv_estimate[:-1]))
         out.append((X, Y))
     return out
 

@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 from agents.gp.features import OUTPUT_DIM
-from agents.gp.kernels import GPHyperparameters, se_ard
+from agents.gp.kernels import GPHyperparameters, se_ard, unit_se_ard
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -155,6 +155,37 @@ def _log_parameters(h: GPHyperparameters, tie_outputs: bool) -> list[np.ndarray]
     return [np.log(h.lengthscales), np.log(h.signal_var), np.log(h.noise_var)]
 
 
+class _BoxedLogParameters:
+    """Log-parameters kept inside the box around the prior centres, with the log-normal prior.
+
+    Unconstrained ``u``; ``log p = centre + width * tanh(u / width)`` (identity near the centre):
+    the bounds are hard. The start is pulled just inside the box around the prior centre.
+    """
+
+    def __init__(self, centres: list[np.ndarray], starts: list[np.ndarray], b: FitBounds) -> None:
+        self.widths = [math.log(b.ell_factor), math.log(b.signal_factor), math.log(b.noise_factor)]
+        self.stds = [b.ell_prior_std, b.signal_prior_std, b.noise_prior_std]
+        self.centres = [torch.from_numpy(np.asarray(c, dtype=np.float64)) for c in centres]
+        self.us = [
+            torch.from_numpy(
+                np.asarray(w * np.arctanh(np.clip((np.asarray(s, float) - c) / w, -0.999, 0.999)))
+            )
+            .to(torch.float64)
+            .requires_grad_(True)
+            for s, c, w in zip(starts, centres, self.widths, strict=True)
+        ]
+
+    def logs(self) -> list[torch.Tensor]:
+        return [c + w * torch.tanh(u / w) for c, w, u in zip(self.centres, self.widths, self.us, strict=True)]
+
+    def penalty(self, lp: list[torch.Tensor]) -> torch.Tensor:
+        """``-log prior`` (up to a constant) of the log-parameters ``lp``."""
+        terms = [
+            (0.5 * ((p - c) / s) ** 2).sum() for p, c, s in zip(lp, self.centres, self.stds, strict=True)
+        ]
+        return torch.stack(terms).sum()
+
+
 def fit_hyperparameters(
     X: np.ndarray,
     Y: np.ndarray,
@@ -201,35 +232,23 @@ def fit_hyperparameters(
     if X.shape[0] < 2:
         return init
     b = bounds or FitBounds()
-    f64 = torch.float64
     diff2 = torch.from_numpy(
         np.ascontiguousarray(((X[:, None, :] - X[None, :, :]) ** 2).transpose(2, 0, 1))
     )  # (D,n,n)
     Yt = torch.from_numpy(np.ascontiguousarray(Y.T))
 
-    centre_of = prior or init
     nll: Callable[..., torch.Tensor] = _neg_lml_tied if tie_outputs else _neg_lml_independent
-    centres, starts = _log_parameters(centre_of, tie_outputs), _log_parameters(init, tie_outputs)
-    widths = [math.log(b.ell_factor), math.log(b.signal_factor), math.log(b.noise_factor)]
-    stds = [b.ell_prior_std, b.signal_prior_std, b.noise_prior_std]
-    c_t = [torch.from_numpy(np.asarray(c, dtype=np.float64)) for c in centres]
-    # unconstrained u; log p = centre + width * tanh(u / width) (identity near the centre): the
-    # bounds are hard. The start is ``init`` pulled just inside the box around the prior centre.
-    us = [
-        torch.from_numpy(np.asarray(w * np.arctanh(np.clip((np.asarray(s, float) - c) / w, -0.999, 0.999))))
-        .to(f64)
-        .requires_grad_(True)
-        for s, c, w in zip(starts, centres, widths, strict=True)
-    ]
+    params = _BoxedLogParameters(
+        _log_parameters(prior or init, tie_outputs), _log_parameters(init, tie_outputs), b
+    )
+    us, logs = params.us, params.logs
     n = X.shape[0]
-
-    def logs() -> list[torch.Tensor]:
-        return [c + w * torch.tanh(u / w) for c, w, u in zip(c_t, widths, us, strict=True)]
 
     def objective() -> torch.Tensor:
         lp = logs()
-        prior = sum((0.5 * ((p - c) / s) ** 2).sum() for p, c, s in zip(lp, c_t, stds, strict=True))
-        return (nll(diff2, Yt, *lp, jitter) + prior) / n  # per point: O(1) scale for the optimiser
+        return (
+            nll(diff2, Yt, *lp, jitter) + params.penalty(lp)
+        ) / n  # per point: O(1) scale for the optimiser
 
     with torch.no_grad():
         best_val = float(objective())
@@ -326,19 +345,8 @@ def fit_shared_hyperparameters(
     counts = mt.sum(1)  # (B,)
     total = float(counts.sum())
 
-    centres, starts = _log_parameters(prior, True), _log_parameters(init or prior, True)
-    widths = [math.log(b.ell_factor), math.log(b.signal_factor), math.log(b.noise_factor)]
-    stds = [b.ell_prior_std, b.signal_prior_std, b.noise_prior_std]
-    c_t = [torch.from_numpy(np.asarray(c, dtype=np.float64)) for c in centres]
-    us = [
-        torch.from_numpy(np.asarray(w * np.arctanh(np.clip((np.asarray(s, float) - c) / w, -0.999, 0.999))))
-        .to(torch.float64)
-        .requires_grad_(True)
-        for s, c, w in zip(starts, centres, widths, strict=True)
-    ]
-
-    def logs() -> list[torch.Tensor]:
-        return [c + w * torch.tanh(u / w) for c, w, u in zip(c_t, widths, us, strict=True)]
+    params = _BoxedLogParameters(_log_parameters(prior, True), _log_parameters(init or prior, True), b)
+    us, logs = params.us, params.logs
 
     def data_nll(lp: list[torch.Tensor]) -> torch.Tensor:
         log_ell, log_sf2, log_ratio = lp
@@ -355,8 +363,7 @@ def fit_shared_hyperparameters(
 
     def objective() -> torch.Tensor:
         lp = logs()
-        penalty = sum((0.5 * ((p - c) / s) ** 2).sum() for p, c, s in zip(lp, c_t, stds, strict=True))
-        return (data_nll(lp) + penalty) / total
+        return (data_nll(lp) + params.penalty(lp)) / total
 
     lbfgs = torch.optim.LBFGS(us, lr=1.0, max_iter=iters, line_search_fn="strong_wolfe")
 
@@ -394,11 +401,9 @@ def signal_variance_mle(
     ratio = float(h.noise_var[0] / h.signal_var[0])
     num, count = np.zeros(OUTPUT_DIM), 0
     for X, Y in datasets:
-        Xs = np.asarray(X, float) / ell
-        d2 = ((Xs[:, None, :] - Xs[None, :, :]) ** 2).sum(-1)
-        A = np.exp(-0.5 * d2) + (ratio + jitter) * np.eye(len(Xs))
+        A = unit_se_ard(X, X, ell) + (ratio + jitter) * np.eye(len(X))
         L = np.linalg.cholesky(A)
         w = np.linalg.solve(L, np.asarray(Y, float))
         num += (w * w).sum(0)
-        count += len(Xs)
+        count += len(X)
     return num / max(count, 1)

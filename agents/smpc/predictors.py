@@ -136,7 +136,6 @@ class GPPredictor(TVPredictor):
         self._features = gp_features
         self.prior = make_prior_mean(options.prior_mean, dt)
         self.initial_hyperparameters = hyperparameters or options.hyperparameters or shipped_hyperparameters()
-        self._estimate_var = np.zeros(4)
         self.hyperparameters = self.initial_hyperparameters
         """The hyperparameters in use at the start of an episode (the initial ones plus the estimate error)."""
         self.gp = self._make_gp()
@@ -163,7 +162,6 @@ class GPPredictor(TVPredictor):
         var = np.broadcast_to(np.asarray(var, dtype=float), (4,))
         if not np.all(np.isfinite(var)) or np.any(var < 0):
             raise ValueError(f"estimate-error variance must be finite and >= 0, got {var}")
-        self._estimate_var = var.copy()
         h = with_estimate_error(self.initial_hyperparameters, var)
         old_ratio = float(self.hyperparameters.noise_var[0] / self.hyperparameters.signal_var[0])
         new_ratio = float(h.noise_var[0] / h.signal_var[0])

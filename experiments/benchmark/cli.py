@@ -78,7 +78,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
-def _csv_list(text: str) -> list[str]:
+def csv_list(text: str) -> list[str]:
+    """``'a, b,,c'`` -> ``['a', 'b', 'c']`` (argparse ``type`` of the comma-separated flags)."""
     return [item.strip() for item in text.split(",") if item.strip()]
 
 
@@ -99,14 +100,14 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--agents",
-        type=_csv_list,
+        type=csv_list,
         default=None,
         help="comma-separated agents, NAME or NAME:VARIANT (hard, soft: collision rows), e.g. gp_smpc,gp_smpc:hard "
         "(default: all buildable)",
     )
     p.add_argument(
         "--families",
-        type=_csv_list,
+        type=csv_list,
         default=None,
         help=f"comma-separated families (default: all: {','.join(FAMILIES)})",
     )

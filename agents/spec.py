@@ -37,6 +37,10 @@ class ControllerSpec:
     ev_v_ref: float = 60.0
     ev_d_ref: float = 0.0
     ev_phi_ref: float = 0.0
+    track: str = "straight"
+    """The road: ``"straight"`` or a circuit's name / CSV path (a team knows its track)."""
+    ev_a_lat_max: float | None = None
+    """The car's lateral grip [m/s²] (``None``: no limit, the paper's car)."""
     sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     """The sensor model as configured: std of the noise on the measured TV state ``[x, vx, y, vy]``.
 
@@ -57,6 +61,11 @@ class ControllerSpec:
     def d_max(self) -> float:
         """Largest admissible ``|d|`` of a vehicle centre: ``road_width / 2 - veh_width / 2``."""
         return self.road_width / 2.0 - self.veh_width / 2.0
+
+    @property
+    def on_circuit(self) -> bool:
+        """Is the road a circuit?"""
+        return self.track != "straight"
 
     @property
     def tv_noise_std(self) -> np.ndarray:

@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from gp_overtake_env.config_fields import flag, integer, matrix, scalar, track_name, vector
 from gp_overtake_env.errors import ConfigError
 from gp_overtake_env.geometry import rectangles_overlap, tv_pose
 from gp_overtake_env.opponents import BEHAVIORS
@@ -36,66 +37,6 @@ MAX_DT = 1.0
 
 TV_BEHAVIORS = tuple(BEHAVIORS)
 """The valid ``tv_behavior`` names: the keys of :data:`gp_overtake_env.opponents.BEHAVIORS`."""
-
-
-def _vector(name: str, value: Any, length: int) -> tuple[float, ...]:
-    if (
-        isinstance(value, (tuple, list))
-        and len(value) == length
-        and all(type(v) is float or type(v) is int for v in value)
-    ):
-        out = tuple(float(v) for v in value)  # the common case, without numpy's overhead
-        if all(math.isfinite(v) for v in out):
-            return out
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"config field {name!r} must be numeric, got {value!r}") from exc
-    if arr.shape != (length,):
-        raise ConfigError(f"config field {name!r} must have shape ({length},), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"config field {name!r} must be finite, got {arr.tolist()}")
-    return tuple(float(v) for v in arr)
-
-
-def _matrix(name: str, value: Any, shape: tuple[int, int]) -> tuple[tuple[float, ...], ...]:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"config field {name!r} must be numeric, got {value!r}") from exc
-    if arr.shape != shape:
-        raise ConfigError(f"config field {name!r} must have shape {shape}, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"config field {name!r} must be finite")
-    return tuple(tuple(float(v) for v in row) for row in arr)
-
-
-def _scalar(
-    name: str, value: Any, *, low: float = -math.inf, high: float = math.inf, strict_low: bool = False
-) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"config field {name!r} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ConfigError(f"config field {name!r} must be finite, got {value}")
-    if value < low or (strict_low and value == low) or value > high:
-        bound = f"> {low}" if strict_low else f">= {low}"
-        raise ConfigError(f"config field {name!r} must be {bound} and <= {high}, got {value}")
-    return value
-
-
-def _integer(name: str, value: Any, *, low: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f"config field {name!r} must be an integer, got {value!r}")
-    if value < low:
-        raise ConfigError(f"config field {name!r} must be >= {low}, got {value}")
-    return int(value)
-
-
-def _flag(name: str, value: Any) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise ConfigError(f"config field {name!r} must be a bool, got {value!r}")
-    return bool(value)
 
 
 def _reject_unknown(cls: type, data: Mapping[str, Any]) -> None:
@@ -143,7 +84,7 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _scalar(f"reward.{f.name}", getattr(self, f.name), low=0.0))
+            object.__setattr__(self, f.name, scalar(f"reward.{f.name}", getattr(self, f.name), low=0.0))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> RewardWeights:
@@ -174,6 +115,17 @@ class OvertakeConfig:
     """Total road width ``w_lane`` [m]; edges at ``±road_width / 2``."""
     lane_count: int = 3
     """Lanes drawn by the renderer (cosmetic; the whole width is drivable)."""
+    track: str = "straight"
+    """The road: ``"straight"`` (the paper's, ``road_width`` wide), a shipped circuit
+    (``gp_overtake_env.tracks.available()``, any case) or the path of a CSV in that format.
+
+    On a circuit ``s``/``x`` are arc lengths along its centre line and ``d``/``y`` offsets from
+    it; the local widths ``w_left(s)``, ``w_right(s)`` replace ``road_width``.
+    """
+    track_start: float | None = None
+    """Arc length [m] of the lap at which the episode starts: ``ev_init``'s ``s`` and ``tv_init``'s
+    ``x`` are counted from it. ``None``: 0 on the straight road, drawn uniformly over the lap at
+    every reset on a circuit."""
     veh_length: float = 5.0
     """Length ``l_veh`` of both vehicles [m]."""
     veh_width: float = 2.0
@@ -192,6 +144,9 @@ class OvertakeConfig:
     """Upper input bounds ``[a, delta]``."""
     ev_du_max: tuple[float, ...] = (5.0, 0.1)
     """Input rate bounds ``|Δa|, |Δdelta|`` per step (the paper gives none; used by controllers)."""
+    ev_a_lat_max: float | None = None
+    """Grip [m/s²]: the env limits the steering so that ``v² tan(δ) / (l_f + l_r) <= ev_a_lat_max``
+    (the car understeers rather than turn tighter). ``None``: no limit (the paper)."""
     enforce_input_rate: bool = False
     """If true the env also clips the applied input's change per step to ``ev_du_max``."""
     ev_v_ref: float = 60.0
@@ -214,6 +169,12 @@ class OvertakeConfig:
     """TV reference speed; ``None`` means its initial speed (the paper)."""
     tv_behavior: str = "paper_blocker"
     """Opponent: a key of :data:`~gp_overtake_env.opponents.BEHAVIORS` (see the behaviours table)."""
+    tv_a_lat_max: float = 10.0
+    """Circuits: the TV's grip [m/s²]; its speed reference is at most ``sqrt(tv_a_lat_max / |κ|)``."""
+    tv_a_brake: float = 6.0
+    """Circuits: the TV's braking [m/s²] ahead of corners in its speed profile."""
+    tv_corner_lookahead: float = 80.0
+    """``circuit_blocker``: how far ahead [m] a corner makes it defend the inside line."""
     tv_road_margin: float = 0.5
     """The TV's lateral reference keeps this far inside the road limit, so its overshoot stays on the road."""
     tv_commit_threshold: float = 0.05
@@ -236,7 +197,12 @@ class OvertakeConfig:
     tv_weave_phase: float = 0.0
     """``weaver``: phase [rad] (the ``weaver`` preset draws it)."""
 
-    # --- sensing, reward, episode end -------------------------------------------------
+    # --- sensing, observation, reward, episode end ------------------------------------
+    obs_curvature_preview: int = 0
+    """Append ``κ`` at this many points ahead of the EV (every ``obs_preview_spacing`` m) to the
+    observation; 0: the 8-vector observation."""
+    obs_preview_spacing: float = 10.0
+    """Spacing [m] of the curvature preview points."""
     sensor_noise_std: float | tuple[float, ...] = 0.0
     """Std of zero-mean Gaussian noise on the observed TV state: a scalar or one per ``[x, vx, y, vy]``."""
     reward: RewardWeights = field(default_factory=RewardWeights)
@@ -250,53 +216,61 @@ class OvertakeConfig:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        s(self, "dt", _scalar("dt", self.dt, low=0.0, high=MAX_DT, strict_low=True))
+        s(self, "dt", scalar("dt", self.dt, low=0.0, high=MAX_DT, strict_low=True))
         if not math.isfinite(1.0 / self.dt):
             raise ConfigError(f"config field 'dt' is too small for a frame rate 1 / dt, got {self.dt}")
-        s(self, "substeps", _integer("substeps", self.substeps, low=1))
-        s(self, "road_width", _scalar("road_width", self.road_width, low=0.0, strict_low=True))
-        s(self, "lane_count", _integer("lane_count", self.lane_count, low=1))
+        s(self, "substeps", integer("substeps", self.substeps, low=1))
+        s(self, "road_width", scalar("road_width", self.road_width, low=0.0, strict_low=True))
+        s(self, "lane_count", integer("lane_count", self.lane_count, low=1))
         for name in ("veh_length", "veh_width", "l_f", "l_r"):
-            s(self, name, _scalar(name, getattr(self, name), low=0.0, strict_low=True))
+            s(self, name, scalar(name, getattr(self, name), low=0.0, strict_low=True))
         if self.veh_width >= self.road_width:
             raise ConfigError("config field 'veh_width' must be smaller than 'road_width'")
-        s(self, "ev_init", _vector("ev_init", self.ev_init, 4))
+        s(self, "ev_init", vector("ev_init", self.ev_init, 4))
         if self.ev_init[3] < 0:
             raise ConfigError(f"config field 'ev_init' speed must be >= 0, got {self.ev_init[3]}")
         if not -math.pi <= self.ev_init[2] <= math.pi:
             raise ConfigError(f"config field 'ev_init' heading must be in [-pi, pi], got {self.ev_init[2]}")
         for name in ("ev_u_min", "ev_u_max", "ev_du_max", "tv_u_min", "tv_u_max"):
-            s(self, name, _vector(name, getattr(self, name), 2))
+            s(self, name, vector(name, getattr(self, name), 2))
         for lo, hi in (("ev_u_min", "ev_u_max"), ("tv_u_min", "tv_u_max")):
             if any(a > b for a, b in zip(getattr(self, lo), getattr(self, hi), strict=False)):
                 raise ConfigError(f"config fields {lo!r} must be <= {hi!r} elementwise")
         if any(v <= 0 for v in self.ev_du_max):
             raise ConfigError("config field 'ev_du_max' must be > 0")
-        s(self, "enforce_input_rate", _flag("enforce_input_rate", self.enforce_input_rate))
-        s(self, "ev_v_ref", _scalar("ev_v_ref", self.ev_v_ref, low=0.0))
-        s(self, "ev_d_ref", _scalar("ev_d_ref", self.ev_d_ref, low=-self.d_max, high=self.d_max))
-        s(self, "ev_phi_ref", _scalar("ev_phi_ref", self.ev_phi_ref, low=-math.pi, high=math.pi))
-        s(self, "tv_init", _vector("tv_init", self.tv_init, 4))
-        s(self, "tv_gain", _matrix("tv_gain", self.tv_gain, (2, 4)))
+        s(self, "enforce_input_rate", flag("enforce_input_rate", self.enforce_input_rate))
+        if self.ev_a_lat_max is not None:
+            s(self, "ev_a_lat_max", scalar("ev_a_lat_max", self.ev_a_lat_max, low=0.0, strict_low=True))
+        s(self, "ev_v_ref", scalar("ev_v_ref", self.ev_v_ref, low=0.0))
+        s(self, "ev_d_ref", scalar("ev_d_ref", self.ev_d_ref, low=-self.d_max, high=self.d_max))
+        s(self, "ev_phi_ref", scalar("ev_phi_ref", self.ev_phi_ref, low=-math.pi, high=math.pi))
+        s(self, "tv_init", vector("tv_init", self.tv_init, 4))
+        s(self, "tv_gain", matrix("tv_gain", self.tv_gain, (2, 4)))
         if self.tv_vx_ref is not None:
-            s(self, "tv_vx_ref", _scalar("tv_vx_ref", self.tv_vx_ref, low=0.0))
+            s(self, "tv_vx_ref", scalar("tv_vx_ref", self.tv_vx_ref, low=0.0))
         if self.tv_behavior not in TV_BEHAVIORS:
             raise ConfigError(
                 f"config field 'tv_behavior' must be one of {TV_BEHAVIORS}, got {self.tv_behavior!r}"
             )
-        s(self, "tv_road_margin", _scalar("tv_road_margin", self.tv_road_margin, low=0.0, high=self.d_max))
-        s(self, "tv_commit_threshold", _scalar("tv_commit_threshold", self.tv_commit_threshold, low=0.0))
-        s(self, "tv_max_switches", _integer("tv_max_switches", self.tv_max_switches, low=0))
-        s(self, "tv_reaction_delay", _integer("tv_reaction_delay", self.tv_reaction_delay, low=0))
-        s(self, "tv_block_gap", _scalar("tv_block_gap", self.tv_block_gap, low=0.0))
-        s(self, "tv_weave_amplitude", _scalar("tv_weave_amplitude", self.tv_weave_amplitude, low=0.0))
-        s(self, "tv_weave_period", _scalar("tv_weave_period", self.tv_weave_period, low=0.0, strict_low=True))
-        s(self, "tv_weave_phase", _scalar("tv_weave_phase", self.tv_weave_phase))
+        for name in ("tv_a_lat_max", "tv_a_brake", "tv_corner_lookahead"):
+            s(
+                self,
+                name,
+                scalar(name, getattr(self, name), low=0.0, strict_low=name != "tv_corner_lookahead"),
+            )
+        s(self, "tv_road_margin", scalar("tv_road_margin", self.tv_road_margin, low=0.0, high=self.d_max))
+        s(self, "tv_commit_threshold", scalar("tv_commit_threshold", self.tv_commit_threshold, low=0.0))
+        s(self, "tv_max_switches", integer("tv_max_switches", self.tv_max_switches, low=0))
+        s(self, "tv_reaction_delay", integer("tv_reaction_delay", self.tv_reaction_delay, low=0))
+        s(self, "tv_block_gap", scalar("tv_block_gap", self.tv_block_gap, low=0.0))
+        s(self, "tv_weave_amplitude", scalar("tv_weave_amplitude", self.tv_weave_amplitude, low=0.0))
+        s(self, "tv_weave_period", scalar("tv_weave_period", self.tv_weave_period, low=0.0, strict_low=True))
+        s(self, "tv_weave_phase", scalar("tv_weave_phase", self.tv_weave_phase))
         noise = self.sensor_noise_std
         if np.ndim(noise) == 0:
-            noise = _scalar("sensor_noise_std", noise, low=0.0)
+            noise = scalar("sensor_noise_std", noise, low=0.0)
         else:
-            noise = _vector("sensor_noise_std", noise, 4)
+            noise = vector("sensor_noise_std", noise, 4)
             if any(v < 0 for v in noise):
                 raise ConfigError("config field 'sensor_noise_std' must be >= 0")
         s(self, "sensor_noise_std", noise)
@@ -306,8 +280,17 @@ class OvertakeConfig:
             raise ConfigError(
                 f"config field 'reward' must be a mapping or RewardWeights, got {self.reward!r}"
             )
+        s(self, "track", track_name(self.track))
+        if self.track_start is not None:
+            s(self, "track_start", scalar("track_start", self.track_start))
+        s(self, "obs_curvature_preview", integer("obs_curvature_preview", self.obs_curvature_preview))
+        s(
+            self,
+            "obs_preview_spacing",
+            scalar("obs_preview_spacing", self.obs_preview_spacing, low=0.0, strict_low=True),
+        )
         for name in ("terminate_on_collision", "terminate_on_off_road", "terminate_on_overtake"):
-            s(self, name, _flag(name, getattr(self, name)))
+            s(self, name, flag(name, getattr(self, name)))
 
     # --- construction ------------------------------------------------------------------
     @classmethod
@@ -329,19 +312,31 @@ class OvertakeConfig:
         out = dataclasses.asdict(self)
         return out
 
-    def check_start(self) -> None:
+    def check_start(self, limits: Callable[[float], tuple[float, float]] | None = None) -> None:
         """Raise :class:`ConfigError` naming every contradiction of the start state.
 
         The EV (``ev_init``) and the TV (``tv_init``) must start on the road (``|d|, |y| <=
-        d_max``), the TV not behind the EV (``x >= s``: the env is about overtaking a leader)
-        and the two oriented rectangles must not overlap (touching is fine).
+        d_max``; on a circuit ``limits(s) = (d_lo, d_hi)`` at their arc length from
+        ``track_start``), the TV not behind the EV (``x >= s``: the env is about overtaking a
+        leader) and the two oriented rectangles must not overlap (touching is fine).
         """
         (s, d, phi, _), (x, _, y, _) = self.ev_init, self.tv_init
-        problems = [
-            f"{name} starts off the road: |{lat}| = {abs(v):g} > d_max = {self.d_max:g}"
-            for name, lat, v in (("ev_init", "d", d), ("tv_init", "y", y))
-            if abs(v) > self.d_max
-        ]
+        if limits is None:
+            problems = [
+                f"{name} starts off the road: |{lat}| = {abs(v):g} > d_max = {self.d_max:g}"
+                for name, lat, v in (("ev_init", "d", d), ("tv_init", "y", y))
+                if abs(v) > self.d_max
+            ]
+        else:
+            start = self.track_start or 0.0
+            problems = []
+            for name, lat, at, v in (("ev_init", "d", s, d), ("tv_init", "y", x, y)):
+                lo, hi = limits(start + at)
+                if not lo <= v <= hi:
+                    problems.append(
+                        f"{name} starts off the road: {lat} = {v:g} outside [{lo:g}, {hi:g}] at "
+                        f"{start + at:g} m of {self.track}"
+                    )
         if x < s:
             problems.append(f"the TV starts behind the EV: tv_init x = {x:g} < ev_init s = {s:g}")
         if rectangles_overlap((s, d, phi), tv_pose(self.tv_init), self.veh_length, self.veh_width):
@@ -357,6 +352,11 @@ class OvertakeConfig:
     def d_max(self) -> float:
         """Largest admissible ``|d|`` of a vehicle centre: ``road_width / 2 - veh_width / 2``."""
         return self.road_width / 2.0 - self.veh_width / 2.0
+
+    @property
+    def on_circuit(self) -> bool:
+        """Is the road a circuit (anything but the straight road)?"""
+        return self.track != "straight"
 
     @property
     def tv_y_limit(self) -> float:

@@ -13,11 +13,14 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from gp_overtake_env.circuit import CircuitRoad, bodies_collide, circuit_road
 from gp_overtake_env.config import ConfigError, OvertakeConfig, RewardWeights
 from gp_overtake_env.dynamics import ev_advance, tv_advance, wrap_angle
+from gp_overtake_env.frenet import ev_advance_frenet, steering_limit_for_grip
 from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap, tv_pose
 from gp_overtake_env.opponents import TVBehavior, make_behavior
 from gp_overtake_env.overlay import Overlay
+from gp_overtake_env.rewards import reward_terms
 from gp_overtake_env.scenarios import Scenario, get_scenario
 
 if TYPE_CHECKING:
@@ -32,6 +35,8 @@ State = tuple[float, float, float, float]
 
 
 _DEFAULTS = OvertakeConfig()
+_FULL_LOCK = 1.5
+"""[rad] The grip limit's steering cap (``tan`` is finite below pi/2)."""
 
 
 def _state(values: tuple[float, ...]) -> State:
@@ -178,7 +183,8 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         # The preset's randomiser; off for an OvertakeConfig object.
         self._randomizer = None if isinstance(config, OvertakeConfig) else self.scenario.randomizer
-        if self._randomizer is None or {"ev_init", "tv_init"} <= self._user_keys:
+        fixed_start = self._randomizer is None or {"ev_init", "tv_init"} <= self._user_keys
+        if fixed_start and not self.base_config.on_circuit:
             self.base_config.check_start()  # a fixed start: checked once, here; drawn ones at reset
         self.config = self.base_config
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -192,12 +198,16 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(
             low=np.array(cfg.ev_u_min), high=np.array(cfg.ev_u_max), dtype=np.float64
         )
-        inf = np.inf
+        inf, preview = np.inf, cfg.obs_curvature_preview
         self.observation_space = spaces.Box(
-            low=np.array([-inf, -inf, -np.pi, 0.0, -inf, -inf, -inf, -inf]),
-            high=np.array([inf, inf, np.pi, inf, inf, inf, inf, inf]),
+            low=np.array([-inf, -inf, -np.pi, 0.0, -inf, -inf, -inf, -inf] + [-inf] * preview),
+            high=np.array([inf, inf, np.pi, inf, inf, inf, inf, inf] + [inf] * preview),
             dtype=np.float64,
         )
+        self.road: CircuitRoad | None = None
+        """The circuit's look-ups (:mod:`gp_overtake_env.circuit`); ``None`` on the straight road."""
+        self._lap_start = 0.0
+        self._lap_time: float | None = None
         self._ev: State | None = None
         self._tv: State = (0.0, 0.0, 0.0, 0.0)
         self._behavior: TVBehavior | None = None
@@ -226,8 +236,13 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._randomizer is not None:
             drawn = self._randomizer(self.np_random, cfg)
             cfg = cfg.replace(**{k: v for k, v in drawn.items() if k not in self._user_keys})
+        road = self.road = circuit_road(cfg)
+        if road is not None and cfg.track_start is None:
+            # Drawn after the preset's draws, so the straight presets' streams are unchanged.
+            cfg = cfg.replace(track_start=float(self.np_random.uniform(0.0, road.length)))
+        if self._randomizer is not None or road is not None:
             try:
-                cfg.check_start()
+                cfg.check_start(None if road is None else road.ev_limits)
             except ConfigError as exc:
                 cause = "a bug in the preset's randomiser"
                 if self._user_keys:
@@ -237,9 +252,13 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         # Per-episode constants of step(), read once here instead of from the config each step.
         self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
         self._noise_std = cfg.sensor_noise_std if np.any(np.asarray(cfg.sensor_noise_std) > 0.0) else None
-        ev = self._ev = _state(cfg.ev_init)
-        self._tv = _state(cfg.tv_init)
-        self._behavior = make_behavior(cfg)
+        ev, tv = _state(cfg.ev_init), _state(cfg.tv_init)
+        if road is not None:
+            start = cfg.track_start or 0.0  # the EV's s and the TV's x count from the start
+            ev, tv = (ev[0] + start, *ev[1:]), (tv[0] + start, *tv[1:])
+        self._ev, self._tv = ev, tv
+        self._lap_start, self._lap_time = ev[0], None
+        self._behavior = make_behavior(cfg, road)
         self._behavior.reset(self._tv, ev)
         self._last_action = (0.0, 0.0)
         self._seen = (False, False, False)
@@ -268,9 +287,20 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
             a = min(max(a, a_prev - da), a_prev + da)
             delta = min(max(delta, delta_prev - ddelta), delta_prev + ddelta)
 
+        if cfg.ev_a_lat_max is not None:  # grip: the car understeers, it does not turn tighter
+            lock = min(max(-delta_lo, delta_hi), _FULL_LOCK)
+            grip = steering_limit_for_grip(ev_before[3], cfg.ev_a_lat_max, cfg.l_f, cfg.l_r, lock)
+            delta = min(max(delta, -grip), grip)
+
         # The TV reacts to the current states; then both move over one period.
+        road = self.road
         ux, uy = behavior.control(ev_before, tv_before)
-        s, d, phi, v = ev_advance(*ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
+        if road is None:
+            s, d, phi, v = ev_advance(*ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
+        else:
+            s, d, phi, v = ev_advance_frenet(
+                *ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r, road.kappa
+            )
         ev = self._ev = (s, d, wrap_angle(phi), v)
         self._tv = tv_advance(*tv_before, ux, uy, cfg.dt)
         self._last_action = (a, delta)
@@ -280,20 +310,33 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         # Collision: the oriented rectangles overlap at the end of the step, or the EV drove
         # through the TV within it (possible once the relative motion per step exceeds the
         # cars' combined extent, e.g. 2 * veh_length = 10 m, a closing speed of 50 m/s, in line).
-        ev_now, tv_now = (s, d, phi), tv_pose(self._tv)
-        collision = rectangles_overlap(ev_now, tv_now, cfg.veh_length, cfg.veh_width) or (
-            swept_rectangles_overlap(
-                ev_before[:3], ev_now, tv_pose(tv_before), tv_now, cfg.veh_length, cfg.veh_width
+        if road is None:
+            ev_now, tv_now = (s, d, phi), tv_pose(self._tv)
+            collision = rectangles_overlap(ev_now, tv_now, cfg.veh_length, cfg.veh_width) or (
+                swept_rectangles_overlap(
+                    ev_before[:3], ev_now, tv_pose(tv_before), tv_now, cfg.veh_length, cfg.veh_width
+                )
             )
-        )
-        off_road = abs(d) > self._d_max
+            off_road = abs(d) > self._d_max
+        else:
+            collision = bodies_collide(
+                road, ev_before, ev, tv_before, self._tv, cfg.veh_length, cfg.veh_width
+            )
+            d_lo, d_hi = road.ev_limits(s)
+            off_road = d < d_lo or d > d_hi
+            if self._lap_time is None and s - self._lap_start >= road.length:
+                # The step's crossing time, by linear interpolation of s over the step.
+                before = ev_before[0] - self._lap_start
+                self._lap_time = cfg.dt * (self._step - 1 + (road.length - before) / (s - ev_before[0]))
         overtaken = s - self._tv[0] >= cfg.veh_length
         # Each event's term is paid on the first step of the episode on which it holds.
         seen = self._seen
         first = (collision and not seen[0], off_road and not seen[1], overtaken and not seen[2])
         if collision or off_road or overtaken:
             self._seen = (seen[0] or collision, seen[1] or off_road, seen[2] or overtaken)
-        rewards = self._reward_terms(ev, ev_before[0] - tv_before[0], a, delta, *first)
+        rewards = reward_terms(
+            cfg, ev, self._tv[0], ev_before[0] - tv_before[0], a, delta, self._d_max, *first
+        )
         terminated = (
             (collision and cfg.terminate_on_collision)
             or (off_road and cfg.terminate_on_off_road)
@@ -321,41 +364,20 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         """The observation of the current states (TV part noisy if ``sensor_noise_std`` > 0)."""
         ev = self._ev
         assert ev is not None, "reset() first"
-        obs = np.array(ev + self._tv)
+        cfg = self.config
+        if cfg.obs_curvature_preview:
+            road = self.road
+            preview = (
+                road.preview(ev[0], cfg.obs_curvature_preview, cfg.obs_preview_spacing)
+                if road is not None
+                else [0.0] * cfg.obs_curvature_preview
+            )
+            obs = np.array(ev + self._tv + tuple(preview))
+        else:
+            obs = np.array(ev + self._tv)
         if self._noise_std is not None:
-            obs[4:] += self.np_random.normal(0.0, self._noise_std, size=4)
+            obs[4:8] += self.np_random.normal(0.0, self._noise_std, size=4)
         return obs
-
-    def _reward_terms(
-        self,
-        ev: State,
-        gap_before: float,
-        a: float,
-        delta: float,
-        collision: bool,
-        off_road: bool,
-        overtaken: bool,
-    ) -> dict[str, float]:
-        """The terms of :class:`RewardWeights` (its field docstrings give these formulas); the
-        flags say whether the event happens for the first time in the episode."""
-        cfg, w = self.config, self.config.reward
-        s, d, phi, v = ev
-        # Each input normalised by its bound; a zero bound admits only a zero input.
-        a_bound = cfg.ev_u_max[0] if a >= 0.0 else -cfg.ev_u_min[0]
-        delta_bound = max(abs(cfg.ev_u_min[1]), abs(cfg.ev_u_max[1]))
-        effort = (a / a_bound) ** 2 if a_bound > 0.0 else 0.0
-        effort += (delta / delta_bound) ** 2 if delta_bound > 0.0 else 0.0
-        v_scale = max(cfg.ev_v_ref, 1.0)
-        return {
-            "progress": w.progress * ((s - self._tv[0]) - gap_before),
-            "speed": -w.speed * ((v - cfg.ev_v_ref) / v_scale) ** 2,
-            "centering": -w.centering * (d / self._d_max) ** 2,
-            "heading": -w.heading * phi * phi,
-            "effort": -w.effort * effort,
-            "collision": -w.collision if collision else 0.0,
-            "off_road": -w.off_road if off_road else 0.0,
-            "overtake": w.overtake if overtaken else 0.0,
-        }
 
     def _info(
         self,
@@ -368,7 +390,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         applied: tuple[float, float],
         tv_action: tuple[float, float],
     ) -> dict[str, Any]:
-        return {
+        info = {
             "ev_state": np.array(ev),
             "tv_state": np.array(self._tv),
             "collision": collision,
@@ -380,6 +402,9 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
             "tv_action": np.array(tv_action),
             "step": self._step,
         }
+        if self._lap_time is not None:  # on a circuit, from the step the first lap completes
+            info["lap_time"] = self._lap_time
+        return info
 
     # --- rendering -----------------------------------------------------------------------
     def set_overlay(self, overlay: Overlay | None) -> None:

@@ -30,6 +30,7 @@ import numpy as np
 from gp_overtake_env.dynamics import tv_feedback
 
 if TYPE_CHECKING:  # config imports this module for BEHAVIORS
+    from gp_overtake_env.circuit import CircuitRoad
     from gp_overtake_env.config import OvertakeConfig
 
 _PREDICTION_STEPS = 150
@@ -172,8 +173,10 @@ class LateralGovernor:
 class TVBehavior:
     """Base class: subclasses implement :meth:`lateral_reference`."""
 
-    def __init__(self, config: OvertakeConfig) -> None:
+    def __init__(self, config: OvertakeConfig, road: CircuitRoad | None = None) -> None:
         self.config = config
+        self.road = road
+        self.top_speed = config.tv_reference_speed
         self.vx_ref = config.tv_reference_speed
         self.y_limit = config.tv_y_limit
         self.d_max = config.d_max
@@ -185,6 +188,7 @@ class TVBehavior:
 
     def reset(self, tv_state: tuple[float, ...], ev_state: tuple[float, ...]) -> None:
         """Start of an episode (states as ``[x, vx, y, vy]`` and ``[s, d, phi, v]``)."""
+        self.follow_road(tv_state[0])
         self.line = _clip(tv_state[2], self.y_limit)  # the line it holds when not blocking
         self.y_ref = self.line
         self.step_count = 0
@@ -193,8 +197,24 @@ class TVBehavior:
     def lateral_reference(self, ev_state: tuple[float, ...], tv_state: tuple[float, ...]) -> float:
         raise NotImplementedError
 
+    def follow_road(self, x: float) -> None:
+        """On a circuit: the speed reference and lateral limits of the stretch at ``x``.
+
+        The speed is the grip-limited profile (capped by the configured reference speed), the
+        lateral limit the narrowest half width just ahead (:class:`~gp_overtake_env.circuit.CircuitRoad`);
+        the behaviours then act on the lateral offset exactly as on the straight road.
+        """
+        road = self.road
+        if road is None:
+            return
+        self.vx_ref = min(self.top_speed, road.tv_speed(x))
+        self.d_max = road.tv_half_width(x)
+        self.y_limit = max(self.d_max - self.config.tv_road_margin, 0.0)
+        self.governed.vx_ref, self.governed.limit = self.vx_ref, self.d_max
+
     def control(self, ev_state: tuple[float, ...], tv_state: tuple[float, ...]) -> tuple[float, float]:
         """The TV input ``[ux, uy]`` for this step (also advances the behaviour's memory)."""
+        self.follow_road(tv_state[0])
         self.y_ref = self.lateral_reference(ev_state, tv_state)
         self.step_count += 1
         cfg = self.config
@@ -210,8 +230,8 @@ class PaperBlocker(TVBehavior):
     drives straight: ``y_ref`` is its own ``y``, so only its lateral speed is damped.
     """
 
-    def __init__(self, config: OvertakeConfig) -> None:
-        super().__init__(config)
+    def __init__(self, config: OvertakeConfig, road: CircuitRoad | None = None) -> None:
+        super().__init__(config, road)
         self.direction = 0  # 0: not yet committed, +1: left, -1: right
         self.switches = 0
         self.max_switches = 0
@@ -265,8 +285,8 @@ class MultiBlocker(PaperBlocker):
     committed to.
     """
 
-    def __init__(self, config: OvertakeConfig) -> None:
-        super().__init__(config)
+    def __init__(self, config: OvertakeConfig, road: CircuitRoad | None = None) -> None:
+        super().__init__(config, road)
         self.max_switches = config.tv_max_switches
         self.ev_d_history: deque[float] = deque(maxlen=config.tv_reaction_delay + 1)
 
@@ -284,8 +304,8 @@ class LateBlocker(PaperBlocker):
     paper blocker.
     """
 
-    def __init__(self, config: OvertakeConfig) -> None:
-        super().__init__(config)
+    def __init__(self, config: OvertakeConfig, road: CircuitRoad | None = None) -> None:
+        super().__init__(config, road)
         self.active = False
 
     def reset(self, tv_state: tuple[float, ...], ev_state: tuple[float, ...]) -> None:
@@ -295,6 +315,32 @@ class LateBlocker(PaperBlocker):
     def blocking_active(self, ev_state: tuple[float, ...], tv_state: tuple[float, ...]) -> bool:
         self.active = self.active or (tv_state[0] - ev_state[0] < self.config.tv_block_gap)
         return self.active
+
+
+class CircuitBlocker(MultiBlocker):
+    """On a circuit: the multi-blocker (delayed reaction, ``tv_max_switches`` side changes), which
+    also defends the inside line: while the EV is behind and a corner lies within
+    ``tv_corner_lookahead`` m, it blocks the corner's inside edge instead of the EV's ``d`` (the
+    side an attacker would dive into under braking). On the straight road it is the multi-blocker.
+    """
+
+    def observed_ev_d(self, ev_state: tuple[float, ...]) -> float:
+        delayed = super().observed_ev_d(ev_state)
+        road = self.road
+        if road is None:
+            return delayed
+        corner = road.corner_ahead(self.tv_x)
+        if corner == 0.0:
+            return delayed
+        return math.copysign(self.y_limit, corner)  # κ > 0 turns left: the inside is on the left
+
+    def lateral_reference(self, ev_state: tuple[float, ...], tv_state: tuple[float, ...]) -> float:
+        self.tv_x = tv_state[0]
+        return super().lateral_reference(ev_state, tv_state)
+
+    def reset(self, tv_state: tuple[float, ...], ev_state: tuple[float, ...]) -> None:
+        super().reset(tv_state, ev_state)
+        self.tv_x = tv_state[0]
 
 
 class Weaver(TVBehavior):
@@ -332,9 +378,10 @@ BEHAVIORS: dict[str, type[TVBehavior]] = {  # the one list of tv_behavior names
     "late_blocker": LateBlocker,
     "weaver": Weaver,
     "passive": Passive,
+    "circuit_blocker": CircuitBlocker,
 }
 
 
-def make_behavior(config: OvertakeConfig) -> TVBehavior:
-    """The behaviour named by ``config.tv_behavior``."""
-    return BEHAVIORS[config.tv_behavior](config)
+def make_behavior(config: OvertakeConfig, road: CircuitRoad | None = None) -> TVBehavior:
+    """The behaviour named by ``config.tv_behavior``, on the circuit ``road`` if given."""
+    return BEHAVIORS[config.tv_behavior](config, road)

@@ -126,6 +126,58 @@ def _weaver(rng: np.random.Generator, config: OvertakeConfig) -> dict[str, Any]:
     return out
 
 
+CIRCUIT_OVERRIDES: dict[str, Any] = {
+    "tv_behavior": "circuit_blocker",
+    "ev_u_min": (-15.0, -0.6),
+    "ev_u_max": (10.0, 0.6),
+    "ev_du_max": (5.0, 0.2),
+    "ev_a_lat_max": 15.0,
+    "tv_a_lat_max": 11.0,
+}
+"""The ``circuit`` preset's car: steering to ±0.6 rad (the tightest shipped corners, ~7 m radius,
+need ``atan(4 / 7) = 0.52``), 15 m/s² of grip; the TV corners on 11 m/s², so the EV is the faster
+car in corners as well as on the straights."""
+
+
+def circuit_names() -> tuple[str, ...]:
+    """The shipped real circuits the ``circuit`` preset draws from (all of them)."""
+    from gp_overtake_env import tracks  # lazy: the track data only for a circuit
+
+    return tuple(name for name in tracks.available() if name != "straight")
+
+
+def _circuit(rng: np.random.Generator, config: OvertakeConfig) -> dict[str, Any]:
+    """A seeded circuit race: the circuit (unless ``config`` names one), the start on the lap, a
+    gap ``U(30, 90)`` m, the TV's top speed ``U(40, 54)`` m/s, the EV's ``U(50, 60)``, both capped
+    at the TV's grip-limited speed where they start (so neither starts too fast for the next
+    corner), the EV's ``d ~ U(−1, 1)``, the TV's ``y`` within ±3 m of the centre line and inside
+    its lateral limit, and the circuit blocker's switches (1–3) and reaction delay (1–5 steps)."""
+    from gp_overtake_env.circuit import CircuitRoad
+
+    names = circuit_names()
+    track = config.track if config.on_circuit else names[int(rng.integers(len(names)))]
+    road = CircuitRoad.build(
+        track, config.veh_width, config.tv_a_lat_max, config.tv_a_brake, config.tv_corner_lookahead
+    )  # the drawn track, not necessarily config's
+    start = float(rng.uniform(0.0, road.length)) if config.track_start is None else config.track_start
+    gap = float(rng.uniform(30.0, 90.0))
+    tv_top = float(rng.uniform(40.0, 54.0))
+    ev_v = min(float(rng.uniform(50.0, 60.0)), road.tv_speed(start))
+    ev_lo, ev_hi = road.ev_limits(start)
+    ev_d = min(max(float(rng.uniform(-1.0, 1.0)), ev_lo + 0.5), ev_hi - 0.5)
+    tv_lim = max(min(3.0, road.tv_half_width(start + gap) - config.tv_road_margin), 0.0)
+    tv_y = float(rng.uniform(-tv_lim, tv_lim))
+    return {
+        "track": track,
+        "track_start": start,
+        "ev_init": (0.0, ev_d, 0.0, ev_v),
+        "tv_init": (gap, min(tv_top, road.tv_speed(start + gap)), tv_y, 0.0),
+        "tv_vx_ref": tv_top,
+        "tv_max_switches": int(rng.integers(1, 4)),
+        "tv_reaction_delay": int(rng.integers(1, 6)),
+    }
+
+
 _random = Scenario(
     "random",
     "random starts (EV ``d ~ U(−1.5, 1.5)``, ``v ~ U(55, 65)``; gap ``U(40, 110)``, TV ``vx ~ U(40, 54)``, "
@@ -168,6 +220,13 @@ SCENARIOS: dict[str, Scenario] = {
         "``random`` with 0.2 sensor noise on the observed TV state",
         {"tv_behavior": "paper_blocker", "sensor_noise_std": 0.2},
         random_start,
+    ),
+    "circuit": Scenario(
+        "circuit",
+        "a seeded real circuit (``config={'track': name}`` fixes it), start on the lap, gap 30–90 m, "
+        "vs the circuit blocker (defends the inside into corners); the car of ``CIRCUIT_OVERRIDES``",
+        CIRCUIT_OVERRIDES,
+        _circuit,
     ),
 }
 """Every preset by name; ``blocking`` is the same preset as ``random``."""

@@ -28,14 +28,16 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
-from agents.base import Agent, Diagnostics
-from agents.smpc.constraints import ConstraintGenerator, ConstraintGeometry, SafetyRectangle
+from agents.base import Agent
+from agents.road import AgentRoad, agent_road
+from agents.smpc.circuit_stages import CircuitStages, circuit_stages, tightened_for
+from agents.smpc.constraints import ConstraintGenerator, ConstraintGeometry
+from agents.smpc.diagnostics import SMPCDiagnostics
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter, changed_materially
 from agents.smpc.fallback import (
     ROAD_CHECK_BAND,
@@ -60,54 +62,6 @@ from gp_overtake_env.overlay import Overlay
 FALLBACKS = ("none", "shifted_plan", "safe")
 
 
-@dataclass(kw_only=True)
-class SMPCDiagnostics(Diagnostics):
-    """What one control step of an MPC agent did (``agent.diagnostics``).
-
-    ``counters`` holds the episode totals ``qp_failures``, ``fallback_shifted``, ``fallback_safe``;
-    ``timings_ms`` the phases ``gp_update``, ``sampling``, ``constraints``, ``qp``, ``total``.
-    """
-
-    plan_states: np.ndarray
-    """``(N+1, 4)`` the EV plan in use (linearised-model prediction)."""
-    plan_inputs: np.ndarray
-    """``(N, 2)`` its inputs."""
-    tv_estimate: np.ndarray
-    """The TV state the step used (filtered under sensor noise)."""
-    tv_mean: np.ndarray
-    """``(N+1, 4)`` predicted TV mean over ``[x, vx, y, vy]`` at steps 0..N."""
-    tv_var: np.ndarray
-    """``(N+1, 4)`` predicted TV variance used for tightening (incl. the filter's)."""
-    tv_samples: np.ndarray | None = None
-    """``(M, N+1, 4)`` sampled TV trajectories (GP only)."""
-    constraint_rows: np.ndarray
-    """``(N, 3)`` collision rows ``(q_y, q_x, q_t)`` for steps 1..N."""
-    case: str
-    """Constraint case A-E."""
-    side: str | None
-    """The pass side, ``left``/``right``, or None."""
-    rectangles: SafetyRectangle
-    levelled: np.ndarray
-    beta: float
-    eta: float
-    """``chi2.ppf(beta, 2)``, the tightening constant."""
-    solver_status: str
-    solved: bool
-    fallback: str
-    """``none``, ``shifted_plan`` or ``safe``."""
-    slack: np.ndarray
-    """``(N,)`` the QP's collision-row slacks [m] (NaN when not solved)."""
-    recovery_status: str = ""
-    """After a failed solve: the status of the relaxed re-solve (``""`` if none ran)."""
-    road_check: str = ""
-    """``""``: the plan stays on the road; else the status of the re-solve with tightened road
-    bounds (its rollout left the road), ``kept: <status>`` when that failed and the plan was kept."""
-    gp_size: int = 0
-    """Data points in the GP (0 for predictors without one)."""
-    sensor_noise_estimate: np.ndarray = field(default_factory=lambda: np.zeros(4))
-    """``(4,)`` the sensor-noise std ``[x, vx, y, vy]`` the step used (estimated, or the configured one)."""
-
-
 class SMPCAgent(Agent):
     """MPC over the paper's QP with a pluggable TV predictor (subclasses pick the predictor)."""
 
@@ -127,11 +81,12 @@ class SMPCAgent(Agent):
     def _setup(self, spec: ControllerSpec) -> None:
         opt = self.options
         self._built_for = spec
+        self.road: AgentRoad = agent_road(spec)
         self.qp = OvertakeQP(
             opt.qp,
             VehicleLimits(
                 dt=spec.dt, u_min=spec.ev_u_min, u_max=spec.ev_u_max, du_max=spec.ev_du_max,
-                d_max=spec.d_max - opt.qp.road_margin,
+                d_max=self.road.d_max - opt.qp.road_margin,
                 reference=(spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref),
                 l_f=spec.l_f, l_r=spec.l_r,
             ),
@@ -237,6 +192,7 @@ class SMPCAgent(Agent):
         self._plan_states: np.ndarray | None = None
         self._plan_inputs: np.ndarray | None = None
         self._plan_age = 0
+        self._stages: CircuitStages | None = None
         self._step = 0
         # OSQP is set up here, once per episode, so that no control step pays for it; the
         # linearisation point is only a nominal one (the first solve updates it to the real state).
@@ -268,10 +224,18 @@ class SMPCAgent(Agent):
             var = var + self.tv_filter.propagate_variance(n)
         t_pred = time.perf_counter()
 
-        cons = self.constraints.generate(ev, ev_expected[1:, 0], prediction.mean, var)
+        road_at_tv = self.road.limits_along(prediction.mean[1:, 0]) if self.road.circuit else None
+        cons = self.constraints.generate(ev, ev_expected[1:, 0], prediction.mean, var, road_at_tv)
         t_cons = time.perf_counter()
 
-        result = self.qp.solve(ev, self._u_prev, cons.rows)
+        self._stages = (
+            circuit_stages(
+                self.road, ev, ev_expected, self._shifted_inputs(), self._u_prev, self.options.qp.road_margin
+            )
+            if self.road.circuit
+            else None
+        )
+        result = self._solve(ev, cons.rows, self._stages)
         recovery, road_check = "", ""
         if result.solved:
             result, road_check = self._kept_on_road(ev, cons.rows, result)
@@ -327,6 +291,18 @@ class SMPCAgent(Agent):
         """EV states ``(N, 4)`` for the TV predictor's inputs at steps 0..N-1."""
         return expected[: self.horizon]
 
+    def _solve(self, ev: np.ndarray, rows: np.ndarray, stages: CircuitStages | None) -> QPResult:
+        """The QP about ``ev`` with ``rows``: the paper's, or a circuit's time-varying one."""
+        if stages is None:
+            return self.qp.solve(ev, self._u_prev, rows)
+        return self.qp.solve(ev, self._u_prev, rows, stages=stages)
+
+    def _shifted_inputs(self) -> np.ndarray | None:
+        """The previous plan's inputs still ahead (shifted like :meth:`_expected_ev_states`), or None."""
+        if self._plan_inputs is None:
+            return None
+        return self._plan_inputs[min(self._plan_age + 1, self.horizon) :]
+
     def _kept_on_road(self, ev: np.ndarray, rows: np.ndarray, result: QPResult) -> tuple[QPResult, str]:
         """The solved plan, re-solved once if the EV's own model says it leaves the road.
 
@@ -338,6 +314,15 @@ class SMPCAgent(Agent):
         If the re-solve fails the plan is kept (its first input is still the best there is) and
         the status says so; no plan far from the edge pays for any of it.
         """
+        if self._stages is not None:
+            rolled = rollout_ev(ev, result.inputs, self.spec)
+            tightened_stages = tightened_for(self._stages, rolled)
+            if tightened_stages is None:
+                return result, ""
+            tightened = self.qp.solve(ev, self._u_prev, rows, stages=tightened_stages)
+            return (
+                (tightened, tightened.status) if tightened.solved else (result, f"kept: {tightened.status}")
+            )
         limit = self.spec.d_max - self.options.qp.road_margin  # the QP's own bound
         if float(np.max(np.abs(result.states[1:, 1]))) < limit - ROAD_CHECK_BAND:
             return result, ""
@@ -371,10 +356,13 @@ class SMPCAgent(Agent):
             shifted = self._plan_inputs[self._plan_age :]
             if self._stays_on_road(rollout_ev(ev, shifted, self.spec)):
                 return shifted[0].copy(), "shifted_plan", ""
-        safe_inputs, _ = brake_and_hold_lane(ev, self._u_prev, self.spec, n)
-        model = linearize_discretize(ev, self.spec.dt, self.spec.l_f, self.spec.l_r)
-        relaxed = relax_rows(rows, model.rollout(safe_inputs)[1:])
-        result = self.qp.solve(ev, self._u_prev, relaxed)
+        safe_inputs, safe_states = brake_and_hold_lane(ev, self._u_prev, self.spec, n)
+        if self._stages is None:
+            model = linearize_discretize(ev, self.spec.dt, self.spec.l_f, self.spec.l_r)
+            relaxed = relax_rows(rows, model.rollout(safe_inputs)[1:])
+        else:  # on a circuit the linear model of one point is no guide: the true trajectory
+            relaxed = relax_rows(rows, safe_states[1:])
+        result = self._solve(ev, relaxed, self._stages)
         if result.solved and self._stays_on_road(rollout_ev(ev, result.inputs, self.spec)):
             self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
             return result.inputs[0].copy(), "safe", result.status
@@ -383,7 +371,9 @@ class SMPCAgent(Agent):
 
     def _stays_on_road(self, states: np.ndarray) -> bool:
         """Do the EV states ``(k, 4)`` keep its centre within the road (the env's off-road limit)?"""
-        return bool(np.all(np.abs(states[:, 1]) <= self.spec.d_max))
+        if not self.road.circuit:
+            return bool(np.all(np.abs(states[:, 1]) <= self.spec.d_max))
+        return bool(np.all(self.road.excess(states) <= 0.0))
 
     # --- drawing -----------------------------------------------------------------------------
     def overlay(self) -> Overlay | None:

@@ -196,13 +196,26 @@ class ConstraintGenerator:
         self.steps_since_switch = NEVER
 
     def generate(
-        self, ev_state: np.ndarray, ev_s_pred: np.ndarray, tv_mean: np.ndarray, tv_var: np.ndarray
+        self,
+        ev_state: np.ndarray,
+        ev_s_pred: np.ndarray,
+        tv_mean: np.ndarray,
+        tv_var: np.ndarray,
+        road_at_tv: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> ConstraintSet:
         """Rows for steps ``1..N``.
 
         ``ev_state``: current ``[s, d, phi, v]``; ``ev_s_pred (N,)``: the EV's predicted ``s`` at
         steps ``1..N`` (its previous plan shifted), used only to decide where to level;
-        ``tv_mean, tv_var (N+1, 4)``: predicted TV mean and variance at steps ``0..N``.
+        ``tv_mean, tv_var (N+1, 4)``: predicted TV mean and variance at steps ``0..N``;
+        ``road_at_tv``: on a circuit, the EV centre's limits ``(d_lo, d_hi)`` ``(N,)`` at the TV's
+        predicted ``x`` (the room beside it); ``None``: ``±d_max`` (the straight road).
+
+        On a circuit the rows live in ``(s, d)``, where the rectangle stays a rectangle: in a
+        corner of curvature ``κ`` a body at offset ``d`` really spans ``1/(1 - κ d)`` times its
+        arc length (longer on the outside), so the rectangle understates the TV's extent on the
+        outside of tight corners by ``κ d`` (10 % at ``d = 2`` m in a 20 m corner); the
+        env checks collisions in world coordinates.
         """
         st, geo = self.tuning, self.geometry
         s0, d0, _, v0 = (float(z) for z in ev_state)
@@ -218,8 +231,13 @@ class ConstraintGenerator:
             return ConstraintSet(rows, "A", self.side, rect, levelled)
 
         ev_left = d0 >= y0
-        room_left = geo.d_max - float(np.max(rect.center_y + rect.half_width))
-        room_right = geo.d_max + float(np.min(rect.center_y - rect.half_width))
+        if road_at_tv is None:
+            room_left = geo.d_max - float(np.max(rect.center_y + rect.half_width))
+            room_right = geo.d_max + float(np.min(rect.center_y - rect.half_width))
+        else:
+            lo, hi = road_at_tv
+            room_left = float(np.min(hi - (rect.center_y + rect.half_width)))
+            room_right = float(np.min((rect.center_y - rect.half_width) - lo))
         if self.side is None or not st.side_memory:
             self.side = "left" if ev_left else "right"
         # Locked once close, or once inside the rectangle's rear extent: switching sides there

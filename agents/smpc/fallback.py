@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
+from agents.road import agent_road
 from agents.spec import ControllerSpec
-from gp_overtake_env.dynamics import ev_advance
 
 ROLLOUT_SUBSTEPS = 4
 """RK4 substeps per control period for the rollouts with the EV's own model (50 ms at 0.2 s)."""
@@ -38,13 +38,11 @@ RELAX_MARGIN = 0.01
 
 def rollout_ev(ev: np.ndarray, inputs: np.ndarray, spec: ControllerSpec) -> np.ndarray:
     """EV states ``(len(inputs), 4)`` after each input, from ``ev``, with the nonlinear model."""
-    state = tuple(float(z) for z in ev)
+    state = (float(ev[0]), float(ev[1]), float(ev[2]), float(ev[3]))
     out = np.empty((len(inputs), 4))
+    road = agent_road(spec)
     for k, (a, delta) in enumerate(inputs):
-        s, d, phi, v = state
-        state = ev_advance(
-            s, d, phi, v, float(a), float(delta), spec.dt, ROLLOUT_SUBSTEPS, spec.l_f, spec.l_r
-        )
+        state = road.advance(state, float(a), float(delta), ROLLOUT_SUBSTEPS)
         out[k] = state
     return out
 
@@ -82,7 +80,7 @@ def _hold_rollout(
     for k in range(LOOKAHEAD):
         if k > 0:
             a, delta = max(spec.ev_u_min[0], a - spec.ev_du_max[0]), _heading_steer(state, delta, spec)
-        state = ev_advance(*state, a, delta, spec.dt, ROLLOUT_SUBSTEPS, spec.l_f, spec.l_r)
+        state = agent_road(spec).advance(state, a, delta, ROLLOUT_SUBSTEPS)
         out.append(state)
     return out
 
@@ -96,7 +94,11 @@ def _heading_steer(
     du = spec.ev_du_max[1]
     delta = delta_prev
     if v > 1e-6:
-        sin_alpha = min(max(-phi * spec.l_r / (v * spec.dt), -1.0), 1.0)
+        kappa = agent_road(spec).kappa(state[0])
+        if kappa == 0.0:
+            sin_alpha = min(max(-phi * spec.l_r / (v * spec.dt), -1.0), 1.0)
+        else:  # phi' = v sin(alpha) / l_r - kappa s': follow the curve as well
+            sin_alpha = min(max((kappa - phi / (v * spec.dt)) * spec.l_r, -1.0), 1.0)
         delta = math.atan(math.tan(math.asin(sin_alpha)) * (spec.l_f + spec.l_r) / spec.l_r)
     delta = min(max(delta, delta_prev - du), delta_prev + du)
     return min(max(delta, spec.ev_u_min[1]), spec.ev_u_max[1])
@@ -104,10 +106,18 @@ def _heading_steer(
 
 def _lane_cost(states: list[tuple[float, float, float, float]], spec: ControllerSpec) -> float:
     """Off-road metres (weight 1e4), metres outside the lane band (1e2, squared), heading^2."""
-    band = max(spec.d_max - HOLD_MARGIN, 0.0)
+    road = agent_road(spec)
     cost = 0.0
-    for _, d, phi, _ in states:
-        cost += 1e4 * max(abs(d) - spec.d_max, 0.0) + 1e2 * max(abs(d) - band, 0.0) ** 2 + phi * phi
+    if not road.circuit:
+        band = max(spec.d_max - HOLD_MARGIN, 0.0)
+        for _, d, phi, _ in states:
+            cost += 1e4 * max(abs(d) - spec.d_max, 0.0) + 1e2 * max(abs(d) - band, 0.0) ** 2 + phi * phi
+        return cost
+    for s, d, phi, _ in states:
+        lo, hi = road.limits(s)
+        off = max(d - hi, lo - d, 0.0)
+        outside = max(d - (hi - HOLD_MARGIN), (lo + HOLD_MARGIN) - d, 0.0)
+        cost += 1e4 * off + 1e2 * outside**2 + phi * phi
     return cost
 
 

@@ -24,13 +24,16 @@ the caller decides the fallback.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from agents.smpc.circuit_stages import CircuitStages
 from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
+from agents.smpc.sparsity import SparsityPattern
 from agents.validation import check_bool, check_int, check_real
 
 NX, NU = 4, 2
@@ -115,38 +118,6 @@ class QPResult:
     objective: float = float("nan")
 
 
-class _Pattern:
-    """Collects (row, col) entries block by block; knows where each lands in CSC ``data``."""
-
-    def __init__(self) -> None:
-        self.rows: list[np.ndarray] = []
-        self.cols: list[np.ndarray] = []
-        self.count = 0
-
-    def block(self, row0: int, col0: int, n_rows: int, n_cols: int) -> slice:
-        r, c = np.meshgrid(np.arange(n_rows), np.arange(n_cols), indexing="ij")
-        return self.entries(row0 + r.ravel(), col0 + c.ravel())
-
-    def entries(self, rows: np.ndarray, cols: np.ndarray) -> slice:
-        self.rows.append(np.asarray(rows))
-        self.cols.append(np.asarray(cols))
-        start = self.count
-        self.count += len(rows)
-        return slice(start, self.count)
-
-    def build(self, shape: tuple[int, int]) -> tuple[sp.csc_matrix, np.ndarray]:
-        """The CSC matrix (all placeholders 1) and ``perm`` with ``csc.data = values[perm]``."""
-        rows, cols = np.concatenate(self.rows), np.concatenate(self.cols)
-        # Distinct non-zero tags survive the conversion and reveal the CSC order.
-        tags = np.arange(1, self.count + 1, dtype=float)
-        mat = sp.coo_matrix((tags, (rows, cols)), shape=shape).tocsc()
-        if mat.nnz != self.count:
-            raise RuntimeError("duplicate entries in the QP sparsity pattern")
-        perm = mat.data.astype(np.int64) - 1
-        mat.data = np.ones(self.count)
-        return mat, perm
-
-
 class OvertakeQP:
     """The MPC QP of one episode: :meth:`reset` sets OSQP up, :meth:`solve` updates and solves."""
 
@@ -204,19 +175,28 @@ class OvertakeQP:
         self._q_state = -2.0 * (q @ ref)
         self._s_matrix = s
 
-    def _linear_cost(self, u_prev: np.ndarray) -> np.ndarray:
+    def _linear_cost(self, u_prev: np.ndarray, stages: CircuitStages | None = None) -> np.ndarray:
         n = self.tuning.horizon
         q = np.zeros(self.n_var)
-        for k in range(1, n + 1):
-            q[self.ix(k) : self.ix(k) + NX] = self._q_state
-        q[self.iu(0) : self.iu(0) + NU] = -2.0 * (self._s_matrix @ u_prev)
+        if stages is None:
+            for k in range(1, n + 1):
+                q[self.ix(k) : self.ix(k) + NX] = self._q_state
+        else:  # per-stage references: the speed the corner allows, the steering it needs
+            w_q, w_r = np.asarray(self.weights.q), np.asarray(self.weights.r)
+            d_ref, phi_ref, _ = self.limits.reference
+            for k in range(1, n + 1):
+                ref = np.array([0.0, d_ref, phi_ref, stages.v_ref[k - 1]])
+                q[self.ix(k) : self.ix(k) + NX] = -2.0 * w_q * ref
+            for k in range(n):
+                q[self.iu(k) : self.iu(k) + NU] = -2.0 * w_r * stages.u_ref[k]
+        q[self.iu(0) : self.iu(0) + NU] += -2.0 * (self._s_matrix @ u_prev)
         q[self.n_x + self.n_u :] = self.tuning.slack_linear if self.tuning.soft_collision else 0.0
         return q
 
     # --- constraints -----------------------------------------------------------------------
     def _build_constraint_pattern(self) -> None:
         n = self.tuning.horizon
-        pat = _Pattern()
+        pat = SparsityPattern()
         row = 0
         self._dyn_rows = row
         self._slot_dyn_a: list[slice] = []
@@ -257,27 +237,46 @@ class OvertakeQP:
         for slot, vals in self._slot_fixed:
             self._values[slot] = vals
 
-    def _constraint_values(self, model: DiscreteModel, rows: np.ndarray) -> np.ndarray:
+    def _constraint_values(
+        self, model: DiscreteModel, rows: np.ndarray, stages: CircuitStages | None = None
+    ) -> np.ndarray:
         vals = self._values
-        neg_a, neg_b = (-model.a_d).ravel(), (-model.b_d).ravel()
-        for slot in self._slot_dyn_a:
-            vals[slot] = neg_a
-        for slot in self._slot_dyn_b:
-            vals[slot] = neg_b
+        if stages is None:
+            neg_a, neg_b = (-model.a_d).ravel(), (-model.b_d).ravel()
+            for slot in self._slot_dyn_a:
+                vals[slot] = neg_a
+            for slot in self._slot_dyn_b:
+                vals[slot] = neg_b
+        else:  # _slot_dyn_a[k - 1] holds A of stage k (xi_0 is data, stage 0 has no A block)
+            for k, slot in enumerate(self._slot_dyn_a, start=1):
+                vals[slot] = (-stages.a_d[k]).ravel()
+            for k, slot in enumerate(self._slot_dyn_b):
+                vals[slot] = (-stages.b_d[k]).ravel()
         for k, slot in enumerate(self._slot_col):
             vals[slot] = (rows[k, 0], rows[k, 1])
         return vals[self._perm]
 
     def _bounds(
-        self, model: DiscreteModel, u_prev: np.ndarray, rows: np.ndarray, road: np.ndarray | None = None
+        self,
+        model: DiscreteModel,
+        u_prev: np.ndarray,
+        rows: np.ndarray,
+        road: np.ndarray | None = None,
+        stages: CircuitStages | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         n = self.tuning.horizon
         lo, hi = np.empty(self.n_con), np.empty(self.n_con)
-        c_first = model.xi0 + model.g_d
-        c_rest = model.xi0 + model.g_d - model.a_d @ model.xi0
-        for k in range(n):
-            r = self._dyn_rows + NX * k
-            lo[r : r + NX] = hi[r : r + NX] = c_first if k == 0 else c_rest
+        if stages is None:
+            c_first = model.xi0 + model.g_d
+            c_rest = model.xi0 + model.g_d - model.a_d @ model.xi0
+            for k in range(n):
+                r = self._dyn_rows + NX * k
+                lo[r : r + NX] = hi[r : r + NX] = c_first if k == 0 else c_rest
+        else:
+            for k in range(n):
+                r = self._dyn_rows + NX * k
+                c = stages.c_d[k] + (stages.a_d[k] @ model.xi0 if k == 0 else 0.0)
+                lo[r : r + NX] = hi[r : r + NX] = c
         b = self._box_rows
         inf = np.inf
         state_lo = np.array([-inf, -self.limits.d_max, -inf, 0.0])
@@ -288,6 +287,16 @@ class OvertakeQP:
             lo[b + 1 : b + self.n_x : NX], hi[b + 1 : b + self.n_x : NX] = -road, road
         lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_min, n)
         hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_max, n)
+        if stages is not None:
+            d_lo, d_hi = stages.d_lo, stages.d_hi
+            if road is not None:  # a tightened re-solve: the road check's bounds as well
+                d_lo, d_hi = np.maximum(d_lo, -road), np.minimum(d_hi, road)
+            lo[b + 1 : b + self.n_x : NX], hi[b + 1 : b + self.n_x : NX] = d_lo, d_hi
+            hi[b + 3 : b + self.n_x : NX] = stages.v_max
+            u_lo, u_hi = self.limits.u_min[1], self.limits.u_max[1]
+            delta = b + self.n_x + 1
+            lo[delta : b + self.n_x + self.n_u : NU] = np.maximum(u_lo, -stages.delta_max)
+            hi[delta : b + self.n_x + self.n_u : NU] = np.minimum(u_hi, stages.delta_max)
         lo[b + self.n_x + self.n_u : b + self.n_var] = 0.0
         hi[b + self.n_x + self.n_u : b + self.n_var] = inf if self.tuning.soft_collision else 0.0
         du = np.asarray(self.limits.du_max)
@@ -339,12 +348,15 @@ class OvertakeQP:
         u_prev: np.ndarray,
         collision_rows: np.ndarray,
         road_bounds: np.ndarray | None = None,
+        stages: CircuitStages | None = None,
     ) -> QPResult:
         """Solve about the current state ``xi0`` given the last applied input and ``(N, 3)`` rows.
 
         ``collision_rows[k-1] = (q_y, q_x, q_t)`` for step ``k``; an all-zero row is inactive.
         ``road_bounds (N,)``: per-step bounds ``|d_k| <= road_bounds[k-1]``, each at most
-        ``limits.d_max`` (default: ``limits.d_max`` at every step).
+        ``limits.d_max`` (default: ``limits.d_max`` at every step). ``stages``: a circuit's
+        time-varying model, bounds and references (:class:`CircuitStages`); ``None``: the
+        paper's model linearised at ``xi0``.
         """
         if self._solver is None:
             self.reset(xi0, u_prev)
@@ -362,7 +374,15 @@ class OvertakeQP:
         xi_rel[0] = 0.0
         rows = rows.copy()
         rows[:, 2] += rows[:, 1] * s0
-        model = linearize_discretize(xi_rel, self.limits.dt, self.limits.l_f, self.limits.l_r)
+        if stages is not None:
+            stages.check(self.tuning.horizon)
+            # In the coordinates where s0 is 0: xi = xi_rel + s0 e_s, so c gains s0 (A e_s - e_s).
+            shift = stages.a_d[:, :, 0].copy()
+            shift[:, 0] -= 1.0
+            stages = dataclasses.replace(stages, c_d=stages.c_d + s0 * shift)
+            model = DiscreteModel(xi0=xi_rel, a_d=np.eye(NX), b_d=np.zeros((NX, NU)), g_d=np.zeros(NX))
+        else:
+            model = linearize_discretize(xi_rel, self.limits.dt, self.limits.l_f, self.limits.l_r)
         road = None
         if road_bounds is not None:
             road = np.minimum(np.asarray(road_bounds, dtype=float), self.limits.d_max)
@@ -370,10 +390,12 @@ class OvertakeQP:
                 raise ValueError(
                     f"road_bounds must be (N,) = ({self.tuning.horizon},) and >= 0, got {road!r}"
                 )
-        lo, hi = self._bounds(model, u_prev, rows, road)
+        lo, hi = self._bounds(model, u_prev, rows, road, stages)
         if self._solver is None:
             raise RuntimeError("OvertakeQP.solve before reset(): OSQP is set up in reset")
-        self._solver.update(q=self._linear_cost(u_prev), Ax=self._constraint_values(model, rows), l=lo, u=hi)
+        self._solver.update(
+            q=self._linear_cost(u_prev, stages), Ax=self._constraint_values(model, rows, stages), l=lo, u=hi
+        )
         res = self._solver.solve(raise_error=False)
         self.solve_count += 1
         status = str(res.info.status)
@@ -387,6 +409,8 @@ class OvertakeQP:
         inputs = z[self.n_x : self.n_x + self.n_u].reshape(n, NU)
         # The box rows hold the inputs only to OSQP's tolerance: clip the tiny violations.
         inputs = np.clip(inputs, self.limits.u_min, self.limits.u_max)
+        if stages is not None:
+            inputs[:, 1] = np.clip(inputs[:, 1], -stages.delta_max, stages.delta_max)
         states = np.vstack([xi_rel, z[: self.n_x].reshape(n, NX)])
         states[:, 0] += s0
         slack = np.maximum(z[self.n_x + self.n_u :], 0.0)

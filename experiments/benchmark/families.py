@@ -99,6 +99,38 @@ for _name in DEFAULT_FAMILIES:
     register_family(Family(_name, _name))
 
 
+CIRCUIT_STEPS = 300
+"""Step limit of the circuit families (60 s: corners slow the overtake down)."""
+CIRCUIT_TRACKS = ("Monza", "Spa", "Silverstone", "Shanghai", "Melbourne", "Norisring")
+"""Real circuits with a family of their own: fast (Monza, Spa, Silverstone), the two tightest
+hairpins of the data (Shanghai 6.4 m, Melbourne 6.8 m) and the shortest lap (Norisring)."""
+PROCEDURAL_SEEDS = (1, 2)
+"""Procedural circuits with a family of their own (``procedural:SEED``)."""
+CIRCUIT_FAMILIES = (
+    "circuit",
+    *(f"circuit_{name.lower()}" for name in CIRCUIT_TRACKS),
+    *(f"circuit_proc{seed}" for seed in PROCEDURAL_SEEDS),
+)
+"""The circuit families (SPEC §9): ``circuit`` draws one of the 25 shipped circuits per episode,
+the others fix one; every one races the circuit blocker from a seeded start on the lap."""
+register_family(Family("circuit", "circuit", max_episode_steps=CIRCUIT_STEPS))
+for _track in CIRCUIT_TRACKS:
+    register_family(
+        Family(f"circuit_{_track.lower()}", "circuit", {"track": _track}, max_episode_steps=CIRCUIT_STEPS)
+    )
+for _seed in PROCEDURAL_SEEDS:
+    register_family(
+        Family(
+            f"circuit_proc{_seed}",
+            "circuit",
+            {"track": f"procedural:{_seed}"},
+            description=f"the seeded procedural circuit `procedural:{_seed}` (straights, arcs, chicanes), "
+            "start on the lap, gap 30–90 m, vs the circuit blocker",
+            max_episode_steps=CIRCUIT_STEPS,
+        )
+    )
+
+
 def family_table() -> str:
     """The Markdown table of :data:`FAMILIES` (the README's)."""
     lines = ["| family | env scenario | config overrides | episodes |", "|---|---|---|---|"]

@@ -12,6 +12,11 @@ renderer is made (see :func:`load_backend`). ``rgb_array`` draws on an offscreen
 never initialises pygame's display, so it needs no display and no ``SDL_VIDEODRIVER``;
 ``human`` opens a window and needs a display (headless, e.g. in tests, set
 ``SDL_VIDEODRIVER=offscreen`` or ``dummy`` yourself).
+
+On a circuit (``config.on_circuit``) the frame is drawn by
+:class:`~gp_overtake_env.rendering.circuit_scene.CircuitScene` (made at the first circuit
+frame) and the overlay is converted from Frenet ``(s, d)`` to world coordinates; the straight
+road's :class:`~gp_overtake_env.rendering.scene.Scene` and its frames are unchanged.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from gp_overtake_env.overlay import Overlay
 from gp_overtake_env.rendering.style import RENDER_MODES
 
 if TYPE_CHECKING:
+    from gp_overtake_env.rendering.circuit_scene import CircuitScene
     from gp_overtake_env.rendering.overlay_draw import OverlayPainter
     from gp_overtake_env.rendering.scene import History, Scene
     from gp_overtake_env.rendering.window import Window
@@ -40,6 +46,10 @@ __all__ = ["INSTALL_HINT", "Renderer", "live_renderer_count", "load_backend", "r
 
 INSTALL_HINT = "rendering Overtake-v0 needs pygame and highway-env: pip install 'gp-overtake[render]'"
 _BACKEND_MODULES = ("pygame", "highway_env")
+STRAIGHT_SIZE = (1200, 160)
+"""Default ``(width, height)`` on the straight road: a long, flat strip."""
+CIRCUIT_SIZE = (720, 360)
+"""Default ``(width, height)`` on a circuit: corners need height."""
 
 # Many renderers may live at once (vector envs, two envs side by side): counted so that closing
 # one never breaks another, and for tests.
@@ -105,20 +115,31 @@ class Renderer:
     the EV sits across the width (the camera follows it, the TV ahead stays in view).
     The default 1200x160 px at 8 px/m shows 150 m of road: the paper's 80 m start gap and
     most of a 2 s prediction horizon at 60 m/s fit in one frame.
+
+    On a circuit the frame is :data:`CIRCUIT_SIZE` (720x360) unless ``width`` or ``height`` is
+    given (then both roads use ``width x height``), at 4.8 px/m by default (150 m across); the
+    camera is heading-up (the track's direction at the EV points right, the EV at
+    ``ev_fraction`` of the width), or north-up with ``north_up=True`` (the EV in the centre).
+    ``width``/``height`` keep the straight road's size.
     """
 
     def __init__(
         self,
         render_mode: str = "rgb_array",
-        width: int = 1200,
-        height: int = 160,
+        width: int | None = None,
+        height: int | None = None,
         scaling: float | None = None,
         ev_fraction: float = 0.25,
         show_hud: bool = True,
+        north_up: bool = False,
     ) -> None:
         if render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
-        self.width, self.height = _check_size("width", width), _check_size("height", height)
+        sized = width is not None or height is not None
+        self.width = _check_size("width", STRAIGHT_SIZE[0] if width is None else width)
+        self.height = _check_size("height", STRAIGHT_SIZE[1] if height is None else height)
+        self.circuit_size = (self.width, self.height) if sized else CIRCUIT_SIZE
+        self.north_up = bool(north_up)
         if scaling is not None and not (math.isfinite(scaling) and scaling > 0):
             raise ValueError(f"scaling must be a positive number of pixels per metre, got {scaling!r}")
         if not 0.0 <= ev_fraction <= 1.0:
@@ -129,7 +150,11 @@ class Renderer:
         self.show_hud = show_hud
         self._scene: Scene | None = None
         self._painter: OverlayPainter | None = None
+        self._circuit: CircuitScene | None = None
+        self._circuit_painter: OverlayPainter | None = None
+        self._last: Scene | CircuitScene | None = None  # the scene of the last frame
         self._window: Window | None = None
+        self._window_size = (self.width, self.height)
         self._open_resources()
 
     # --- lifecycle ----------------------------------------------------------------------
@@ -142,12 +167,36 @@ class Renderer:
 
         if self.render_mode == "human":
             self._window = Window((self.width, self.height))
+            self._window_size = (self.width, self.height)
             _LIVE_WINDOWS += 1
         # The frame is a plain offscreen surface in both modes; "human" blits it to the window.
         scene = self._scene = Scene(self.width, self.height, self.user_scaling, self.ev_fraction)
         self._painter = OverlayPainter(scene)
+        self._last = scene
         _LIVE_RENDERERS += 1
         return scene
+
+    def _open_circuit(self) -> CircuitScene:
+        """The circuit scene and its painter (made at the first circuit frame)."""
+        if self._circuit is None:
+            from gp_overtake_env.rendering.circuit_scene import CircuitScene
+            from gp_overtake_env.rendering.overlay_draw import OverlayPainter
+
+            width, height = self.circuit_size
+            self._circuit = CircuitScene(width, height, self.user_scaling, self.ev_fraction, self.north_up)
+            self._circuit_painter = OverlayPainter(self._circuit, to_world=self._circuit.frenet_to_world)
+        return self._circuit
+
+    def _show(self, surface: object, size: tuple[int, int], fps: int) -> None:
+        """Show a frame in the window, remade when the frame size changes (straight <-> circuit)."""
+        from gp_overtake_env.rendering.window import Window
+
+        assert self._window is not None
+        if self._window_size != size:
+            self._window.close(quit_display=False)
+            self._window = Window(size)
+        self._window_size = size
+        self._window.show(surface, fps=fps)  # type: ignore[arg-type]
 
     def close(self) -> None:
         """Release this renderer's surfaces (and the display with the last window). Idempotent."""
@@ -155,6 +204,8 @@ class Renderer:
         if self._scene is None:
             return
         self._scene = self._painter = None
+        self._circuit = self._circuit_painter = None
+        self._last = None
         _LIVE_RENDERERS = max(_LIVE_RENDERERS - 1, 0)
         if self._window is not None:
             _LIVE_WINDOWS = max(_LIVE_WINDOWS - 1, 0)
@@ -174,13 +225,16 @@ class Renderer:
     @property
     def scaling(self) -> float:
         """Pixels per metre of the last frame."""
-        return self._scene.scaling if self._scene is not None else float("nan")
+        return self._last.scaling if self._last is not None else float("nan")
 
     def world_to_pixel(self, s: ArrayLike, d: ArrayLike) -> np.ndarray:
-        """Pixel coordinates ``(col, row)`` of world points ``(s, d)`` in the last frame (float)."""
-        if self._scene is None:
+        """Pixel coordinates ``(col, row)`` of points ``(s, d)`` in the last frame (float).
+
+        On a circuit ``(s, d)`` are Frenet coordinates (converted with the track's ``to_world``).
+        """
+        if self._last is None:
             raise RuntimeError("renderer is closed")
-        return self._scene.world_to_pixel(s, d)
+        return self._last.world_to_pixel(s, d)
 
     # --- drawing ------------------------------------------------------------------------
     def render(
@@ -198,6 +252,9 @@ class Renderer:
         scene = self._scene if self._scene is not None else self._open_resources()
         assert self._painter is not None  # opened with the scene
         overlay = Overlay.coerce(overlay)
+        if config.on_circuit:
+            return self._render_circuit(config, ev_state, tv_state, history, overlay, step)
+        self._last = scene
         s, _, _, v = (float(z) for z in ev_state)
         x, vx, y, _ = (float(z) for z in tv_state)
         offscreen = self._window is None  # convert_alpha needs a display mode
@@ -214,6 +271,38 @@ class Renderer:
             scene.draw_hud(hud_text(step, v, vx, x - s, overlay.label if overlay is not None else None))
 
         if self._window is not None:
-            self._window.show(scene.surface, fps=max(1, round(1.0 / float(config.dt))))
+            self._show(scene.surface, (self.width, self.height), max(1, round(1.0 / float(config.dt))))
+            return None
+        return scene.rgb_array()
+
+    def _render_circuit(
+        self,
+        config: OvertakeConfig,
+        ev_state: Sequence[float],
+        tv_state: Sequence[float],
+        history: History,
+        overlay: Overlay | None,
+        step: int,
+    ) -> np.ndarray | None:
+        """:meth:`render` on a circuit: the same layers, drawn by the circuit scene."""
+        scene = self._last = self._open_circuit()
+        assert self._circuit_painter is not None
+        s, _, _, v = (float(z) for z in ev_state)
+        x, vx, _, _ = (float(z) for z in tv_state)
+        offscreen = self._window is None
+
+        scene.configure(config)
+        scene.follow(ev_state)
+        scene.draw_road()
+        scene.draw_history(history, offscreen)
+        if overlay is not None:
+            self._circuit_painter.draw(overlay)
+        scene.draw_cars(ev_state, tv_state, offscreen)
+        scene.draw_offscreen_marker(tv_state)
+        if self.show_hud:
+            scene.draw_hud(hud_text(step, v, vx, x - s, overlay.label if overlay is not None else None))
+
+        if self._window is not None:
+            self._show(scene.surface, self.circuit_size, max(1, round(1.0 / float(config.dt))))
             return None
         return scene.rgb_array()

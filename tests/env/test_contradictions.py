@@ -19,6 +19,7 @@ from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
 import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
 from gp_overtake_env import geometry
+from gp_overtake_env.circuit import circuit_road
 from gp_overtake_env.config import ConfigError, OvertakeConfig
 from gp_overtake_env.env import OvertakeEnv
 from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap
@@ -88,7 +89,9 @@ def test_presets_never_draw_a_contradictory_start(name, config):
     base = OvertakeConfig.from_dict({**scenario.overrides, **config})
     rng = np.random.default_rng(2024)
     for _ in range(500 if config else 2000):
-        base.replace(**scenario.randomizer(rng, base)).check_start()
+        drawn = base.replace(**scenario.randomizer(rng, base))
+        road = circuit_road(drawn)  # on a circuit its local widths, not road_width, bound the start
+        drawn.check_start(None if road is None else road.ev_limits)
     env = gym.make("Overtake-v0", scenario=name, config=config)
     for seed in range(50):
         env.reset(seed=seed)

@@ -408,6 +408,7 @@ def test_every_scenario_sets_its_behaviour():
         "random": "paper_blocker",
         "blocking": "paper_blocker",
         "noisy": "paper_blocker",
+        "circuit": "circuit_blocker",
     }
     for name in SCENARIOS:
         env = gym.make("Overtake-v0", scenario=name)

@@ -1,0 +1,135 @@
+"""The road as an MPC agent knows it: its own car's model on it and where its edges are.
+
+:func:`agent_road` gives the :class:`AgentRoad` of a :class:`~agents.spec.ControllerSpec`
+(cached: one per road and car). On the straight road it is the paper's: the bicycle model of
+:func:`gp_overtake_env.dynamics.ev_advance` and the bound ``|d| <= d_max``, exactly as before.
+On a circuit (``spec.track``) a team knows its track: the Frenet model with curvature
+(:func:`gp_overtake_env.frenet.ev_advance_frenet`), the local widths ``w_left(s)``,
+``w_right(s)`` and, with a grip limit, the speed profile its car can drive
+(:func:`gp_overtake_env.frenet.grip_speed_profile` at the car's own lateral grip, braking and
+acceleration). The env's grip limit on the steering is applied in every rollout, as the env does.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from agents.spec import ControllerSpec
+from gp_overtake_env.dynamics import ev_advance
+from gp_overtake_env.frenet import ev_advance_frenet, grip_speed_profile, steering_limit_for_grip
+
+GRIP_MARGIN = 0.97
+"""The speed profile plans with this share of the car's grip (the rest absorbs the linearisation)."""
+_FULL_LOCK = 1.5
+"""[rad] Steering beyond this is no steering a car has (and tan would blow up)."""
+BRAKE_SHARE = 0.8
+"""...and this share of its braking (leaving room to react to the opponent)."""
+
+
+class AgentRoad:
+    """The agent's road (see the module doc). ``circuit`` tells which kind it is."""
+
+    def __init__(self, spec: ControllerSpec) -> None:
+        self.spec = spec
+        self.circuit = spec.track != "straight"
+        self.d_max = spec.d_max
+        self.track = None
+        self._speed: list[float] = []
+        if self.circuit:
+            from gp_overtake_env.tracks import load  # lazy: only a circuit needs the data
+
+            track = self.track = load(spec.track)
+            kappa = np.asarray(track.curvature(track.s_grid), dtype=float)
+            a_lat = math.inf if spec.ev_a_lat_max is None else GRIP_MARGIN * spec.ev_a_lat_max
+            if math.isfinite(a_lat):
+                self._speed = grip_speed_profile(
+                    kappa, track.ds, a_lat, -BRAKE_SHARE * spec.ev_u_min[0], max(spec.ev_u_max[0], 1e-3),
+                    max(spec.ev_v_ref, 1e-3), closed=True,
+                ).tolist()  # fmt: skip
+            # dκ/ds by central differences of the table (the QP's linearisation needs it).
+            self._dkappa = ((np.roll(kappa, -1) - np.roll(kappa, 1)) / (2.0 * track.ds)).tolist()
+            self.d_max = max(
+                float(np.max(track.width_left(track.s_grid))), float(np.max(track.width_right(track.s_grid)))
+            )
+
+    # --- the car's own model ---------------------------------------------------------------
+    def grip_steering(self, v: float) -> float:
+        """The largest ``|delta|`` the env lets through at speed ``v`` (no limit: ``inf``)."""
+        spec = self.spec
+        lock = max(abs(spec.ev_u_min[1]), abs(spec.ev_u_max[1]))
+        return steering_limit_for_grip(v, spec.ev_a_lat_max, spec.l_f, spec.l_r, min(lock, _FULL_LOCK))
+
+    def advance(
+        self, state: tuple[float, float, float, float], a: float, delta: float, substeps: int
+    ) -> tuple[float, float, float, float]:
+        """One control period of the car's own model from ``state`` under ``[a, delta]``."""
+        spec = self.spec
+        if spec.ev_a_lat_max is not None:
+            grip = self.grip_steering(state[3])
+            delta = min(max(delta, -grip), grip)
+        if self.track is None:
+            return ev_advance(*state, a, delta, spec.dt, substeps, spec.l_f, spec.l_r)
+        return ev_advance_frenet(*state, a, delta, spec.dt, substeps, spec.l_f, spec.l_r, self.track.kappa_at)
+
+    # --- the road's edges ------------------------------------------------------------------
+    def limits(self, s: float) -> tuple[float, float]:
+        """``(d_lo, d_hi)``: the offsets of the car's centre that keep it on the road at ``s``."""
+        if self.track is None:
+            return -self.d_max, self.d_max
+        w_left, w_right = self.track.widths_at(s)
+        half = 0.5 * self.spec.veh_width
+        return -(w_right - half), w_left - half
+
+    def limits_along(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`limits` at each of ``s``, as two arrays."""
+        if self.track is None:
+            return np.full(len(s), -self.d_max), np.full(len(s), self.d_max)
+        half = 0.5 * self.spec.veh_width
+        s = np.asarray(s, dtype=float)
+        return half - np.asarray(self.track.width_right(s)), np.asarray(self.track.width_left(s)) - half
+
+    def excess(self, states: np.ndarray) -> np.ndarray:
+        """``(k,)`` how far each state's centre lies beyond the road edge (``<= 0``: on the road)."""
+        d = states[:, 1]
+        if self.track is None:
+            return np.abs(d) - self.d_max
+        lo, hi = self.limits_along(states[:, 0])
+        return np.maximum(d - hi, lo - d)
+
+    # --- the circuit's shape ---------------------------------------------------------------
+    def kappa(self, s: float) -> float:
+        return 0.0 if self.track is None else self.track.kappa_at(s)
+
+    def dkappa(self, s: float) -> float:
+        if self.track is None:
+            return 0.0
+        track = self.track
+        u = (s % track.length) / track.ds
+        i = int(u)
+        table = self._dkappa
+        n = len(table)
+        return table[i % n] + (u - i) * (table[(i + 1) % n] - table[i % n])
+
+    def speed_limit(self, s: float) -> float:
+        """The car's grip-limited speed at ``s`` (``ev_v_ref`` on the straight road or without grip)."""
+        if not self._speed or self.track is None:
+            return self.spec.ev_v_ref
+        track = self.track
+        u = (s % track.length) / track.ds
+        i = int(u)
+        table = self._speed
+        n = len(table)
+        return table[i % n] + (u - i) * (table[(i + 1) % n] - table[i % n])
+
+    def steering_for(self, s: float) -> float:
+        """The steering that follows the centre line's curvature at ``s``: ``tan delta = κ (l_f + l_r)``."""
+        return math.atan(self.kappa(s) * (self.spec.l_f + self.spec.l_r))
+
+
+@functools.lru_cache(maxsize=32)
+def agent_road(spec: ControllerSpec) -> AgentRoad:
+    """The :class:`AgentRoad` of ``spec`` (cached per spec: building a circuit's tables takes ms)."""
+    return AgentRoad(spec)

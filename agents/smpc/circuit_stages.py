@@ -1,0 +1,133 @@
+"""A circuit's time-varying QP data (SPEC §9): per-stage model, bounds and references.
+
+On the straight road the MPC agents solve the paper's time-invariant QP, linearised once at the
+current state. On a circuit the curvature changes along the horizon, so :func:`circuit_stages`
+linearises the Frenet model at each stage of the expected plan (the previous plan shifted) and
+gives each stage its own road bounds, grip limits and references (:class:`CircuitStages`, which
+:meth:`agents.smpc.qp.OvertakeQP.solve` takes; the QP's sparsity pattern is the same).
+:func:`tightened_for` is the road check's re-solve on a circuit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.road import AgentRoad
+from agents.smpc.prediction_model import linearize_along
+
+NX, NU = 4, 2
+GRIP_SHARE = 0.98
+"""The plan's steering stays within this share of the grip's limit at the expected speed."""
+SPEED_SLACK = 0.5
+"""[m/s] Headroom of the speed bound over the slowest speed the car can brake down to."""
+ROAD_TOLERANCE = 0.005
+"""[m] A rollout beyond a stage's road bound by more than this is re-solved tightened."""
+
+
+@dataclass(frozen=True)
+class CircuitStages:
+    """Per-stage data of a time-varying solve (on a circuit), in absolute arc length.
+
+    Stage ``k`` (0-based over ``N``): the model ``xi_{k+1} = a_d[k] xi_k + b_d[k] u_k + c_d[k]``
+    (linearised along the previous plan, :func:`~agents.smpc.prediction_model.linearize_along`),
+    the bounds of ``xi_{k+1}`` (``d_lo[k] <= d <= d_hi[k]``, ``0 <= v <= v_max[k]``) and of
+    ``u_k`` (``|delta| <= delta_max[k]``, the grip), and the references of ``xi_{k+1}``
+    (``v_ref[k]``) and ``u_k`` (``u_ref[k]``: the steering a corner needs, so that holding it
+    is not penalised as effort). On the straight road no stages are given and the QP is the
+    paper's time-invariant one.
+    """
+
+    a_d: np.ndarray
+    b_d: np.ndarray
+    c_d: np.ndarray
+    d_lo: np.ndarray
+    d_hi: np.ndarray
+    v_max: np.ndarray
+    delta_max: np.ndarray
+    v_ref: np.ndarray
+    u_ref: np.ndarray
+
+    def check(self, n: int) -> None:
+        """Raise ``ValueError`` unless every array has the shape of horizon ``n`` and is finite
+        where it must be (bounds may be ``inf``)."""
+        shapes = {
+            "a_d": (n, NX, NX), "b_d": (n, NX, NU), "c_d": (n, NX), "d_lo": (n,), "d_hi": (n,),
+            "v_max": (n,), "delta_max": (n,), "v_ref": (n,), "u_ref": (n, NU),
+        }  # fmt: skip
+        for name, shape in shapes.items():
+            value = np.asarray(getattr(self, name))
+            if value.shape != shape:
+                raise ValueError(f"CircuitStages.{name} must have shape {shape}, got {value.shape}")
+            if np.any(np.isnan(value)):
+                raise ValueError(f"CircuitStages.{name} holds NaN")
+        for name in ("a_d", "b_d", "c_d", "v_ref", "u_ref"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ValueError(f"CircuitStages.{name} must be finite")
+        if np.any(self.d_lo > self.d_hi) or np.any(self.v_max < 0.0) or np.any(self.delta_max < 0.0):
+            raise ValueError("CircuitStages bounds are empty (d_lo > d_hi, v_max < 0 or delta_max < 0)")
+
+
+def circuit_stages(
+    road: AgentRoad,
+    ev: np.ndarray,
+    expected: np.ndarray,
+    shifted_inputs: np.ndarray | None,
+    u_prev: np.ndarray,
+    road_margin: float,
+) -> CircuitStages:
+    """The circuit's time-varying QP data along the expected plan ``expected (N+1, 4)``.
+
+    Stage ``k`` is linearised at the expected state ``k`` and its input (``shifted_inputs``, the
+    previous plan's, where there are any, else the steering that follows the centre line); the
+    bounds are the road's widths at the expected ``s_{k+1}`` less ``road_margin``, the grip's
+    steering limit at the expected speed (the env clips the steering at the step's speed), and
+    the speed the grip allows there, relaxed to the slowest speed the car can brake down to from
+    now (``u_prev`` and the rate limit): a car arriving too fast still has a feasible QP, it brakes
+    as hard as it can. The speed reference is the grip profile capped by ``ev_v_ref``; the
+    steering reference the one that follows the centre line (holding it is not effort).
+    """
+    spec = road.spec
+    n = len(expected) - 1
+    inputs = np.empty((n, NU))
+    inputs[:, 0] = 0.0
+    inputs[:, 1] = [road.steering_for(float(s)) for s in expected[:n, 0]]
+    u_ref = inputs.copy()
+    if shifted_inputs is not None:
+        inputs[: len(shifted_inputs)] = shifted_inputs[:n]
+    a_d, b_d, c_d = linearize_along(
+        expected[:n], inputs, spec.dt, spec.l_f, spec.l_r, road.kappa, road.dkappa
+    )
+    s_next = expected[1:, 0]
+    d_lo, d_hi = road.limits_along(s_next)
+    d_lo, d_hi = d_lo + road_margin, d_hi - road_margin
+    d_hi = np.maximum(d_hi, d_lo)  # never an empty bound (a stretch narrower than the margins)
+    profile = np.array([road.speed_limit(float(s)) for s in s_next])
+    v, a = float(ev[3]), float(u_prev[0])
+    reachable = np.empty(n)
+    for k in range(n):  # the slowest speeds the car can reach, braking at its rate limit
+        a = max(spec.ev_u_min[0], a - spec.ev_du_max[0])
+        v = max(v + a * spec.dt, 0.0)
+        reachable[k] = v
+    grip = np.array([road.grip_steering(float(expected[k, 3])) for k in range(n)]) * GRIP_SHARE
+    return CircuitStages(
+        a_d=a_d, b_d=b_d, c_d=c_d, d_lo=d_lo, d_hi=d_hi,
+        v_max=np.maximum(profile, reachable + SPEED_SLACK), delta_max=grip,
+        v_ref=np.minimum(profile, spec.ev_v_ref), u_ref=u_ref,
+    )  # fmt: skip
+
+
+def tightened_for(stages: CircuitStages, rolled: np.ndarray) -> CircuitStages | None:
+    """The stages with each side's road bound tightened by how far the rollout ``rolled (N, 4)``
+    (the plan under the car's own nonlinear model) passes it; ``None`` if it stays within
+    ``ROAD_TOLERANCE`` (nothing to re-solve). A bound never crosses the stage's middle."""
+    d = rolled[:, 1]
+    over_hi, over_lo = d - stages.d_hi, stages.d_lo - d
+    if max(float(np.max(over_hi)), float(np.max(over_lo))) <= ROAD_TOLERANCE:
+        return None
+    mid = 0.5 * (stages.d_lo + stages.d_hi)
+    d_hi = np.maximum(stages.d_hi - np.maximum(over_hi, 0.0), mid)
+    d_lo = np.minimum(stages.d_lo + np.maximum(over_lo, 0.0), mid)
+    return dataclasses.replace(stages, d_lo=d_lo, d_hi=d_hi)

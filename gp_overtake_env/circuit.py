@@ -1,0 +1,202 @@
+"""The env's view of a circuit: everything ``step()`` asks of the track, as fast scalar look-ups.
+
+:class:`CircuitRoad` is built once per (track, TV grip, vehicle width) and cached. It answers,
+in pure Python on floats (the env's hot path):
+
+* ``kappa(s)``: the centre line's curvature (for the Frenet EV model, :mod:`gp_overtake_env.frenet`);
+* ``ev_limits(s)``: the admissible offsets ``(d_lo, d_hi)`` of a vehicle centre at ``s``,
+  ``(-(w_right - w/2), w_left - w/2)`` (``w`` the vehicle width);
+* ``tv_speed(x)``: the TV's grip-limited speed reference, ``<= sqrt(tv_a_lat_max / |κ|)`` with
+  braking at ``tv_a_brake`` ahead of corners (a forward/backward pass over the lap);
+* ``tv_half_width(x)``: the TV's symmetric lateral limit, the narrowest half width (the smaller
+  side) over the next ``_TV_WIDTH_WINDOW`` m, so that a reference it accepts now stays on the
+  road while it settles;
+* ``corner_ahead(x)``: the signed curvature of the sharpest point within
+  ``tv_corner_lookahead`` m ahead (the ``circuit_blocker`` defends the inside of it);
+* ``ev_pose_world`` / ``tv_pose_world``: poses in world coordinates, for the collision check:
+  a rectangle in ``(s, d)`` is not a rectangle on a curve, so on a circuit the cars' bodies are
+  compared where they really are.
+
+Arc lengths are unwrapped in the env (``s`` grows lap after lap); every look-up wraps.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from gp_overtake_env.frenet import grip_speed_profile
+from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap
+
+if TYPE_CHECKING:  # the track data are loaded only for a circuit
+    from gp_overtake_env.config import OvertakeConfig
+    from gp_overtake_env.tracks import Track
+
+NEAR = 3.0
+"""On a circuit the bodies are compared in world coordinates only when the cars are within
+``NEAR`` car lengths of arc length (or passed each other within the step): a body at offset
+``d`` in a corner of curvature ``κ`` spans ``1 / (1 - κ d)`` times its length in arc length."""
+_TV_WIDTH_WINDOW = 150.0
+"""Look-ahead [m] of the TV's lateral limit (a lateral manoeuvre settles within ~3 s)."""
+_TV_TOP_SPEED = 150.0
+"""[m/s] The cap of the TV's speed table (above any configured TV speed)."""
+_CORNER_CURVATURE = 1.0 / 150.0
+"""A stretch counts as a corner for the blocker when ``|κ|`` exceeds this [1/m]."""
+
+
+def _window_reduce(values: np.ndarray, window: int, fn: np.ufunc) -> np.ndarray:
+    """``fn`` over ``values[i : i + window]`` for every ``i``, periodic (a lap)."""
+    extended = np.concatenate([values, values[: window + 1]])
+    view = np.lib.stride_tricks.sliding_window_view(extended, window + 1)[: len(values)]
+    return fn.reduce(view, axis=1)
+
+
+@dataclass(frozen=True)
+class CircuitRoad:
+    """The look-up tables of one circuit for ``step()`` (see the module doc)."""
+
+    track: Track
+    ds: float
+    length: float
+    veh_half_width: float
+    tv_speed_table: list[float]
+    tv_half_width_table: list[float]
+    corner_table: list[float]
+
+    @classmethod
+    def build(
+        cls,
+        track_name: str,
+        veh_width: float,
+        tv_a_lat_max: float,
+        tv_a_brake: float,
+        corner_lookahead: float,
+    ) -> CircuitRoad:
+        """The tables for a track (cached: the same arguments give the same object).
+
+        The TV's profile is built up to ``_TV_TOP_SPEED``; each TV caps it at its own reference
+        speed (so one table serves every drawn TV speed).
+        """
+        return _build(track_name, veh_width, tv_a_lat_max, tv_a_brake, corner_lookahead)
+
+    def _index(self, s: float) -> tuple[int, float]:
+        u = (s % self.length) / self.ds
+        i = int(u)
+        return i, u - i
+
+    def _lookup(self, table: list[float], s: float) -> float:
+        i, f = self._index(s)
+        n = len(table)
+        a = table[i % n]
+        return a + f * (table[(i + 1) % n] - a)
+
+    def kappa(self, s: float) -> float:
+        """``κ(s)`` [1/m], positive turning left."""
+        return self.track.kappa_at(s)
+
+    def ev_limits(self, s: float) -> tuple[float, float]:
+        """``(d_lo, d_hi)``: the offsets a vehicle centre may take at ``s`` and stay on the road."""
+        w_left, w_right = self.track.widths_at(s)
+        half = self.veh_half_width
+        return -(w_right - half), w_left - half
+
+    def tv_speed(self, x: float) -> float:
+        """The TV's grip-limited speed reference at ``x`` [m/s]."""
+        return self._lookup(self.tv_speed_table, x)
+
+    def tv_half_width(self, x: float) -> float:
+        """The TV's symmetric lateral limit at ``x``: narrowest smaller side over the window ahead."""
+        i, _ = self._index(x)
+        return self.tv_half_width_table[i % len(self.tv_half_width_table)]
+
+    def corner_ahead(self, x: float) -> float:
+        """Signed ``κ`` of the sharpest corner within the look-ahead (0 if none is sharp enough)."""
+        i, _ = self._index(x)
+        return self.corner_table[i % len(self.corner_table)]
+
+    def ev_pose_world(self, s: float, d: float, phi: float) -> tuple[float, float, float]:
+        """World ``(X, Y, ψ)`` of an EV pose."""
+        x_w, y_w, psi = self.track.to_world(s, d, phi)
+        return float(x_w), float(y_w), float(psi)
+
+    def tv_pose_world(self, tv_state: tuple[float, float, float, float]) -> tuple[float, float, float]:
+        """World ``(X, Y, ψ)`` of the TV; its heading is that of its velocity (as on the straight road),
+        ``vx`` being its speed along the centre line, so ``(1 - κ y) vx`` along its own path."""
+        x, vx, y, vy = tv_state
+        along = vx * (1.0 - self.kappa(x) * y)
+        phi = math.atan2(vy, along) if (along != 0.0 or vy != 0.0) else 0.0
+        return self.ev_pose_world(x, y, phi)
+
+    def preview(self, s: float, count: int, spacing: float) -> list[float]:
+        """``κ`` at ``s + spacing * (1..count)``."""
+        kappa = self.track.kappa_at
+        return [kappa(s + spacing * (i + 1)) for i in range(count)]
+
+
+@functools.lru_cache(maxsize=16)
+def _build(
+    track_name: str,
+    veh_width: float,
+    tv_a_lat_max: float,
+    tv_a_brake: float,
+    corner_lookahead: float,
+) -> CircuitRoad:
+    from gp_overtake_env.tracks import load
+
+    track = load(track_name)
+    s_grid = track.s_grid
+    kappa = np.asarray(track.curvature(s_grid), dtype=float)
+    speed = grip_speed_profile(
+        kappa, track.ds, tv_a_lat_max, tv_a_brake, 2.0 * tv_a_brake, _TV_TOP_SPEED, closed=True
+    )
+    w_left = np.asarray(track.width_left(s_grid), dtype=float)
+    w_right = np.asarray(track.width_right(s_grid), dtype=float)
+    half = np.minimum(w_left, w_right) - veh_width / 2.0
+    half_window = _window_reduce(half, max(int(_TV_WIDTH_WINDOW / track.ds), 1), np.minimum)
+    # The sharpest corner ahead: the signed κ where |κ| peaks over the look-ahead window.
+    window = max(int(corner_lookahead / track.ds), 1)
+    extended = np.concatenate([kappa, kappa[: window + 1]])
+    view = np.lib.stride_tricks.sliding_window_view(extended, window + 1)[: len(kappa)]
+    peak = view[np.arange(len(kappa)), np.argmax(np.abs(view), axis=1)]
+    corner = np.where(np.abs(peak) >= _CORNER_CURVATURE, peak, 0.0)
+    return CircuitRoad(
+        track=track,
+        ds=track.ds,
+        length=track.length,
+        veh_half_width=veh_width / 2.0,
+        tv_speed_table=speed.tolist(),
+        tv_half_width_table=np.maximum(half_window, 0.0).tolist(),
+        corner_table=corner.tolist(),
+    )
+
+
+def circuit_road(config: OvertakeConfig) -> CircuitRoad | None:
+    """The :class:`CircuitRoad` of a config on a circuit; ``None`` on the straight road."""
+    if not config.on_circuit:
+        return None
+    return CircuitRoad.build(
+        config.track, config.veh_width, config.tv_a_lat_max, config.tv_a_brake, config.tv_corner_lookahead
+    )
+
+
+State = tuple[float, float, float, float]
+
+
+def bodies_collide(
+    road: CircuitRoad, ev_before: State, ev: State, tv_before: State, tv: State, length: float, width: float
+) -> bool:
+    """Do the bodies overlap at the end of the step, or swept within it, in world coordinates?"""
+    gap_before, gap = ev_before[0] - tv_before[0], ev[0] - tv[0]
+    near = NEAR * length
+    if min(abs(gap_before), abs(gap)) > near and (gap_before > 0.0) == (gap > 0.0):
+        return False  # far apart along the lap all step long
+    ev_now, tv_now = road.ev_pose_world(*ev[:3]), road.tv_pose_world(tv)
+    if rectangles_overlap(ev_now, tv_now, length, width):
+        return True
+    return swept_rectangles_overlap(
+        road.ev_pose_world(*ev_before[:3]), ev_now, road.tv_pose_world(tv_before), tv_now, length, width
+    )

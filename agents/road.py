@@ -62,6 +62,22 @@ class AgentRoad:
         lock = max(abs(spec.ev_u_min[1]), abs(spec.ev_u_max[1]))
         return steering_limit_for_grip(v, spec.ev_a_lat_max, spec.l_f, spec.l_r, min(lock, _FULL_LOCK))
 
+    def grip_slope(self, v: float) -> float:
+        """``d/dv`` of :meth:`grip_steering` (``<= 0``; 0 where the steering lock binds or without grip).
+
+        ``atan(a L / v^2)`` is convex in ``v``, so its tangent lies below it: a linearised bound
+        ``|delta| <= g(v_bar) + g'(v_bar) (v - v_bar)`` never allows more steering than the grip.
+        """
+        spec = self.spec
+        if spec.ev_a_lat_max is None or v <= 0.0:
+            return 0.0
+        lock = max(abs(spec.ev_u_min[1]), abs(spec.ev_u_max[1]))
+        if self.grip_steering(v) >= min(lock, _FULL_LOCK):
+            return 0.0
+        c = spec.ev_a_lat_max * (spec.l_f + spec.l_r)
+        ratio = c / (v * v)
+        return -2.0 * ratio / v / (1.0 + ratio * ratio)
+
     def advance(
         self, state: tuple[float, float, float, float], a: float, delta: float, substeps: int
     ) -> tuple[float, float, float, float]:
@@ -73,6 +89,20 @@ class AgentRoad:
         if self.track is None:
             return ev_advance(*state, a, delta, spec.dt, substeps, spec.l_f, spec.l_r)
         return ev_advance_frenet(*state, a, delta, spec.dt, substeps, spec.l_f, spec.l_r, self.track.kappa_at)
+
+    def lateral_reach(self, expected: np.ndarray, dt: float) -> np.ndarray:
+        """``(N,)`` how far sideways the car can move by steps ``1..N`` along ``expected (N+1, 4)``:
+        ``0.5 a_spare t^2`` with the lateral grip the curve leaves, ``a_spare = a_lat - v^2 |κ|``
+        (smallest along the plan; unlimited without a grip limit)."""
+        n = len(expected) - 1
+        if self.spec.ev_a_lat_max is None:
+            return np.full(n, np.inf)
+        used = np.array(
+            [v * v * abs(self.kappa(float(s))) for s, v in zip(expected[:, 0], expected[:, 3], strict=True)]
+        )
+        spare = max(self.spec.ev_a_lat_max - float(np.max(used)), 0.0)
+        t = dt * np.arange(1, n + 1)
+        return 0.5 * spare * t * t
 
     # --- the road's edges ------------------------------------------------------------------
     def limits(self, s: float) -> tuple[float, float]:

@@ -51,6 +51,28 @@ Overtaking rules (``rule``)
    ``ev_d_ref``.
 
 ``idle`` holds ``ev_d_ref`` and follows the TV with IDM (never overtakes; a lower bound).
+
+On a circuit (``spec.track``; helpers in :mod:`agents.rule_circuit`)
+--------------------------------------------------------------------
+The same loops on the Frenet state, with the road the team knows (:func:`agents.road.agent_road`);
+on the straight road none of this runs (bit for bit the controllers above).
+
+* *Speed*: the cap is the least grip speed ``road.speed_limit`` over the next ``speed_preview``
+  seconds (scaled by ``sqrt(1 - κ d)`` on the inside of a corner). The free-road law is
+  ``a = min(ev_u_max[0], speed_gain (min(ev_v_ref, cap) - v))``: it brakes down to the cap and
+  drives out of a corner as hard as the car can (IDM's ``max_accel (1 - (v/v0)^4)`` would lose
+  seconds at every exit); ``speed_preview = 1 / speed_gain`` cancels the lag of that first-order
+  tracker on the profile's braking ramps. Following (as above), ``a = min(a_free, max(a_free,
+  max_accel) (1 - (s*/g)^2))``: the IDM interaction, its gain raised while the free law
+  accelerates harder; blocked, the hardest braking.
+* *Steering*: the PD acts on top of the curvature feed-forward ``sin alpha_ff = l_r κ / (1 - κ d)``
+  (``κ`` half a period ahead), which holds the parallel at ``phi = -alpha_ff``; so
+  ``alpha = alpha_ff + k_phi (phi_cmd - alpha_ff - phi)``, and ``|delta| <= road.grip_steering(v)``.
+* *Sides and targets*: the free road beside the TV is read at its position,
+  ``left = d_hi(x) - (y + w)``, ``right = (y - w) - d_lo(x)``; targets stay within
+  ``[d_lo + edge_margin, d_hi - edge_margin]`` of the narrowest limits at ``s``, ``x`` and
+  ``x + veh_length``. The side is also locked once the EV would close the gap to ``lock_gap``
+  within ``lock_time`` (the free road changes along a circuit; a late switch cuts across the TV).
 """
 
 from __future__ import annotations
@@ -64,7 +86,9 @@ import gymnasium as gym
 import numpy as np
 
 from agents.base import Agent, Diagnostics
-from agents.validation import check_bool, check_real
+from agents.road import AgentRoad, agent_road
+from agents.rule_circuit import curvature_alpha, local_limits, speed_cap
+from agents.validation import check_bool, check_int, check_real
 
 
 @dataclass(frozen=True)
@@ -91,13 +115,24 @@ class IDMOptions:
     """Lateral targets stay within ``±(d_max - edge_margin)`` [m]."""
     min_gain_speed: float = 5.0
     """The lateral gains are scheduled with ``max(v, min_gain_speed)`` [m/s]."""
+    speed_preview: float = 0.5
+    """Circuit: the speed cap is the least grip speed over the next ``speed_preview`` s [s]."""
+    speed_samples: int = 5
+    """Circuit: points of the speed profile read over that preview."""
+    speed_gain: float = 2.0
+    """Circuit: ``a <= speed_gain * (cap - v)`` (brakes down to the cap) [1/s]."""
+    inside_scale: float = 0.5
+    """Circuit: on the inside of a corner the cap scales by ``sqrt(1 - κ d)``, at least by this."""
 
     def __post_init__(self) -> None:
         for name in ("time_gap", "min_gap", "overlap_margin", "lateral_lookahead", "edge_margin"):
             check_real(name, getattr(self, name), low=0.0)
-        for name in ("max_accel", "comfort_decel", "phi_max", "min_gain_speed"):
+        for name in ("max_accel", "comfort_decel", "phi_max", "min_gain_speed", "speed_gain"):
             check_real(name, getattr(self, name), low=0.0, low_open=True)
         check_real("pole", self.pole, low=0.0, high=1.0, low_open=True, high_open=True)
+        check_real("speed_preview", self.speed_preview, low=0.0)
+        check_int("speed_samples", self.speed_samples, low=1)
+        check_real("inside_scale", self.inside_scale, low=0.0, high=1.0, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -108,10 +143,12 @@ class RuleOptions(IDMOptions):
     """Switch sides only if the other side has this much more free road [m]."""
     lock_gap: float = 10.0
     """No side switch once the gap ``x - s`` is below this [m]."""
+    lock_time: float = 1.5
+    """Circuit: ...nor once the EV closes that gap to ``lock_gap`` within this time [s]."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("clearance", "switch_hysteresis", "lock_gap"):
+        for name in ("clearance", "switch_hysteresis", "lock_gap", "lock_time"):
             check_real(name, getattr(self, name), low=0.0)
 
 
@@ -146,18 +183,43 @@ class _IDMLaneAgent(Agent):
         super().__init__(env, **options)
         self._u_prev = np.zeros(2)
         self._step = 0
+        self._road: AgentRoad | None = agent_road(self.spec) if self.spec.on_circuit else None
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
         self._u_prev = np.zeros(2)
         self._step = 0
+        self._road = agent_road(self.spec) if self.spec.on_circuit else None
 
     # --- the two loops ---------------------------------------------------------------------
-    def _idm(self, obs: np.ndarray, follow_any_lane: bool) -> tuple[float, bool]:
+    def _longitudinal(self, obs: np.ndarray, follow_any_lane: bool) -> tuple[float, bool]:
+        """IDM on the straight road; on a circuit the grip-speed law with the IDM interaction."""
+        cfg, opt = self.spec, self.options
+        mode, ratio = self._interaction(obs, follow_any_lane)
+        if self._road is None:
+            free = 1.0 - (max(float(obs[3]), 0.0) / max(cfg.ev_v_ref, 1e-3)) ** 4
+            if mode == "squeezed":
+                return opt.max_accel, False  # alongside and squeezed: complete the pass
+            if mode == "free":
+                return opt.max_accel * free, False
+            if mode == "blocked":
+                return cfg.ev_u_min[0], True
+            return opt.max_accel * (free - ratio), True
+        s, d, _, v = (float(z) for z in obs[:4])
+        cap = speed_cap(self._road, s, v, d, opt.speed_preview, opt.speed_samples, opt.inside_scale)
+        track = min(cfg.ev_u_max[0], opt.speed_gain * (min(cfg.ev_v_ref, cap) - v))
+        if mode == "blocked":
+            return cfg.ev_u_min[0], True
+        if mode == "following":
+            return min(track, max(track, opt.max_accel) * (1.0 - ratio)), True
+        return track, False
+
+    def _interaction(self, obs: np.ndarray, follow_any_lane: bool) -> tuple[str, float]:
+        """How the TV bears on the speed: ``"free"``, ``"squeezed"`` (complete the pass),
+        ``"blocked"`` (in conflict with a non-positive net gap) or ``"following"`` with the IDM
+        interaction ratio ``(s* / g)^2`` (module doc; 0.0 unless following)."""
         cfg, opt = self.spec, self.options
         s, d, phi, v, x, vx, y, vy = (float(z) for z in obs)
-        v0 = max(cfg.ev_v_ref, 1e-3)
-        free = 1.0 - (max(v, 0.0) / v0) ** 4
         gap = x - s - cfg.veh_length
         rel = s - x
         # Lateral offset TV - EV now and extrapolated (constant lateral speeds) until the EV is
@@ -167,24 +229,23 @@ class _IDMLaneAgent(Agent):
         t_min = min(max(-offset * rate / (rate * rate), 0.0), horizon) if rate != 0.0 else 0.0
         overlap = abs(offset + rate * t_min) < cfg.veh_width + opt.overlap_margin
         if overlap and 0.0 <= rel < cfg.veh_length and not follow_any_lane:
-            return opt.max_accel, False  # alongside and squeezed: complete the pass
-        following = rel < 0.0 and (overlap or follow_any_lane)
-        if not following:
-            return opt.max_accel * free, False
+            return "squeezed", 0.0
+        if not (rel < 0.0 and (overlap or follow_any_lane)):
+            return "free", 0.0
         if gap <= 0.0:
-            return cfg.ev_u_min[0], True
+            return "blocked", 0.0
         s_star = (
             opt.min_gap
             + v * opt.time_gap
             + v * (v - vx) / (2.0 * math.sqrt(opt.max_accel * opt.comfort_decel))
         )
         s_star = max(s_star, 0.0)
-        return opt.max_accel * (free - (s_star / gap) ** 2), True
+        return "following", (s_star / gap) ** 2
 
     def _steer(self, obs: np.ndarray, d_target: float) -> float:
         cfg, opt = self.spec, self.options
-        _, d, phi, v = (float(z) for z in obs[:4])
-        v = max(v, opt.min_gain_speed)
+        s, d, phi, v_now = (float(z) for z in obs[:4])
+        v = max(v_now, opt.min_gain_speed)
         dt, l_r, l_f = cfg.dt, cfg.l_r, cfg.l_f
         gain_phi_alpha = v * dt / l_r  # phi+ = phi + (v T / l_r) alpha
         c = v * v * dt * dt / (2.0 * l_r)
@@ -192,7 +253,11 @@ class _IDMLaneAgent(Agent):
         k_d = (1.0 - p) ** 2 / (2.0 * c)
         k_phi = (1.0 - p * p - (v * dt - c) * k_d) / gain_phi_alpha
         phi_cmd = float(np.clip(k_d / k_phi * (d_target - d), -opt.phi_max, opt.phi_max))
-        alpha = float(np.clip(k_phi * (phi_cmd - phi), -1.0, 1.0))
+        if self._road is None:
+            alpha = float(np.clip(k_phi * (phi_cmd - phi), -1.0, 1.0))
+        else:  # hold the parallel through the corner: alpha_ff at phi = -alpha_ff (rule_circuit)
+            alpha_ff = curvature_alpha(self._road, s, d, v_now, dt, l_r)
+            alpha = float(np.clip(alpha_ff + k_phi * (phi_cmd - alpha_ff - phi), -1.0, 1.0))
         return math.atan((l_f + l_r) / l_r * math.tan(alpha))
 
     def _target(self, obs: np.ndarray) -> tuple[float, str | None]:
@@ -202,12 +267,15 @@ class _IDMLaneAgent(Agent):
         obs = self.checked_observation(obs)
         cfg = self.spec
         d_target, side = self._target(obs)
-        accel, following = self._idm(obs, self.follow_any_lane)
+        accel, following = self._longitudinal(obs, self.follow_any_lane)
         delta = self._steer(obs, d_target)
         u = np.array([accel, delta])
         du = np.asarray(cfg.ev_du_max)
         u = np.clip(u, self._u_prev - du, self._u_prev + du)
         u = np.clip(u, cfg.ev_u_min, cfg.ev_u_max)
+        if self._road is not None:  # the grip the env lets through (it would clip it anyway)
+            grip = self._road.grip_steering(float(obs[3]))
+            u[1] = min(max(u[1], -grip), grip)
         self._u_prev = u
         self._step += 1
         self.diagnostics = RuleDiagnostics(
@@ -245,17 +313,29 @@ class RuleAgent(_IDMLaneAgent):
         if s - x > cfg.veh_length:
             return cfg.ev_d_ref, self._side
         w, d_max = cfg.veh_width, cfg.d_max
-        room = {"left": d_max - (y + w), "right": (y - w) + d_max}
+        if self._road is None:
+            room = {"left": d_max - (y + w), "right": (y - w) + d_max}
+            lo, hi = -(d_max - opt.edge_margin), d_max - opt.edge_margin
+        else:  # the local limits beside the TV, and the narrowest between here and there
+            d_lo, d_hi = self._road.limits(x)
+            room = {"left": d_hi - (y + w), "right": (y - w) - d_lo}
+            d_lo, d_hi = local_limits(self._road, (s, x, max(s, x) + cfg.veh_length))
+            lo, hi = d_lo + opt.edge_margin, d_hi - opt.edge_margin
         if self._side is None:
             self._side = "left" if room["left"] >= room["right"] else "right"
-        elif x - s >= opt.lock_gap:
+        elif x - s >= opt.lock_gap + self._lock_extra(obs):
             other = "right" if self._side == "left" else "left"
             if room[other] > room[self._side] + opt.switch_hysteresis:
                 self._side = other
                 self.counters["side_switches"] += 1
         sign = 1.0 if self._side == "left" else -1.0
-        limit = d_max - opt.edge_margin
-        return float(np.clip(y + sign * (w + opt.clearance), -limit, limit)), self._side
+        return float(np.clip(y + sign * (w + opt.clearance), lo, hi)), self._side
+
+    def _lock_extra(self, obs: np.ndarray) -> float:
+        """Circuit: the distance the EV closes in ``lock_time`` (0 on the straight road)."""
+        if self._road is None:
+            return 0.0
+        return self.options.lock_time * max(float(obs[3]) - float(obs[5]), 0.0)
 
     def act(self, obs: np.ndarray, info: Mapping[str, Any] | None = None) -> np.ndarray:
         u = super().act(obs, info)

@@ -52,7 +52,29 @@ def _box(
     )
 
 
+def _road_edges(cfg: Any, s: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """On a circuit, the road's edges ``(-w_right(s), w_left(s))``; ``None`` on the straight road."""
+    if not getattr(cfg, "on_circuit", False):
+        return None
+    from gp_overtake_env.circuit import circuit_road
+
+    road = circuit_road(cfg)
+    assert road is not None
+    return -np.asarray(road.track.width_right(s)), np.asarray(road.track.width_left(s))
+
+
 def _draw_road(ax: Axes, cfg: Any, s_lo: float, s_hi: float) -> None:
+    s = np.linspace(s_lo, s_hi, 200)
+    edges = _road_edges(cfg, s)
+    if edges is not None:  # a circuit, unrolled along its centre line: (s, d) with the local widths
+        lo, hi = edges
+        ax.fill_between(s, lo, hi, color="0.93", zorder=0)
+        ax.plot(s, lo, color="k", lw=1.2)
+        ax.plot(s, hi, color="k", lw=1.2)
+        ax.axhline(0.0, color="0.6", lw=0.8, ls=(0, (6, 6)))
+        ax.set_xlim(s_lo, s_hi)
+        ax.set_ylim(float(lo.min()) - 0.5, float(hi.max()) + 0.5)
+        return
     half = cfg.road_width / 2.0
     ax.axhspan(-half, half, color="0.93", zorder=0)
     for y in (-half, half):
@@ -155,8 +177,14 @@ def plot_states(episode: Episode, cfg: Any, shot_steps: list[int], path: Path) -
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis="y", useOffset=False)
     axes[0].plot(steps, tv[:, 2], color=TV_COLOR, lw=1, ls="--", label="TV y")
-    axes[0].axhline(cfg.d_max, color="k", lw=0.8)
-    axes[0].axhline(-cfg.d_max, color="k", lw=0.8)
+    edges = _road_edges(cfg, ev[:, 0])
+    if edges is None:
+        axes[0].axhline(cfg.d_max, color="k", lw=0.8)
+        axes[0].axhline(-cfg.d_max, color="k", lw=0.8)
+    else:  # the EV centre's limits where it is
+        half = cfg.veh_width / 2.0
+        axes[0].plot(steps, edges[1] - half, color="k", lw=0.8)
+        axes[0].plot(steps, edges[0] + half, color="k", lw=0.8)
     axes[0].legend(fontsize=8, loc="best")
     v_lo, v_hi = axes[2].get_ylim()  # a nearly constant speed should look constant
     axes[2].set_ylim(min(v_lo, cfg.ev_v_ref - 5.0), max(v_hi, cfg.ev_v_ref + 5.0))
@@ -167,6 +195,24 @@ def plot_states(episode: Episode, cfg: Any, shot_steps: list[int], path: Path) -
     axes[-1].set_xlabel("step k")
     fig.tight_layout()
     fig.savefig(path, dpi=140)
+
+
+def plot_frames(frames: list[np.ndarray], steps: list[int], path: Path) -> bool:
+    """The rendered frames at ``steps`` stacked into one PNG (a circuit's shots in world
+    coordinates, as the env draws them); False (nothing written) without frames."""
+    chosen = [(k, frames[k]) for k in steps if 0 <= k < len(frames)]
+    if not chosen:
+        return False
+    height, width = chosen[0][1].shape[:2]
+    fig = Figure(figsize=(width / 100.0, len(chosen) * height / 100.0 * 1.08))
+    axes = fig.subplots(len(chosen), 1, squeeze=False)[:, 0]
+    for ax, (k, frame) in zip(axes, chosen, strict=True):
+        ax.imshow(frame)
+        ax.set_axis_off()
+        ax.set_title(f"step {k}", fontsize=8, loc="left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return True
 
 
 def save_video(frames: list[np.ndarray], cfg: Any, out_dir: Path) -> str | None:

@@ -231,6 +231,19 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
         "states": str(args.out / "states.png"),
         "video": video,
     }
+    if config.on_circuit:  # the circuit as the env draws it, and the whole lap with both traces
+        from experiments.circuit_overview import circuit_overview
+        from experiments.figures import plot_frames
+
+        if plot_frames(episode.frames, shots, args.out / "frames.png"):
+            summary["figures"]["frames"] = str(args.out / "frames.png")
+        step = summary["overtaken_step"]
+        overtake = None if step is None else tuple(float(z) for z in episode.ev_states[step, :2])
+        overview = circuit_overview(
+            config.track, episode.ev_states, episode.tv_states[:, [0, 2]], args.out / "overview.png",
+            overtake=overtake,
+        )  # fmt: skip
+        summary["figures"]["overview"] = str(overview)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     (args.out / "summary.md").write_text(summary_markdown(summary))
     print(f"{args.agent} on {where} (seed {args.seed})")

@@ -39,6 +39,8 @@ RESULT_REGIONS: dict[str, str] = {
     "difficulty": "gp-overtake difficulty --readme README.md",
     "safety-rows": "python -m experiments.safety_table outputs/bench_rows --readme README.md",
     "gp-ablation": "python -m experiments.gp_ablation --corpus outputs/gp/heldout.npz --readme README.md",
+    "circuit-bench": "python -m experiments.safety_table outputs/bench_circuits --region circuit-bench --readme README.md",
+    "lap-times": "python -m experiments.lap_time --readme README.md",
 }
 """Regions written by a study's run (name -> the command that writes them), not by this module."""
 

@@ -66,13 +66,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("out", type=Path, help="a benchmark run's output directory")
     p.add_argument("--readme", type=Path, default=None, help="also write the README's marked region")
+    p.add_argument("--region", default=REGION, help=f"the README region to write (default {REGION})")
     args = p.parse_args(argv)
     table = safety_table(read_records(args.out))
     print(table)
     if args.readme is not None:
         from experiments.readme import write_region
 
-        write_region(args.readme, REGION, table)
+        write_region(args.readme, args.region, table)
     return 0
 
 

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gp_overtake_env.dynamics import wrap_angle
 from gp_overtake_env.frenet import grip_speed_profile
 from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap
 
@@ -197,6 +198,15 @@ def bodies_collide(
     ev_now, tv_now = road.ev_pose_world(*ev[:3]), road.tv_pose_world(tv)
     if rectangles_overlap(ev_now, tv_now, length, width):
         return True
+    ev_then, tv_then = road.ev_pose_world(*ev_before[:3]), road.tv_pose_world(tv_before)
     return swept_rectangles_overlap(
-        road.ev_pose_world(*ev_before[:3]), ev_now, road.tv_pose_world(tv_before), tv_now, length, width
+        ev_then, _near_heading(ev_then, ev_now), tv_then, _near_heading(tv_then, tv_now), length, width
     )
+
+
+def _near_heading(
+    before: tuple[float, float, float], after: tuple[float, float, float]
+) -> tuple[float, float, float]:
+    """``after`` with its heading within π of ``before``'s: the world heading is unwrapped along the
+    lap and jumps by 2π at the start line, which the swept check would take for a spin."""
+    return after[0], after[1], before[2] + wrap_angle(after[2] - before[2])

@@ -188,7 +188,7 @@ class TVBehavior:
 
     def reset(self, tv_state: tuple[float, ...], ev_state: tuple[float, ...]) -> None:
         """Start of an episode (states as ``[x, vx, y, vy]`` and ``[s, d, phi, v]``)."""
-        self.follow_road(tv_state[0])
+        self.follow_road(tv_state[0], tv_state[1])
         self.line = _clip(tv_state[2], self.y_limit)  # the line it holds when not blocking
         self.y_ref = self.line
         self.step_count = 0
@@ -197,8 +197,8 @@ class TVBehavior:
     def lateral_reference(self, ev_state: tuple[float, ...], tv_state: tuple[float, ...]) -> float:
         raise NotImplementedError
 
-    def follow_road(self, x: float) -> None:
-        """On a circuit: the speed reference and lateral limits of the stretch at ``x``.
+    def follow_road(self, x: float, vx: float) -> None:
+        """On a circuit: the speed reference and lateral limits of the stretch at ``x`` (speed ``vx``).
 
         The speed is the grip-limited profile (capped by the configured reference speed), the
         lateral limit the narrowest half width just ahead (:class:`~gp_overtake_env.circuit.CircuitRoad`);
@@ -207,14 +207,23 @@ class TVBehavior:
         road = self.road
         if road is None:
             return
-        self.vx_ref = min(self.top_speed, road.tv_speed(x))
+        # The speed feedback is a first-order lag (time constant 1/|K_vx|): read at x alone, a
+        # 6 m/s² braking ramp is tracked 6/0.55 = 11 m/s too fast and the TV takes corners at twice
+        # its grip. The lowest profile speed over twice that time ahead brings it to the corner
+        # near the profile's speed, and the minimum keeps it from speeding up before the exit
+        # (measured, 20 seeds: peak v²|κ| 14 m/s² median, 22 at most, for tv_a_lat_max = 11).
+        gain = abs(self.config.tv_gain[0][1])
+        preview = 2.0 * max(vx, 0.0) / gain if gain > 0.0 else 0.0
+        speed = road.tv_speed
+        lowest = min(speed(x), speed(x + 0.25 * preview), speed(x + 0.5 * preview), speed(x + preview))
+        self.vx_ref = min(self.top_speed, lowest)
         self.d_max = road.tv_half_width(x)
         self.y_limit = max(self.d_max - self.config.tv_road_margin, 0.0)
         self.governed.vx_ref, self.governed.limit = self.vx_ref, self.d_max
 
     def control(self, ev_state: tuple[float, ...], tv_state: tuple[float, ...]) -> tuple[float, float]:
         """The TV input ``[ux, uy]`` for this step (also advances the behaviour's memory)."""
-        self.follow_road(tv_state[0])
+        self.follow_road(tv_state[0], tv_state[1])
         self.y_ref = self.lateral_reference(ev_state, tv_state)
         self.step_count += 1
         cfg = self.config

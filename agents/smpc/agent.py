@@ -88,7 +88,7 @@ class SMPCAgent(Agent):
                 dt=spec.dt, u_min=spec.ev_u_min, u_max=spec.ev_u_max, du_max=spec.ev_du_max,
                 d_max=self.road.d_max - opt.qp.road_margin,
                 reference=(spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref),
-                l_f=spec.l_f, l_r=spec.l_r,
+                l_f=spec.l_f, l_r=spec.l_r, grip_rows=self.road.circuit and spec.ev_a_lat_max is not None,
             ),
         )  # fmt: skip
         self.constraints = ConstraintGenerator(
@@ -224,8 +224,11 @@ class SMPCAgent(Agent):
             var = var + self.tv_filter.propagate_variance(n)
         t_pred = time.perf_counter()
 
-        road_at_tv = self.road.limits_along(prediction.mean[1:, 0]) if self.road.circuit else None
-        cons = self.constraints.generate(ev, ev_expected[1:, 0], prediction.mean, var, road_at_tv)
+        road_at_tv, reach_cap = None, None
+        if self.road.circuit:
+            road_at_tv = self.road.limits_along(prediction.mean[1:, 0])
+            reach_cap = self.road.lateral_reach(ev_expected, self.spec.dt)
+        cons = self.constraints.generate(ev, ev_expected[1:, 0], prediction.mean, var, road_at_tv, reach_cap)
         t_cons = time.perf_counter()
 
         self._stages = (

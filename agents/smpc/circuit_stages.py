@@ -23,6 +23,8 @@ GRIP_SHARE = 0.98
 """The plan's steering stays within this share of the grip's limit at the expected speed."""
 SPEED_SLACK = 0.5
 """[m/s] Headroom of the speed bound over the slowest speed the car can brake down to."""
+TERMINAL_HEADING = 0.06
+"""[rad] The plan's last heading lies within this of the curve's steady-state heading ``-alpha``."""
 ROAD_TOLERANCE = 0.005
 """[m] A rollout beyond a stage's road bound by more than this is re-solved tightened."""
 
@@ -49,13 +51,23 @@ class CircuitStages:
     delta_max: np.ndarray
     v_ref: np.ndarray
     u_ref: np.ndarray
+    grip_slope: np.ndarray
+    """``(N,)`` ``d delta_max / dv`` at ``v_bar``: the grip limit linearised in the speed (``<= 0``)."""
+    v_bar: np.ndarray
+    """``(N,)`` the expected speed at the start of stage ``k``, where ``delta_max[k]`` holds."""
+    phi_lo: np.ndarray
+    phi_hi: np.ndarray
+    """``(N,)`` bounds of the heading of ``xi_{k+1}``: unbounded but at the last stage, where the
+    heading must be within ``TERMINAL_HEADING`` of the one that holds the curve there (a plan that
+    ends pointing off the road at the grip limit has no way back after the horizon)."""
 
     def check(self, n: int) -> None:
         """Raise ``ValueError`` unless every array has the shape of horizon ``n`` and is finite
         where it must be (bounds may be ``inf``)."""
         shapes = {
             "a_d": (n, NX, NX), "b_d": (n, NX, NU), "c_d": (n, NX), "d_lo": (n,), "d_hi": (n,),
-            "v_max": (n,), "delta_max": (n,), "v_ref": (n,), "u_ref": (n, NU),
+            "v_max": (n,), "delta_max": (n,), "v_ref": (n,), "u_ref": (n, NU), "grip_slope": (n,),
+            "v_bar": (n,), "phi_lo": (n,), "phi_hi": (n,),
         }  # fmt: skip
         for name, shape in shapes.items():
             value = np.asarray(getattr(self, name))
@@ -63,7 +75,7 @@ class CircuitStages:
                 raise ValueError(f"CircuitStages.{name} must have shape {shape}, got {value.shape}")
             if np.any(np.isnan(value)):
                 raise ValueError(f"CircuitStages.{name} holds NaN")
-        for name in ("a_d", "b_d", "c_d", "v_ref", "u_ref"):
+        for name in ("a_d", "b_d", "c_d", "v_ref", "u_ref", "grip_slope", "v_bar"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ValueError(f"CircuitStages.{name} must be finite")
         if np.any(self.d_lo > self.d_hi) or np.any(self.v_max < 0.0) or np.any(self.delta_max < 0.0):
@@ -111,11 +123,19 @@ def circuit_stages(
         a = max(spec.ev_u_min[0], a - spec.ev_du_max[0])
         v = max(v + a * spec.dt, 0.0)
         reachable[k] = v
-    grip = np.array([road.grip_steering(float(expected[k, 3])) for k in range(n)]) * GRIP_SHARE
+    # On a curve the body holds its line at phi = -alpha (the velocity, not the body, follows the
+    # tangent): tan(alpha) = l_r / (l_f + l_r) tan(delta) with the steering that follows the curve.
+    hold = -np.arctan(spec.l_r / (spec.l_f + spec.l_r) * np.tan(road.steering_for(float(s_next[-1]))))
+    phi_lo, phi_hi = np.full(n, -np.inf), np.full(n, np.inf)
+    phi_lo[-1], phi_hi[-1] = hold - TERMINAL_HEADING, hold + TERMINAL_HEADING
+    v_bar = expected[:n, 3].copy()
+    grip = np.array([road.grip_steering(float(v)) for v in v_bar]) * GRIP_SHARE
+    slope = np.array([road.grip_slope(float(v)) for v in v_bar]) * GRIP_SHARE
     return CircuitStages(
         a_d=a_d, b_d=b_d, c_d=c_d, d_lo=d_lo, d_hi=d_hi,
         v_max=np.maximum(profile, reachable + SPEED_SLACK), delta_max=grip,
-        v_ref=np.minimum(profile, spec.ev_v_ref), u_ref=u_ref,
+        v_ref=np.minimum(profile, spec.ev_v_ref), u_ref=u_ref, grip_slope=slope, v_bar=v_bar,
+        phi_lo=phi_lo, phi_hi=phi_hi,
     )  # fmt: skip
 
 

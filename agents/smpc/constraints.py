@@ -202,6 +202,7 @@ class ConstraintGenerator:
         tv_mean: np.ndarray,
         tv_var: np.ndarray,
         road_at_tv: tuple[np.ndarray, np.ndarray] | None = None,
+        reach_cap: np.ndarray | None = None,
     ) -> ConstraintSet:
         """Rows for steps ``1..N``.
 
@@ -209,7 +210,9 @@ class ConstraintGenerator:
         steps ``1..N`` (its previous plan shifted), used only to decide where to level;
         ``tv_mean, tv_var (N+1, 4)``: predicted TV mean and variance at steps ``0..N``;
         ``road_at_tv``: on a circuit, the EV centre's limits ``(d_lo, d_hi)`` ``(N,)`` at the TV's
-        predicted ``x`` (the room beside it); ``None``: ``±d_max`` (the straight road).
+        predicted ``x`` (the room beside it); ``None``: ``±d_max`` (the straight road);
+        ``reach_cap (N,)``: on a circuit, the most the EV can move sideways by step ``k`` with the
+        grip a corner leaves it (``None``: ``lateral_reach`` per step, the straight road's).
 
         On a circuit the rows live in ``(s, d)``, where the rectangle stays a rectangle: in a
         corner of curvature ``κ`` a body at offset ``d`` really spans ``1/(1 - κ d)`` times its
@@ -218,6 +221,7 @@ class ConstraintGenerator:
         env checks collisions in world coordinates.
         """
         st, geo = self.tuning, self.geometry
+        self._reach_cap = reach_cap
         s0, d0, _, v0 = (float(z) for z in ev_state)
         n = len(tv_mean) - 1
         rect = safety_rectangle(v0, tv_mean[1:], tv_var[1:], st, geo)
@@ -277,7 +281,7 @@ class ConstraintGenerator:
                 # through the corner of the TV's *body* instead: get beside it, or stay behind
                 # it (the QP may brake for that).
                 still_to_go = sign * (corner_d[k] - d0)
-                reachable = still_to_go <= st.lateral_reach * (k + 1)
+                reachable = still_to_go <= self._reach(k)
                 if reachable or s_k >= body_corner_s[k] or s0 >= body_corner_s[k]:
                     levelled[k] = True
                     rows[k] = (-sign, 0.0, sign * corner_d[k])
@@ -314,7 +318,7 @@ class ConstraintGenerator:
         s0, d0, phi0 = float(ev_state[0]), float(ev_state[1]), float(ev_state[2])
         step_s = max(float(ev_s_pred[0]) - s0, 0.0)
         away = max(0.0, -sign * math.tan(phi0) * step_s)
-        reach = self.tuning.lateral_reach
+        reach = self._reach(0)
         if away <= reach:
             return True
         alongside = np.flatnonzero(ev_s_pred >= rect.center_x - rect.rear)
@@ -322,4 +326,11 @@ class ConstraintGenerator:
             return True
         k = int(alongside[0])
         still_to_go = sign * (float(rect.center_y[k] + sign * rect.half_width[k]) - d0)
-        return still_to_go + away <= reach * (k + 1)
+        return still_to_go + away <= self._reach(k)
+
+    def _reach(self, k: int) -> float:
+        """How far sideways the EV can get by step ``k + 1``: ``lateral_reach`` per step, capped on a
+        circuit by the grip left over (``reach_cap``)."""
+        reach = self.tuning.lateral_reach * (k + 1)
+        cap = getattr(self, "_reach_cap", None)
+        return reach if cap is None else min(reach, float(cap[min(k, len(cap) - 1)]))

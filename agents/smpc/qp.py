@@ -100,6 +100,8 @@ class VehicleLimits:
     """``(d_ref, phi_ref, v_ref)``."""
     l_f: float = 2.0
     l_r: float = 2.0
+    grip_rows: bool = False
+    """Circuits with grip: rows ``|delta_k| <= g_k + g'_k (v_k - v_bar_k)``, ``k >= 1`` (braking buys steering)."""
 
 
 @dataclass
@@ -223,6 +225,16 @@ class OvertakeQP:
                 prev = pat.entries(row + np.arange(NU), self.iu(k - 1) + np.arange(NU))
                 self._slot_fixed.append((prev, -np.ones(NU)))
             row += NU
+        # Grip rows (circuits): +-delta_k - g'_k v_k <= g_k - g'_k v_bar_k, k = 1..N-1.
+        self._grip_rows = row
+        self._slot_grip: list[slice] = []
+        if self.limits.grip_rows:
+            for k in range(1, n):
+                for sign in (1.0, -1.0):
+                    steer = pat.entries(np.array([row]), np.array([self.iu(k) + 1]))
+                    self._slot_fixed.append((steer, np.array([sign])))
+                    self._slot_grip.append(pat.entries(np.array([row]), np.array([self.ix(k) + 3])))
+                    row += 1
         # Collision rows: q_y d_k + q_x s_k - eps_k <= -q_t.
         self._col_rows = row
         self._slot_col: list[slice] = []
@@ -254,6 +266,8 @@ class OvertakeQP:
                 vals[slot] = (-stages.b_d[k]).ravel()
         for k, slot in enumerate(self._slot_col):
             vals[slot] = (rows[k, 0], rows[k, 1])
+        for i, slot in enumerate(self._slot_grip):  # rows k = 1..N-1, two each
+            vals[slot] = 0.0 if stages is None else -stages.grip_slope[1 + i // 2]
         return vals[self._perm]
 
     def _bounds(
@@ -293,10 +307,17 @@ class OvertakeQP:
                 d_lo, d_hi = np.maximum(d_lo, -road), np.minimum(d_hi, road)
             lo[b + 1 : b + self.n_x : NX], hi[b + 1 : b + self.n_x : NX] = d_lo, d_hi
             hi[b + 3 : b + self.n_x : NX] = stages.v_max
+            lo[b + 2 : b + self.n_x : NX], hi[b + 2 : b + self.n_x : NX] = stages.phi_lo, stages.phi_hi
             u_lo, u_hi = self.limits.u_min[1], self.limits.u_max[1]
             delta = b + self.n_x + 1
-            lo[delta : b + self.n_x + self.n_u : NU] = np.maximum(u_lo, -stages.delta_max)
-            hi[delta : b + self.n_x + self.n_u : NU] = np.minimum(u_hi, stages.delta_max)
+            # The grip: a bound on delta_0 (v_0 is data), rows for the later stages if there are any.
+            boxed = (
+                stages.delta_max
+                if not self._slot_grip
+                else np.r_[stages.delta_max[0], np.full(n - 1, np.inf)]
+            )
+            lo[delta : b + self.n_x + self.n_u : NU] = np.maximum(u_lo, -boxed)
+            hi[delta : b + self.n_x + self.n_u : NU] = np.minimum(u_hi, boxed)
         lo[b + self.n_x + self.n_u : b + self.n_var] = 0.0
         hi[b + self.n_x + self.n_u : b + self.n_var] = inf if self.tuning.soft_collision else 0.0
         du = np.asarray(self.limits.du_max)
@@ -307,6 +328,14 @@ class OvertakeQP:
         c = self._col_rows
         lo[c : c + n] = -inf
         hi[c : c + n] = -rows[:, 2]
+        if self._slot_grip:
+            g = self._grip_rows
+            lo[g : g + 2 * (n - 1)] = -inf
+            if stages is None:
+                hi[g : g + 2 * (n - 1)] = inf
+            else:
+                bound = stages.delta_max[1:] - stages.grip_slope[1:] * stages.v_bar[1:]
+                hi[g : g + 2 * (n - 1)] = np.repeat(bound, 2)
         return lo, hi
 
     # --- solving -------------------------------------------------------------------------
@@ -410,7 +439,7 @@ class OvertakeQP:
         # The box rows hold the inputs only to OSQP's tolerance: clip the tiny violations.
         inputs = np.clip(inputs, self.limits.u_min, self.limits.u_max)
         if stages is not None:
-            inputs[:, 1] = np.clip(inputs[:, 1], -stages.delta_max, stages.delta_max)
+            inputs[0, 1] = min(max(inputs[0, 1], -stages.delta_max[0]), stages.delta_max[0])
         states = np.vstack([xi_rel, z[: self.n_x].reshape(n, NX)])
         states[:, 0] += s0
         slack = np.maximum(z[self.n_x + self.n_u :], 0.0)

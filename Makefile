@@ -29,9 +29,11 @@ venv: $(STAMP)
 
 dev: $(DEV_STAMP)
 
-# The paper scenario with GP-SMPC (figures, video, summary), then a short benchmark table.
+# The paper scenario with GP-SMPC (figures, video, summary), one overtake at Monza (shots, frames,
+# lap overview, video), then a short benchmark table.
 demo: $(STAMP)
 	$(VENV)/bin/gp-overtake paper --out outputs/paper
+	$(VENV)/bin/gp-overtake paper --agent gp_smpc --family circuit_monza --seed 1 --out outputs/circuit
 	$(VENV)/bin/gp-overtake bench --families paper,blocking,multi_blocker,noisy --episodes 20 \
 		--out outputs/demo_bench --no-progress --overwrite
 

@@ -41,17 +41,21 @@ NEAR = 3.0
 """On a circuit the bodies are compared in world coordinates only when the cars are within
 ``NEAR`` car lengths of arc length (or passed each other within the step): a body at offset
 ``d`` in a corner of curvature ``κ`` spans ``1 / (1 - κ d)`` times its length in arc length."""
-_TV_WIDTH_WINDOW = 150.0
-"""Look-ahead [m] of the TV's lateral limit (a lateral manoeuvre settles within ~3 s)."""
+_TV_WIDTH_WINDOW = 600.0
+"""Look-ahead [m] of the TV's lateral limit: the lap it covers while a lateral manoeuvre its
+governor accepts settles (a full-width side change at ``|uy| <= 0.4`` takes ~10 s, at up to
+~55 m/s), so that a reference accepted against the limit stays on the road."""
 _TV_TOP_SPEED = 150.0
 """[m/s] The cap of the TV's speed table (above any configured TV speed)."""
+_MIN_DENOMINATOR = 0.05
+"""Floor of ``1 - κ d`` in :func:`bodies_collide`'s "far apart" shortcut (at most 20 x ``NEAR``)."""
 _CORNER_CURVATURE = 1.0 / 150.0
 """A stretch counts as a corner for the blocker when ``|κ|`` exceeds this [1/m]."""
 
 
 def _window_reduce(values: np.ndarray, window: int, fn: np.ufunc) -> np.ndarray:
     """``fn`` over ``values[i : i + window]`` for every ``i``, periodic (a lap)."""
-    extended = np.concatenate([values, values[: window + 1]])
+    extended = np.resize(values, len(values) + window + 1)  # periodic, also for a window > lap
     view = np.lib.stride_tricks.sliding_window_view(extended, window + 1)[: len(values)]
     return fn.reduce(view, axis=1)
 
@@ -64,6 +68,7 @@ class CircuitRoad:
     ds: float
     length: float
     veh_half_width: float
+    max_kappa: float
     tv_speed_table: list[float]
     tv_half_width_table: list[float]
     corner_table: list[float]
@@ -132,6 +137,15 @@ class CircuitRoad:
         phi = math.atan2(vy, along) if (along != 0.0 or vy != 0.0) else 0.0
         return self.ev_pose_world(x, y, phi)
 
+    def bodies_overlap(
+        self, ev_pose: tuple[float, ...], tv_state: tuple[float, ...], length: float, width: float
+    ) -> bool:
+        """Do the bodies of an EV pose ``(s, d, φ)`` and a TV state ``(x, vx, y, vy)`` overlap
+        in world coordinates?"""
+        ev = self.ev_pose_world(ev_pose[0], ev_pose[1], ev_pose[2])
+        tv = self.tv_pose_world((tv_state[0], tv_state[1], tv_state[2], tv_state[3]))
+        return rectangles_overlap(ev, tv, length, width)
+
     def preview(self, s: float, count: int, spacing: float) -> list[float]:
         """``κ`` at ``s + spacing * (1..count)``."""
         kappa = self.track.kappa_at
@@ -160,7 +174,7 @@ def _build(
     half_window = _window_reduce(half, max(int(_TV_WIDTH_WINDOW / track.ds), 1), np.minimum)
     # The sharpest corner ahead: the signed κ where |κ| peaks over the look-ahead window.
     window = max(int(corner_lookahead / track.ds), 1)
-    extended = np.concatenate([kappa, kappa[: window + 1]])
+    extended = np.resize(kappa, len(kappa) + window + 1)
     view = np.lib.stride_tricks.sliding_window_view(extended, window + 1)[: len(kappa)]
     peak = view[np.arange(len(kappa)), np.argmax(np.abs(view), axis=1)]
     corner = np.where(np.abs(peak) >= _CORNER_CURVATURE, peak, 0.0)
@@ -169,6 +183,7 @@ def _build(
         ds=track.ds,
         length=track.length,
         veh_half_width=veh_width / 2.0,
+        max_kappa=track.max_curvature,
         tv_speed_table=speed.tolist(),
         tv_half_width_table=np.maximum(half_window, 0.0).tolist(),
         corner_table=corner.tolist(),
@@ -192,7 +207,10 @@ def bodies_collide(
 ) -> bool:
     """Do the bodies overlap at the end of the step, or swept within it, in world coordinates?"""
     gap_before, gap = ev_before[0] - tv_before[0], ev[0] - tv[0]
-    near = NEAR * length
+    # At offset d an arc length Δs spans (1 - κ d) Δs of road: near the centre of curvature
+    # (inside a tight corner) the bodies may touch further apart than NEAR lengths in s.
+    den = 1.0 - road.max_kappa * max(abs(ev[1]), abs(tv[2]), abs(ev_before[1]), abs(tv_before[2]))
+    near = NEAR * length / max(den, _MIN_DENOMINATOR)
     if min(abs(gap_before), abs(gap)) > near and (gap_before > 0.0) == (gap > 0.0):
         return False  # far apart along the lap all step long
     ev_now, tv_now = road.ev_pose_world(*ev[:3]), road.tv_pose_world(tv)

@@ -312,7 +312,11 @@ class OvertakeConfig:
         out = dataclasses.asdict(self)
         return out
 
-    def check_start(self, limits: Callable[[float], tuple[float, float]] | None = None) -> None:
+    def check_start(
+        self,
+        limits: Callable[[float], tuple[float, float]] | None = None,
+        bodies_overlap: Callable[[tuple[float, ...], tuple[float, ...]], bool] | None = None,
+    ) -> None:
         """Raise :class:`ConfigError` naming every contradiction of the start state.
 
         The EV (``ev_init``) and the TV (``tv_init``) must start on the road (``|d|, |y| <=
@@ -339,7 +343,13 @@ class OvertakeConfig:
                     )
         if x < s:
             problems.append(f"the TV starts behind the EV: tv_init x = {x:g} < ev_init s = {s:g}")
-        if rectangles_overlap((s, d, phi), tv_pose(self.tv_init), self.veh_length, self.veh_width):
+        if bodies_overlap is None:  # the straight road: the rectangles in (s, d)
+            ev_pose, tv_body = (s, d, phi), tv_pose(self.tv_init)
+            overlap = rectangles_overlap(ev_pose, tv_body, self.veh_length, self.veh_width)
+        else:  # a circuit: the bodies where they are (EV pose, TV state at their arc lengths)
+            start = self.track_start or 0.0
+            overlap = bodies_overlap((start + s, d, phi), (start + x, *self.tv_init[1:]))
+        if overlap:
             problems.append(
                 f"the TV overlaps the EV at the start: ev_init (s, d, phi) = ({s:g}, {d:g}, {phi:g}), "
                 f"tv_init (x, y) = ({x:g}, {y:g}), vehicles {self.veh_length:g} x {self.veh_width:g} m"

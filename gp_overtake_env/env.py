@@ -242,7 +242,13 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
             cfg = cfg.replace(track_start=float(self.np_random.uniform(0.0, road.length)))
         if self._randomizer is not None or road is not None:
             try:
-                cfg.check_start(None if road is None else road.ev_limits)
+                if road is None:
+                    cfg.check_start()
+                else:  # on a circuit: the local widths, and the bodies where they really are
+                    length, width = cfg.veh_length, cfg.veh_width
+                    cfg.check_start(
+                        road.ev_limits, lambda ev, tv: road.bodies_overlap(ev, tv, length, width)
+                    )
             except ConfigError as exc:
                 cause = "a bug in the preset's randomiser"
                 if self._user_keys:

@@ -207,16 +207,9 @@ class TVBehavior:
         road = self.road
         if road is None:
             return
-        # The speed feedback is a first-order lag (time constant 1/|K_vx|): read at x alone, a
-        # 6 m/s² braking ramp is tracked 6/0.55 = 11 m/s too fast and the TV takes corners at twice
-        # its grip. The lowest profile speed over twice that time ahead brings it to the corner
-        # near the profile's speed, and the minimum keeps it from speeding up before the exit
-        # (measured, 20 seeds: peak v²|κ| 14 m/s² median, 22 at most, for tv_a_lat_max = 11).
-        gain = abs(self.config.tv_gain[0][1])
-        preview = 2.0 * max(vx, 0.0) / gain if gain > 0.0 else 0.0
-        speed = road.tv_speed
-        lowest = min(speed(x), speed(x + 0.25 * preview), speed(x + 0.5 * preview), speed(x + preview))
-        self.vx_ref = min(self.top_speed, lowest)
+        # The speed loop lags a braking ramp by ~a_brake / |K_vx| (11 m/s); control() adds a
+        # feed-forward of the profile along the next step, so the reference is the profile here.
+        self.vx_ref = min(self.top_speed, road.tv_speed(x))
         self.d_max = road.tv_half_width(x)
         self.y_limit = max(self.d_max - self.config.tv_road_margin, 0.0)
         self.governed.vx_ref, self.governed.limit = self.vx_ref, self.d_max
@@ -228,7 +221,15 @@ class TVBehavior:
         self.step_count += 1
         cfg = self.config
         ref = (tv_state[0], self.vx_ref, self.y_ref, 0.0)
-        return tv_feedback(tv_state, ref, cfg.tv_gain, cfg.tv_u_min, cfg.tv_u_max)
+        ux, uy = tv_feedback(tv_state, ref, cfg.tv_gain, cfg.tv_u_min, cfg.tv_u_max)
+        road = self.road
+        if road is not None:
+            # Feed-forward of the profile over the coming step: with the P loop alone the TV
+            # lags a 6 m/s² braking ramp by 6 / 0.55 = 11 m/s and corners far above its grip.
+            x, vx = tv_state[0], tv_state[1]
+            ahead = min(self.top_speed, road.tv_speed(x + vx * cfg.dt))
+            ux = min(max(ux + (ahead - self.vx_ref) / cfg.dt, cfg.tv_u_min[0]), cfg.tv_u_max[0])
+        return ux, uy
 
 
 class PaperBlocker(TVBehavior):

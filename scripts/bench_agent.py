@@ -12,6 +12,13 @@ BLAS run on one thread (:func:`agents.threads.limit_threads`).
 
     python scripts/bench_agent.py            # the table for the README
     python scripts/bench_agent.py --quick    # fewer episodes
+    python scripts/bench_agent.py --scenario circuit --track Monza   # on a circuit (SPEC §9)
+    python scripts/bench_agent.py --scenario circuit --only-target   # n=200, M=50 only
+
+On a circuit (``--scenario circuit``, seeded circuits and starts, or ``--track NAME`` to fix the
+track) the GP is pre-filled from GP-SMPC episodes on that same scenario instead of ``random``,
+and the controller is timed there; the target (n = 200, M = 50: median <= 5 ms, p99 <= 10 ms)
+is the same. ``--track`` alone implies ``--scenario circuit``.
 """
 
 from __future__ import annotations
@@ -54,9 +61,16 @@ class PrefilledGPSMPC(GPSMPCAgent):
             self.gp_predictor.gp.add(x, y)
 
 
-def record_transitions(count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """GP data points from GP-SMPC episodes on the ``random`` preset (residuals of its prior)."""
-    env = gym.make("Overtake-v0", scenario="random")
+def make_env(scenario: str, track: str | None) -> gym.Env:
+    return gym.make("Overtake-v0", scenario=scenario, config={} if track is None else {"track": track})
+
+
+def record_transitions(
+    count: int, seed: int, scenario: str = "random", track: str | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """GP data points from GP-SMPC episodes on ``scenario`` (``random``: the straight road's
+    default), as residuals of its prior."""
+    env = make_env(scenario, track)
     agent = PrefilledGPSMPC(env, n_samples=5)
     prior = agent.gp_predictor.prior
     xs: list[np.ndarray] = []
@@ -75,8 +89,16 @@ def record_transitions(count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(xs[:count]), np.array(ys[:count])
 
 
-def bench(n: int, m: int, data: tuple[np.ndarray, np.ndarray], episodes: int, naive_steps: int) -> dict:
-    env = gym.make("Overtake-v0", scenario="paper")
+def bench(
+    n: int,
+    m: int,
+    data: tuple[np.ndarray, np.ndarray],
+    episodes: int,
+    naive_steps: int,
+    scenario: str = "paper",
+    track: str | None = None,
+) -> dict:
+    env = make_env(scenario, track)
     agent = PrefilledGPSMPC(env, n_samples=m, capacity=n)
     agent.prefill = data
     times: dict[str, list[float]] = {phase: [] for phase in PHASES}
@@ -129,19 +151,36 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--naive-steps", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="3 episodes per configuration")
+    parser.add_argument(
+        "--scenario", help="the scenario the controller is timed on (default: paper; circuit with --track)"
+    )
+    parser.add_argument("--track", help="config track: a shipped circuit, 'procedural:SEED' or a CSV path")
+    parser.add_argument("--only-target", action="store_true", help="only the target row, n=200, M=50")
     parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args(argv)
     episodes = 3 if args.quick else args.episodes
+    scenario = args.scenario or ("paper" if args.track is None else "circuit")
+    configs = [(200, 50)] if args.only_target else list(CONFIGS)
+    # The GP's data come from the same road: the straight road's random preset, or the circuit.
+    probe = make_env(scenario, args.track)
+    probe.reset(seed=0)
+    on_circuit = bool(probe.unwrapped.config.on_circuit)  # type: ignore[attr-defined]
+    probe.close()
+    record_scenario = scenario if on_circuit else "random"
 
     import torch  # noqa: F401  (the GP fit uses it: loaded first so that limit_threads covers it)
 
     with limit_threads(1):
-        data = record_transitions(max(n for n, _ in CONFIGS), seed=1000)
-        results = [bench(n, m, (data[0][:n], data[1][:n]), episodes, args.naive_steps) for n, m in CONFIGS]
+        data = record_transitions(max(n for n, _ in configs), 1000, record_scenario, args.track)
+        results = [
+            bench(n, m, (data[0][:n], data[1][:n]), episodes, args.naive_steps, scenario, args.track)
+            for n, m in configs
+        ]
 
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, 1 thread")  # fmt: skip
-    print(f"GP-SMPC per control step on the paper scenario, N = 10, {episodes} episodes per row [ms]\n")
+    where = f"the {scenario} scenario" + ("" if args.track is None else f", track {args.track}")
+    print(f"GP-SMPC per control step on {where}, N = 10, {episodes} episodes per row [ms]\n")
     header = (
         "| n | M | " + " | ".join(f"{p} med / p95 / p99" for p in PHASES) + " | naive / batched sampler |"
     )

@@ -15,6 +15,13 @@ and the ratio of medians to highway-fast-v0, plus the machine. Exits with status
 
     python scripts/bench_env.py                      # 20k steps each of ours, 500 of highway
     python scripts/bench_env.py --steps 5000 --json bench.json
+    python scripts/bench_env.py --scenario circuit   # on the seeded real circuits (SPEC §9)
+    python scripts/bench_env.py --scenario circuit --track Monza
+
+On a circuit (``--scenario circuit`` or ``--track NAME``) it also checks the circuit target, a
+median step time (unwrapped) of at most ``--circuit-target-us`` (50 µs), and exits with status 1
+if it is not met either. ``--track`` alone races the ``circuit`` preset on that track (the
+straight-road presets' starts need not fit a narrower circuit).
 """
 
 from __future__ import annotations
@@ -96,7 +103,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--steps", type=int, default=20_000, help="steps of Overtake-v0 per variant")
     parser.add_argument("--highway-steps", type=int, default=500, help="steps of highway-fast-v0")
-    parser.add_argument("--scenario", default="random", help="Overtake-v0 scenario preset")
+    parser.add_argument(
+        "--scenario", help="Overtake-v0 scenario preset (default: random; circuit with --track)"
+    )
+    parser.add_argument(
+        "--track",
+        help="config track: a shipped circuit, 'procedural:SEED' or a CSV path (default: the preset's)",
+    )
+    parser.add_argument(
+        "--circuit-target-us",
+        type=float,
+        default=50.0,
+        help="on a circuit: required median step time [us], unwrapped",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--min-ratio", type=float, default=300.0, help="required speed-up (medians), unwrapped"
@@ -104,13 +123,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args(argv)
 
+    if args.scenario is None:
+        args.scenario = "random" if args.track is None else "circuit"
     import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
 
-    def ours_unwrapped() -> gym.Env:
-        return gym.make("Overtake-v0", scenario=args.scenario).unwrapped
+    config: dict[str, Any] = {} if args.track is None else {"track": args.track}
 
     def ours_wrapped() -> gym.Env:
-        return gym.make("Overtake-v0", scenario=args.scenario)
+        return gym.make("Overtake-v0", scenario=args.scenario, config=config)
+
+    def ours_unwrapped() -> gym.Env:
+        return ours_wrapped().unwrapped
+
+    probe = ours_unwrapped()
+    probe.reset(seed=args.seed)  # a preset may draw the track at reset
+    on_circuit = bool(probe.config.on_circuit)  # type: ignore[attr-defined]
+    probe.close()
 
     def highway() -> gym.Env:
         import highway_env  # noqa: F401  (registers highway-fast-v0)
@@ -135,9 +163,8 @@ def main(argv: list[str] | None = None) -> int:
     ref = results["highway-fast-v0 (gym.make)"]["median_s"]
     info = machine()
     print("machine: " + ", ".join(f"{k}={v}" for k, v in info.items()))
-    print(
-        f"scenario: {args.scenario}, random actions (seed {args.seed}), auto-reset; per-step times exclude resets"
-    )
+    where = args.scenario if args.track is None else f"{args.scenario}, track {args.track}"
+    print(f"scenario: {where}, random actions (seed {args.seed}), auto-reset; per-step times exclude resets")
     header = f"{'env':<28} {'steps':>7} {'episodes':>8} {'median':>11} {'p95':>11} {'steps/s':>10} {'x highway':>10}"
     print(header)
     print("-" * len(header))
@@ -151,11 +178,19 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"Overtake-v0 unwrapped is {ratio:.0f}x faster than highway-fast-v0 (median); required >= {args.min_ratio:.0f}x: {'PASS' if ok else 'FAIL'}"
     )
+    summary: dict[str, Any] = {"machine": info, "scenario": args.scenario, "results": results, "ratio": ratio}
+    if on_circuit:
+        median_us = results["Overtake-v0 (unwrapped)"]["median_s"] * 1e6
+        circuit_ok = median_us <= args.circuit_target_us
+        print(
+            f"on a circuit: median step {median_us:.1f} us (unwrapped); required <= {args.circuit_target_us:g} us: "
+            f"{'PASS' if circuit_ok else 'FAIL'}"
+        )
+        summary.update(track=args.track, circuit_median_us=median_us, circuit_target_met=circuit_ok)
+        ok = ok and circuit_ok
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(
-                {"machine": info, "scenario": args.scenario, "results": results, "ratio": ratio}, fh, indent=2
-            )
+            json.dump(summary, fh, indent=2)
     return 0 if ok else 1
 
 

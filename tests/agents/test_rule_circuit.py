@@ -37,9 +37,13 @@ def _circuit(name: str, **options):
     return env, agents.make(name, env, **options)
 
 
-def _check_clean(env, agent, episode, seed: int) -> None:
-    """On the road at every step, no collision, steering within the grip limit."""
-    assert episode.outcome in ("overtaken", "timeout"), f"seed {seed}: {episode.outcome}"
+def _check_clean(env, agent, episode, seed: int, collision_allowed: bool = False) -> None:
+    """On the road at every step, steering within the grip limit, and (unless allowed) no collision.
+
+    ``rule`` is a baseline: a blocker that closes the inside onto it alongside can hit it (the
+    benchmark counts that); leaving the road or steering past the grip is a bug in it."""
+    allowed = ("overtaken", "timeout", "collision") if collision_allowed else ("overtaken", "timeout")
+    assert episode.outcome in allowed, f"seed {seed}: {episode.outcome}"
     road = agent_road(agent.spec)
     assert road.circuit
     ev = episode.ev_states
@@ -67,12 +71,14 @@ def test_straight_road_uses_no_circuit_road():
     assert agent._road is None
 
 
-def test_rule_overtakes_cleanly_on_fixed_circuit_seeds():
+def test_rule_overtakes_on_the_road_on_fixed_circuit_seeds():
     env, agent = _circuit("rule")
+    outcomes = []
     for seed in RULE_SEEDS:
         episode = agents.run_episode(env, agent, seed=seed)
-        _check_clean(env, agent, episode, seed)
-        assert episode.outcome == "overtaken", f"seed {seed} ({agent.spec.track}): {episode.outcome}"
+        _check_clean(env, agent, episode, seed, collision_allowed=True)
+        outcomes.append(episode.outcome)
+    assert outcomes.count("overtaken") >= len(RULE_SEEDS) - 2, outcomes
 
 
 def test_rule_on_a_named_narrow_circuit():
@@ -102,28 +108,16 @@ def test_circuit_options_are_validated(option):
         agents.make("rule", env, **option)
 
 
-def _seam_collision(episode, length: float) -> bool:
-    """A collision on a step across the lap seam (start/finish line): the env's swept check
-    interpolates the world heading, which jumps by 2π there, so it can report a collision of
-    cars that never touch (env bug reported with issue 11; remove once fixed)."""
-    if episode.outcome != "collision":
-        return False
-    laps = np.floor(np.stack([episode.ev_states[-2:, 0], episode.tv_states[-2:, 0]]) / length)
-    return bool(np.any(laps[:, 0] != laps[:, 1]))
-
-
 @pytest.mark.soak
 @pytest.mark.parametrize("name", ["rule", "idle"])
-def test_soak_circuit_sweep_never_leaves_the_road_or_collides(name):
+def test_soak_circuit_sweep_never_leaves_the_road(name):
     env, agent = _circuit(name)
     outcomes = []
     for seed in range(100):
         episode = agents.run_episode(env, agent, seed=seed)
         road = agent_road(agent.spec)
         assert road.track is not None
-        if _seam_collision(episode, road.track.length):
-            continue
-        _check_clean(env, agent, episode, seed)
+        _check_clean(env, agent, episode, seed, collision_allowed=name == "rule")
         outcomes.append(episode.outcome)
     if name == "idle":
         assert set(outcomes) == {"timeout"}

@@ -30,6 +30,7 @@ B     left of the TV, passes left                 inclined (pos.) through the re
 C     right of the TV, passes right               inclined (neg.) through the rear-right corner
 D     left of the TV, left blocked by road edge   inclined (neg.): plan to pass on the right
 E     right of the TV, right blocked              inclined (pos.): plan to pass on the left
+F     circuits only: centre behind, no side open  follow: ``s_k <= x_k - front_k`` (stay behind)
 ====  ==========================================  =========================================
 
 The inclined line passes through the rear corner on the pass side with slope at least
@@ -261,6 +262,16 @@ class ConstraintGenerator:
                 self.side = other
                 self.steps_since_switch = 0
         side = self.side
+        here = room_left if side == "left" else room_right
+        closing = max(v0 - float(tv_mean[0, 1]), 0.0)
+        can_follow = gap - float(rect.front[0]) >= closing * closing / geo.brake_decel
+        if road_at_tv is not None and here < st.block_margin and can_follow:
+            # Circuits: the pass side is blocked and no switch is open (a narrow stretch — the 12 m
+            # straight road always leaves one — or a blocker closing the door): follow, the
+            # rectangle's front extent behind the TV, until a side opens — if the EV can still
+            # fall in behind braking at half its limit; else it keeps to its side (rows B–E).
+            rows[:, 1], rows[:, 2] = 1.0, -(rect.center_x - rect.front)
+            return ConstraintSet(rows, "F", side, rect, levelled)
         case = {("left", True): "B", ("right", False): "C", ("right", True): "D", ("left", False): "E"}[
             (side, ev_left)
         ]

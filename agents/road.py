@@ -26,6 +26,11 @@ GRIP_MARGIN = 0.97
 _FULL_LOCK = 1.5
 """[rad] Steering beyond this is no steering a car has (and tan would blow up)."""
 BRAKE_SHARE = 0.8
+OPPONENT_GRIP = 0.75
+"""The opponent's assumed lateral grip, as a share of the car's own (a prior: the team does not
+know the other car; a constant-speed prediction through a corner is the worse guess)."""
+OPPONENT_BRAKE = 6.0
+"""[m/s²] The opponent's assumed braking ahead of corners."""
 """...and this share of its braking (leaving room to react to the opponent)."""
 
 
@@ -38,6 +43,7 @@ class AgentRoad:
         self.d_max = spec.d_max
         self.track = None
         self._speed: list[float] = []
+        self._opponent_speed: list[float] = []
         if self.circuit:
             from gp_overtake_env.tracks import load  # lazy: only a circuit needs the data
 
@@ -48,6 +54,12 @@ class AgentRoad:
                 self._speed = grip_speed_profile(
                     kappa, track.ds, a_lat, -BRAKE_SHARE * spec.ev_u_min[0], max(spec.ev_u_max[0], 1e-3),
                     max(spec.ev_v_ref, 1e-3), closed=True,
+                ).tolist()  # fmt: skip
+                # What the car believes of an opponent's corner speeds: a race car with
+                # OPPONENT_GRIP of its own grip, braking at OPPONENT_BRAKE (see brake_for_corners).
+                self._opponent_speed = grip_speed_profile(
+                    kappa, track.ds, OPPONENT_GRIP * spec.ev_a_lat_max, OPPONENT_BRAKE, 10.0,
+                    150.0, closed=True,
                 ).tolist()  # fmt: skip
             # dκ/ds by central differences of the table (the QP's linearisation needs it).
             self._dkappa = ((np.roll(kappa, -1) - np.roll(kappa, 1)) / (2.0 * track.ds)).tolist()
@@ -153,6 +165,30 @@ class AgentRoad:
         table = self._speed
         n = len(table)
         return table[i % n] + (u - i) * (table[(i + 1) % n] - table[i % n])
+
+    def brake_for_corners(self, tv_state: np.ndarray, n: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(dx, dvx)`` ``(n+1,)``: how a TV that must make the corners ahead departs from constant speed.
+
+        Its speed follows ``min(vx, max(v_corner(x), vx - OPPONENT_BRAKE dt))`` step by step,
+        ``v_corner`` the assumed opponent's grip-limited profile; the offsets are against the
+        constant-velocity path from the same state (zero on the straight road or without grip).
+        """
+        dx, dvx = np.zeros(n + 1), np.zeros(n + 1)
+        if not self._opponent_speed or self.track is None:
+            return dx, dvx
+        track, table = self.track, self._opponent_speed
+        x, vx = float(tv_state[0]), float(tv_state[1])
+        x_cv = x
+        for k in range(1, n + 1):
+            u = (x % track.length) / track.ds
+            i = int(u)
+            cap = table[i % len(table)] + (u - i) * (table[(i + 1) % len(table)] - table[i % len(table)])
+            v_next = min(vx, max(cap, vx - OPPONENT_BRAKE * dt))
+            x += 0.5 * dt * (vx + v_next)
+            vx = v_next
+            x_cv += dt * float(tv_state[1])
+            dx[k], dvx[k] = x - x_cv, vx - float(tv_state[1])
+        return dx, dvx
 
     def steering_for(self, s: float) -> float:
         """The steering that follows the centre line's curvature at ``s``: ``tan delta = κ (l_f + l_r)``."""

@@ -53,6 +53,7 @@ from agents.smpc.predictors import (
     FixedGaussianPredictor,
     GPPredictor,
     TVPredictor,
+    shift_longitudinally,
 )
 from agents.smpc.qp import OvertakeQP, QPResult, VehicleLimits
 from agents.spec import ControllerSpec
@@ -219,6 +220,9 @@ class SMPCAgent(Agent):
         self.predictor.observe(ev, tv)
         ev_expected = self._expected_ev_states(ev)
         prediction = self.predictor.predict(tv, self._predictor_ev_plan(ev, ev_expected))
+        if self.road.circuit:  # the TV brakes for the corners ahead: no prediction knows the track
+            dx, dvx = self.road.brake_for_corners(tv, n, self.spec.dt)
+            prediction = shift_longitudinally(prediction, dx, dvx)
         var = prediction.var
         if self.tv_filter is not None:
             var = var + self.tv_filter.propagate_variance(n)

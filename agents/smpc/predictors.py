@@ -72,6 +72,20 @@ class TVPredictor(ABC):
         return np.array(out)
 
 
+def shift_longitudinally(prediction: TVPrediction, dx: np.ndarray, dvx: np.ndarray) -> TVPrediction:
+    """The prediction with ``dx``, ``dvx`` ``(N+1,)`` added to every trajectory's ``x`` and ``vx``
+    (a deterministic change of the TV's longitudinal motion: the variance is unchanged)."""
+    mean = prediction.mean.copy()
+    mean[:, 0] += dx
+    mean[:, 1] += dvx
+    samples = prediction.samples
+    if samples is not None:
+        samples = samples.copy()
+        samples[:, :, 0] += dx
+        samples[:, :, 1] += dvx
+    return TVPrediction(mean=mean, var=prediction.var, samples=samples)
+
+
 class ConstantVelocityPredictor(TVPredictor):
     """Deterministic constant-velocity TV prediction (variance 0)."""
 

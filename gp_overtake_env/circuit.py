@@ -152,7 +152,7 @@ class CircuitRoad:
         return [kappa(s + spacing * (i + 1)) for i in range(count)]
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=32)
 def _build(
     track_name: str,
     veh_width: float,

@@ -246,9 +246,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
                     cfg.check_start()
                 else:  # on a circuit: the local widths, and the bodies where they really are
                     length, width = cfg.veh_length, cfg.veh_width
-                    cfg.check_start(
-                        road.ev_limits, lambda ev, tv: road.bodies_overlap(ev, tv, length, width)
-                    )
+                    cfg.check_start(road.ev_limits, lambda ev, tv: road.bodies_overlap(ev, tv, length, width))
             except ConfigError as exc:
                 cause = "a bug in the preset's randomiser"
                 if self._user_keys:

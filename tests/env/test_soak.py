@@ -41,7 +41,12 @@ def _episode(env, seed, rng, driver):
         obs, reward, terminated, truncated, info = env.step(policy(obs))
         steps += 1
         assert np.isfinite(reward)
-        assert abs(info["tv_state"][2]) <= d_max, (seed, steps, "TV off the road")
+        road = env.unwrapped.road  # on a circuit the local widths bound it, not road_width
+        if road is None:
+            assert abs(info["tv_state"][2]) <= d_max, (seed, steps, "TV off the road")
+        else:
+            lo, hi = road.ev_limits(info["tv_state"][0])
+            assert lo <= info["tv_state"][2] <= hi, (seed, steps, "TV off the road")
         if terminated:
             assert info["collision"] or info["off_road"] or info["overtaken"]
         if terminated or truncated:

@@ -58,7 +58,7 @@ class AgentRoad:
                 # What the car believes of an opponent's corner speeds: a race car with
                 # OPPONENT_GRIP of its own grip, braking at OPPONENT_BRAKE (see brake_for_corners).
                 self._opponent_speed = grip_speed_profile(
-                    kappa, track.ds, OPPONENT_GRIP * spec.ev_a_lat_max, OPPONENT_BRAKE, 10.0,
+                    kappa, track.ds, OPPONENT_GRIP * float(spec.ev_a_lat_max or 0.0), OPPONENT_BRAKE, 10.0,
                     150.0, closed=True,
                 ).tolist()  # fmt: skip
             # dκ/ds by central differences of the table (the QP's linearisation needs it).

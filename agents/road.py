@@ -19,7 +19,12 @@ import numpy as np
 
 from agents.spec import ControllerSpec
 from gp_overtake_env.dynamics import ev_advance
-from gp_overtake_env.frenet import ev_advance_frenet, grip_speed_profile, steering_limit_for_grip
+from gp_overtake_env.frenet import (
+    ev_advance_frenet,
+    grip_speed_profile,
+    periodic_lerp,
+    steering_limit_for_grip,
+)
 
 GRIP_MARGIN = 0.97
 """The speed profile plans with this share of the car's grip (the rest absorbs the linearisation)."""
@@ -148,23 +153,13 @@ class AgentRoad:
     def dkappa(self, s: float) -> float:
         if self.track is None:
             return 0.0
-        track = self.track
-        u = (s % track.length) / track.ds
-        i = int(u)
-        table = self._dkappa
-        n = len(table)
-        return table[i % n] + (u - i) * (table[(i + 1) % n] - table[i % n])
+        return periodic_lerp(self._dkappa, self.track.ds, self.track.length, s)
 
     def speed_limit(self, s: float) -> float:
         """The car's grip-limited speed at ``s`` (``ev_v_ref`` on the straight road or without grip)."""
         if not self._speed or self.track is None:
             return self.spec.ev_v_ref
-        track = self.track
-        u = (s % track.length) / track.ds
-        i = int(u)
-        table = self._speed
-        n = len(table)
-        return table[i % n] + (u - i) * (table[(i + 1) % n] - table[i % n])
+        return periodic_lerp(self._speed, self.track.ds, self.track.length, s)
 
     def brake_for_corners(self, tv_state: np.ndarray, n: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """``(dx, dvx)`` ``(n+1,)``: how a TV that must make the corners ahead departs from constant speed.
@@ -180,9 +175,7 @@ class AgentRoad:
         x, vx = float(tv_state[0]), float(tv_state[1])
         x_cv = x
         for k in range(1, n + 1):
-            u = (x % track.length) / track.ds
-            i = int(u)
-            cap = table[i % len(table)] + (u - i) * (table[(i + 1) % len(table)] - table[i % len(table)])
+            cap = periodic_lerp(table, track.ds, track.length, x)
             v_next = min(vx, max(cap, vx - OPPONENT_BRAKE * dt))
             x += 0.5 * dt * (vx + v_next)
             vx = v_next

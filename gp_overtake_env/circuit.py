@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gp_overtake_env.dynamics import wrap_angle
-from gp_overtake_env.frenet import grip_speed_profile
+from gp_overtake_env.frenet import grip_speed_profile, periodic_lerp
 from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap
 
 if TYPE_CHECKING:  # the track data are loaded only for a circuit
@@ -94,12 +94,6 @@ class CircuitRoad:
         i = int(u)
         return i, u - i
 
-    def _lookup(self, table: list[float], s: float) -> float:
-        i, f = self._index(s)
-        n = len(table)
-        a = table[i % n]
-        return a + f * (table[(i + 1) % n] - a)
-
     def kappa(self, s: float) -> float:
         """``κ(s)`` [1/m], positive turning left."""
         return self.track.kappa_at(s)
@@ -112,7 +106,7 @@ class CircuitRoad:
 
     def tv_speed(self, x: float) -> float:
         """The TV's grip-limited speed reference at ``x`` [m/s]."""
-        return self._lookup(self.tv_speed_table, x)
+        return periodic_lerp(self.tv_speed_table, self.ds, self.length, x)
 
     def tv_half_width(self, x: float) -> float:
         """The TV's symmetric lateral limit at ``x``: narrowest smaller side over the window ahead."""

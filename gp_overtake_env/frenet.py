@@ -315,3 +315,16 @@ def speed_at(profile: Sequence[float] | np.ndarray, ds: float, s: float, length:
     t = (x - i * ds) / span if span > 0.0 else 0.0
     t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)  # float rounding at the segment ends
     return float(v0 + t * (v1 - v0))
+
+
+def periodic_lerp(table: Sequence[float], ds: float, length: float, s: float) -> float:
+    """``table`` (a lap's values every ``ds``, ``len(table) * ds == length``) at arc length ``s``.
+
+    Linear between nodes, periodic in ``length``; the hot-path look-up of the env's and the
+    agents' circuit tables (a plain list; :func:`speed_at` also takes a shorter last segment).
+    """
+    u = (s % length) / ds
+    i = int(u)
+    n = len(table)
+    a = table[i % n]
+    return a + (u - i) * (table[(i + 1) % n] - a)

@@ -57,7 +57,6 @@ def solo_lap(agent_name: str, track_name: str) -> tuple[float, str, float]:
     import agents
 
     cfg = solo_lap_config(track_name)
-    track = load(track_name)
     dt = cfg["dt"]
     assert isinstance(dt, float)
     steps = int(math.ceil(2.0 * grip_lap_time(track_name) / dt))
@@ -76,7 +75,6 @@ def solo_lap(agent_name: str, track_name: str) -> tuple[float, str, float]:
         if terminated or truncated:
             outcome = "off_road" if info["off_road"] else "collision" if info["collision"] else "timeout"
             return math.nan, outcome, elapsed / max(info["step"], 1) * 1e3
-    del track
     return math.nan, "timeout", elapsed / steps * 1e3
 
 

@@ -248,5 +248,9 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     (args.out / "summary.md").write_text(summary_markdown(summary))
     print(f"{args.agent} on {where} (seed {args.seed})")
     print(summary_markdown(summary))
-    print(f"figures: {args.out / 'shots.png'}, {args.out / 'states.png'}" + (f", {video}" if video else ""))
+    extra = [summary["figures"][k] for k in ("frames", "overview") if k in summary["figures"]]
+    print(
+        f"figures: {', '.join([str(args.out / 'shots.png'), str(args.out / 'states.png'), *extra])}"
+        + (f", {video}" if video else "")
+    )
     return 0 if summary["outcome"] == "overtaken" else 1

@@ -93,8 +93,10 @@ def record_episode(family: str, seed: int, agent_name: str = "gp_smpc", **option
         if not isinstance(agent, SMPCAgent):
             raise TypeError(f"{agent_name!r} has no TV predictor to record (an MPC agent is needed)")
         diag_var: list[np.ndarray] = []
-        # The agent builds its predictor once (it rebuilds only for another env spec), so the
-        # recorder put in its place stays for the episode.
+        # The agent builds its predictor once per env spec (a circuit family draws the track per
+        # episode): reset to the episode first, so the recorder put in its place stays for it.
+        env.reset(seed=seed)
+        agent.reset(seed)
         rec = _RecordingPredictor(agent.predictor)
         agent.predictor = rec
         episode = run_episode(

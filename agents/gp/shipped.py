@@ -22,6 +22,9 @@ import numpy as np
 from agents.gp.kernels import GPHyperparameters
 
 SHIPPED_PATH = Path(__file__).resolve().parent.parent / "models" / "gp_hyperparameters.json"
+CIRCUIT_PATH = SHIPPED_PATH.with_name("gp_hyperparameters_circuit.json")
+"""The fit on circuit episodes (``gp_fit --families circuit``): ``gp_smpc``'s default on a circuit,
+where the TV brakes and accelerates for every corner (the straight-road fit's TVs hold their speed)."""
 
 
 def hyperparameters_to_dict(h: GPHyperparameters) -> dict[str, list[Any]]:

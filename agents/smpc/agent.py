@@ -433,6 +433,10 @@ class GPSMPCAgent(SMPCAgent):
     def _make_predictor(self, spec: ControllerSpec) -> GPPredictor:
         # The GP starts from the configured hyperparameters (or its defaults); the sensor noise
         # reaches it through ``set_estimate_error`` (at reset and when the estimate moves).
+        if spec.on_circuit and self.options.gp.hyperparameters is None:
+            from agents.gp.shipped import CIRCUIT_PATH, shipped_hyperparameters
+
+            return GPPredictor(spec.dt, self.horizon, self.options.gp, shipped_hyperparameters(CIRCUIT_PATH))
         return GPPredictor(spec.dt, self.horizon, self.options.gp)
 
     def _predictor_ev_plan(self, ev: np.ndarray, expected: np.ndarray) -> np.ndarray:

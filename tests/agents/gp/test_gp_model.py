@@ -181,3 +181,19 @@ def test_summed_fit_rejects_bad_data():
         fit_shared_hyperparameters([(np.zeros((1, 2)), np.zeros((1, 4)))], h)
     with pytest.raises(ValueError, match="each X"):
         fit_shared_hyperparameters([(np.zeros((5, 3)), np.zeros((5, 4)))], h)
+
+
+def test_gp_smpc_uses_the_circuit_fit_on_a_circuit_and_the_straight_fit_elsewhere():
+    import gymnasium as gym
+
+    import agents
+    import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
+    from agents.gp.shipped import CIRCUIT_PATH, shipped_card, shipped_hyperparameters
+
+    assert shipped_card(CIRCUIT_PATH)["training"]["families"] == ["circuit"]
+    for config, path in (({"track": "Norisring"}, CIRCUIT_PATH), ({}, None)):
+        scenario = "circuit" if config else "blocking"
+        agent = agents.make("gp_smpc", gym.make("Overtake-v0", scenario=scenario, config=config))
+        expected = shipped_hyperparameters(path) if path else shipped_hyperparameters()
+        got = agent.predictor.initial_hyperparameters
+        assert np.array_equal(got.signal_var, expected.signal_var), scenario

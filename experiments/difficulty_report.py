@@ -17,7 +17,7 @@ and, per cell, the first agent paired against each other one on success
 from __future__ import annotations
 
 import csv
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -153,27 +153,24 @@ def region_text(
     )
 
 
+_CELL_COLUMNS = ["opponent", "speed_advantage", "lateral_limit"]
+
+
+def _write_table(path: Path, header: Sequence[str], rows: Iterable[Sequence[object]]) -> Path:
+    """A CSV with ``header`` and ``rows`` (each cell's own three columns first)."""
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow([*_CELL_COLUMNS, *header])
+        w.writerows(rows)
+    return path
+
+
 def write_csv(
     records: Sequence[EpisodeRecord], cells: Sequence[Cell], labels: Sequence[str], path: Path
 ) -> Path:
     summaries = cell_summaries(records, cells, labels)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(
-            [
-                "opponent",
-                "speed_advantage",
-                "lateral_limit",
-                "agent",
-                "collision_rows",
-                "metric",
-                "k",
-                "n",
-                "rate",
-                "lo",
-                "hi",
-            ]
-        )
+
+    def rows() -> Iterator[list[object]]:
         for c in cells:
             for a in labels:
                 s = summaries.get((c.name, a))
@@ -181,49 +178,34 @@ def write_csv(
                     continue
                 for metric in (m for m in METRICS if applies(m, s)):
                     r: RateCI = getattr(s, metric)
-                    w.writerow([c.opponent, c.speed_advantage, c.lateral_limit, a, s.collision_rows or "", metric,
-                                r.k, r.n, *("" if v is None else repr(v) for v in (r.rate, r.lo, r.hi))])  # fmt: skip
-    return path
+                    yield [c.opponent, c.speed_advantage, c.lateral_limit, a, s.collision_rows or "", metric,
+                           r.k, r.n, *("" if v is None else repr(v) for v in (r.rate, r.lo, r.hi))]  # fmt: skip
+
+    return _write_table(path, ["agent", "collision_rows", "metric", "k", "n", "rate", "lo", "hi"], rows())
 
 
 def write_paired_csv(
     records: Sequence[EpisodeRecord], cells: Sequence[Cell], labels: Sequence[str], path: Path
 ) -> Path:
     paired = paired_results(records, cells, labels)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(
-            [
-                "opponent",
-                "speed_advantage",
-                "lateral_limit",
-                "a",
-                "b",
-                "n",
-                "wins",
-                "losses",
-                "ties",
-                "p_value",
-            ]
-        )
-        for c in cells:
-            for b in labels[1:]:
-                r = paired[(c.name, b)]
-                w.writerow(
-                    [
-                        c.opponent,
-                        c.speed_advantage,
-                        c.lateral_limit,
-                        r.a,
-                        r.b,
-                        r.n,
-                        r.wins,
-                        r.losses,
-                        r.ties,
-                        repr(r.p_value),
-                    ]
-                )
-    return path
+    rows = (
+        [
+            c.opponent,
+            c.speed_advantage,
+            c.lateral_limit,
+            r.a,
+            r.b,
+            r.n,
+            r.wins,
+            r.losses,
+            r.ties,
+            repr(r.p_value),
+        ]
+        for c in cells
+        for b in labels[1:]
+        for r in (paired[(c.name, b)],)
+    )
+    return _write_table(path, ["a", "b", "n", "wins", "losses", "ties", "p_value"], rows)
 
 
 def plot_metric(

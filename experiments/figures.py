@@ -54,7 +54,7 @@ def _box(
 
 def _road_edges(cfg: Any, s: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """On a circuit, the road's edges ``(-w_right(s), w_left(s))``; ``None`` on the straight road."""
-    if not getattr(cfg, "on_circuit", False):
+    if not cfg.on_circuit:
         return None
     from gp_overtake_env.circuit import circuit_road
 

@@ -140,11 +140,6 @@ class CircuitRoad:
         tv = self.tv_pose_world((tv_state[0], tv_state[1], tv_state[2], tv_state[3]))
         return rectangles_overlap(ev, tv, length, width)
 
-    def preview(self, s: float, count: int, spacing: float) -> list[float]:
-        """``κ`` at ``s + spacing * (1..count)``."""
-        kappa = self.track.kappa_at
-        return [kappa(s + spacing * (i + 1)) for i in range(count)]
-
 
 @functools.lru_cache(maxsize=32)
 def _build(

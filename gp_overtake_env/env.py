@@ -368,17 +368,14 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         """The observation of the current states (TV part noisy if ``sensor_noise_std`` > 0)."""
         ev = self._ev
         assert ev is not None, "reset() first"
-        cfg = self.config
-        if cfg.obs_curvature_preview:
-            road = self.road
-            preview = (
-                road.preview(ev[0], cfg.obs_curvature_preview, cfg.obs_preview_spacing)
-                if road is not None
-                else [0.0] * cfg.obs_curvature_preview
-            )
-            obs = np.array(ev + self._tv + tuple(preview))
-        else:
+        cfg, road, count = self.config, self.road, self.config.obs_curvature_preview
+        if not count:
             obs = np.array(ev + self._tv)
+        else:
+            obs = np.zeros(8 + count)
+            obs[:8] = ev + self._tv
+            if road is not None:  # on the straight road the preview is all zeros
+                obs[8:] = road.track.curvature_preview(ev[0], count, cfg.obs_preview_spacing)
         if self._noise_std is not None:
             obs[4:8] += self.np_random.normal(0.0, self._noise_std, size=4)
         return obs

@@ -242,7 +242,7 @@ class SMPCAgent(Agent):
             if self.road.circuit
             else None
         )
-        result = self._solve(ev, cons.rows, self._stages)
+        result = self.qp.solve(ev, self._u_prev, cons.rows, stages=self._stages)
         recovery, road_check = "", ""
         if result.solved:
             result, road_check = self._kept_on_road(ev, cons.rows, result)
@@ -297,12 +297,6 @@ class SMPCAgent(Agent):
     def _predictor_ev_plan(self, ev: np.ndarray, expected: np.ndarray) -> np.ndarray:
         """EV states ``(N, 4)`` for the TV predictor's inputs at steps 0..N-1."""
         return expected[: self.horizon]
-
-    def _solve(self, ev: np.ndarray, rows: np.ndarray, stages: CircuitStages | None) -> QPResult:
-        """The QP about ``ev`` with ``rows``: the paper's, or a circuit's time-varying one."""
-        if stages is None:
-            return self.qp.solve(ev, self._u_prev, rows)
-        return self.qp.solve(ev, self._u_prev, rows, stages=stages)
 
     def _shifted_inputs(self) -> np.ndarray | None:
         """The previous plan's inputs still ahead (shifted like :meth:`_expected_ev_states`), or None."""
@@ -369,7 +363,7 @@ class SMPCAgent(Agent):
             relaxed = relax_rows(rows, model.rollout(safe_inputs)[1:])
         else:  # on a circuit the linear model of one point is no guide: the true trajectory
             relaxed = relax_rows(rows, safe_states[1:])
-        result = self._solve(ev, relaxed, self._stages)
+        result = self.qp.solve(ev, self._u_prev, relaxed, stages=self._stages)
         if result.solved and self._stays_on_road(rollout_ev(ev, result.inputs, self.spec)):
             self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
             return result.inputs[0].copy(), "safe", result.status

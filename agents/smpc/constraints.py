@@ -190,6 +190,7 @@ class ConstraintGenerator:
         self.side: str | None = None
         self.locked = False
         self.steps_since_switch = NEVER
+        self._reach_cap: np.ndarray | None = None  # the circuit's lateral reach, set per generate()
 
     def reset(self) -> None:
         self.side = None
@@ -343,5 +344,5 @@ class ConstraintGenerator:
         """How far sideways the EV can get by step ``k + 1``: ``lateral_reach`` per step, capped on a
         circuit by the grip left over (``reach_cap``)."""
         reach = self.tuning.lateral_reach * (k + 1)
-        cap = getattr(self, "_reach_cap", None)
+        cap = self._reach_cap
         return reach if cap is None else min(reach, float(cap[min(k, len(cap) - 1)]))

@@ -100,11 +100,11 @@ class _FailingOnce:
     def reset(self, *args, **kwargs):
         return self.qp.reset(*args, **kwargs)
 
-    def solve(self, xi0, u_prev, rows):
+    def solve(self, xi0, u_prev, rows, **kwargs):
         self.calls += 1
         if self.calls in self.fail_at:
             rows = np.tile([-1.0, 0.0, 20.0], (len(rows), 1))
-        return self.qp.solve(xi0, u_prev, rows)
+        return self.qp.solve(xi0, u_prev, rows, **kwargs)
 
 
 def test_an_infeasible_qp_applies_the_shifted_previous_plan_then_solves_again():

@@ -175,6 +175,8 @@ class Agent(ABC):
 
     name: ClassVar[str] = "agent"
     Options: ClassVar[type] = NoOptions
+    max_opponents: ClassVar[int] = 1
+    """How many opponents the controller can race (``config["opponents"]``); more raise at ``reset``."""
 
     def __init__(self, env: gym.Env, **options: Any) -> None:
         check_physical_spaces(env)
@@ -195,21 +197,28 @@ class Agent(ABC):
         self._seed = seed
         self.diagnostics = None
         self.spec = self.read_spec()
+        if self.spec.opponent_count > self.max_opponents:
+            raise AgentError(
+                f"{self.name} races at most {self.max_opponents} opponent(s); this episode has "
+                f"{self.spec.opponent_count} (config 'opponents')"
+            )
         self._was_reset = True
 
     def checked_observation(self, obs: np.ndarray) -> np.ndarray:
         """``obs`` as a float array, after the checks every agent makes at the start of ``act``.
 
         Raises ``RuntimeError`` before the first ``reset`` and ``ValueError`` for an observation
-        that is not a finite ``(8,)`` vector (the same errors for every agent).
+        that is not a finite ``(4 + 4 K,)`` vector (``(8,)`` for one opponent; the same errors for
+        every agent).
         """
         if not self._was_reset:
             raise RuntimeError(
                 f"{type(self).__name__}: call agent.reset() after env.reset() before agent.act()"
             )
         arr = np.asarray(obs, dtype=float)
-        if arr.shape != (8,):
-            raise ValueError(f"observation must be the physical (8,) vector, got shape {arr.shape}")
+        size = 4 + 4 * self.spec.opponent_count
+        if arr.shape != (size,):
+            raise ValueError(f"observation must be the physical ({size},) vector, got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"observation must be finite, got {arr.tolist()}")
         return arr

@@ -52,6 +52,11 @@ Overtaking rules (``rule``)
 
 ``idle`` holds ``ev_d_ref`` and follows the TV with IDM (never overtakes; a lower bound).
 
+Several opponents (``config["opponents"]``): the speed obeys the most restrictive TV (blocked by
+any, else following the one with the largest IDM ratio, else squeezed by any); the side and
+target rules apply to the *TV in focus*, the nearest one not yet passed, its side chosen afresh
+once the previous one is passed. With one TV this is exactly the agent above.
+
 On a circuit (``spec.track``; helpers in :mod:`agents.rule_circuit`)
 --------------------------------------------------------------------
 The same loops on the Frenet state, with the road the team knows (:func:`agents.road.agent_road`);
@@ -178,6 +183,7 @@ class _IDMLaneAgent(Agent):
 
     Options = IDMOptions
     follow_any_lane = False
+    max_opponents = 4
 
     def __init__(self, env: gym.Env, **options: Any) -> None:
         super().__init__(env, **options)
@@ -215,11 +221,28 @@ class _IDMLaneAgent(Agent):
         return track, False
 
     def _interaction(self, obs: np.ndarray, follow_any_lane: bool) -> tuple[str, float]:
-        """How the TV bears on the speed: ``"free"``, ``"squeezed"`` (complete the pass),
+        """How the TVs bear on the speed: the most restrictive of each TV's (:meth:`_interaction_with`):
+        ``"blocked"`` by any, else ``"following"`` the one with the largest ratio, else ``"squeezed"``
+        by any, else ``"free"``."""
+        modes = [
+            self._interaction_with(obs[:4], obs[4 + 4 * i : 8 + 4 * i], follow_any_lane)
+            for i in range(len(obs) // 4 - 1)
+        ]
+        if len(modes) == 1:
+            return modes[0]
+        for mode in ("blocked", "following", "squeezed"):
+            ratios = [ratio for m, ratio in modes if m == mode]
+            if ratios:
+                return mode, max(ratios)
+        return "free", 0.0
+
+    def _interaction_with(self, ev: np.ndarray, tv: np.ndarray, follow_any_lane: bool) -> tuple[str, float]:
+        """How one TV bears on the speed: ``"free"``, ``"squeezed"`` (complete the pass),
         ``"blocked"`` (in conflict with a non-positive net gap) or ``"following"`` with the IDM
         interaction ratio ``(s* / g)^2`` (module doc; 0.0 unless following)."""
         cfg, opt = self.spec, self.options
-        s, d, phi, v, x, vx, y, vy = (float(z) for z in obs)
+        s, d, phi, v = (float(z) for z in ev)
+        x, vx, y, vy = (float(z) for z in tv)
         gap = x - s - cfg.veh_length
         rel = s - x
         # Lateral offset TV - EV now and extrapolated (constant lateral speeds) until the EV is
@@ -305,13 +328,21 @@ class RuleAgent(_IDMLaneAgent):
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
         self._side: str | None = None
+        self._focus: int | None = None
         self.counters = {"side_switches": 0}
 
     def _target(self, obs: np.ndarray) -> tuple[float, str | None]:
         cfg, opt = self.spec, self.options
-        s, _, _, _, x, _, y, _ = (float(z) for z in obs)
-        if s - x > cfg.veh_length:
+        s = float(obs[0])
+        # Several TVs: go for the nearest one not yet passed (its side chosen afresh once the
+        # previous one is passed); all passed, or one TV passed, back to the reference line.
+        ahead = [i for i in range(len(obs) // 4 - 1) if s - float(obs[4 + 4 * i]) <= cfg.veh_length]
+        if not ahead:
             return cfg.ev_d_ref, self._side
+        focus = min(ahead, key=lambda i: float(obs[4 + 4 * i]))
+        if focus != self._focus:  # a new TV to pass: its side is chosen afresh
+            self._focus, self._side = focus, None
+        x, _, y, _ = (float(z) for z in obs[4 + 4 * focus : 8 + 4 * focus])
         w, d_max = cfg.veh_width, cfg.d_max
         if self._road is None:
             room = {"left": d_max - (y + w), "right": (y - w) + d_max}
@@ -332,10 +363,11 @@ class RuleAgent(_IDMLaneAgent):
         return float(np.clip(y + sign * (w + opt.clearance), lo, hi)), self._side
 
     def _lock_extra(self, obs: np.ndarray) -> float:
-        """Circuit: the distance the EV closes in ``lock_time`` (0 on the straight road)."""
+        """Circuit: the distance the EV closes on the TV in focus in ``lock_time`` (0 on the straight road)."""
         if self._road is None:
             return 0.0
-        return self.options.lock_time * max(float(obs[3]) - float(obs[5]), 0.0)
+        vx = float(obs[5 + 4 * (self._focus or 0)])
+        return self.options.lock_time * max(float(obs[3]) - vx, 0.0)
 
     def act(self, obs: np.ndarray, info: Mapping[str, Any] | None = None) -> np.ndarray:
         u = super().act(obs, info)

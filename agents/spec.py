@@ -41,6 +41,8 @@ class ControllerSpec:
     """The road: ``"straight"`` or a circuit's name / CSV path (a team knows its track)."""
     ev_a_lat_max: float | None = None
     """The car's lateral grip [m/s²] (``None``: no limit, the paper's car)."""
+    opponent_count: int = 1
+    """How many opponents race (the observation holds ``4 + 4 K`` numbers): a team sees the field."""
     sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     """The sensor model as configured: std of the noise on the measured TV state ``[x, vx, y, vy]``.
 

@@ -27,16 +27,20 @@ from typing import Any
 
 import numpy as np
 
-from gp_overtake_env.config_fields import flag, integer, matrix, scalar, track_name, vector
+from gp_overtake_env import policies
+from gp_overtake_env.config_fields import flag, integer, matrix, opponent_configs, scalar, track_name, vector
 from gp_overtake_env.errors import ConfigError
 from gp_overtake_env.geometry import rectangles_overlap, tv_pose
 from gp_overtake_env.opponents import BEHAVIORS
+from gp_overtake_env.traffic import MAX_OPPONENTS, SPACING_MARGIN, spacing_problems
 
 MAX_DT = 1.0
 """Longest accepted control period ``dt`` [s]."""
 
 TV_BEHAVIORS = tuple(BEHAVIORS)
-"""The valid ``tv_behavior`` names: the keys of :data:`gp_overtake_env.opponents.BEHAVIORS`."""
+"""The built-in ``tv_behavior`` names: the keys of :data:`gp_overtake_env.opponents.BEHAVIORS`
+(``tv_behavior`` also takes a user's registered policy or ``"sb3:<path.zip>"``, see
+:mod:`gp_overtake_env.policies`)."""
 
 
 def _reject_unknown(cls: type, data: Mapping[str, Any]) -> None:
@@ -168,7 +172,8 @@ class OvertakeConfig:
     tv_vx_ref: float | None = None
     """TV reference speed; ``None`` means its initial speed (the paper)."""
     tv_behavior: str = "paper_blocker"
-    """Opponent: a key of :data:`~gp_overtake_env.opponents.BEHAVIORS` (see the behaviours table)."""
+    """Opponent: a built-in behaviour (the behaviours table), a policy registered with
+    :func:`gp_overtake_env.policies.register`, or ``"sb3:<path.zip>"`` (a trained policy)."""
     tv_a_lat_max: float = 10.0
     """Circuits: the TV's grip [m/s²]; its speed reference is at most ``sqrt(tv_a_lat_max / |κ|)``."""
     tv_a_brake: float = 6.0
@@ -196,6 +201,10 @@ class OvertakeConfig:
     """
     tv_weave_phase: float = 0.0
     """``weaver``: phase [rad] (the ``weaver`` preset draws it)."""
+    opponents: tuple[tuple[tuple[str, Any], ...], ...] | None = None
+    """Several opponents (up to 4): a list of mappings, one per TV, of its ``tv_*`` fields without
+    the prefix (``{"init": [60, 45, 2, 0], "behavior": "passive"}``); a key it leaves out takes the
+    flat ``tv_*`` value. ``None``: one opponent, the flat ``tv_*`` fields (the paper)."""
 
     # --- sensing, observation, reward, episode end ------------------------------------
     obs_curvature_preview: int = 0
@@ -249,9 +258,7 @@ class OvertakeConfig:
         if self.tv_vx_ref is not None:
             s(self, "tv_vx_ref", scalar("tv_vx_ref", self.tv_vx_ref, low=0.0))
         if self.tv_behavior not in TV_BEHAVIORS:
-            raise ConfigError(
-                f"config field 'tv_behavior' must be one of {TV_BEHAVIORS}, got {self.tv_behavior!r}"
-            )
+            s(self, "tv_behavior", policies.check_name(self.tv_behavior))
         for name in ("tv_a_lat_max", "tv_a_brake", "tv_corner_lookahead"):
             s(
                 self,
@@ -291,6 +298,9 @@ class OvertakeConfig:
         )
         for name in ("terminate_on_collision", "terminate_on_off_road", "terminate_on_overtake"):
             s(self, name, flag(name, getattr(self, name)))
+        configs, normalised = opponent_configs(self, OPPONENT_KEYS, MAX_OPPONENTS)
+        s(self, "opponents", normalised)
+        s(self, "_opponent_configs", configs)
 
     # --- construction ------------------------------------------------------------------
     @classmethod
@@ -310,58 +320,96 @@ class OvertakeConfig:
     def to_dict(self) -> dict[str, Any]:
         """A plain mapping (JSON-friendly) that :meth:`from_dict` accepts."""
         out = dataclasses.asdict(self)
+        if self.opponents is not None:
+            out["opponents"] = [dict(entry) for entry in self.opponents]
         return out
 
     def check_start(
         self,
         limits: Callable[[float], tuple[float, float]] | None = None,
         bodies_overlap: Callable[[tuple[float, ...], tuple[float, ...]], bool] | None = None,
+        kappa: Callable[[float], float] | None = None,
     ) -> None:
         """Raise :class:`ConfigError` naming every contradiction of the start state.
 
-        The EV (``ev_init``) and the TV (``tv_init``) must start on the road (``|d|, |y| <=
-        d_max``; on a circuit ``limits(s) = (d_lo, d_hi)`` at their arc length from
-        ``track_start``), the TV not behind the EV (``x >= s``: the env is about overtaking a
-        leader) and the two oriented rectangles must not overlap (touching is fine).
+        The EV (``ev_init``) and every TV (``tv_init``, or each ``opponents`` entry's ``init``) must
+        start on the road (``|d|, |y| <= d_max``; on a circuit ``limits(s) = (d_lo, d_hi)`` at their
+        arc length from ``track_start``), no TV behind the EV (``x >= s``: the env is about
+        overtaking a leader), no TV overlapping the EV (touching is fine), and several opponents
+        spaced as order keeping needs (:func:`gp_overtake_env.traffic.spacing_problems`, with the
+        road's curvature ``kappa`` on a circuit).
         """
-        (s, d, phi, _), (x, _, y, _) = self.ev_init, self.tv_init
+        s, d, _, _ = self.ev_init
+        start = self.track_start or 0.0
+        problems = self._off_road("ev_init", "d", s, d, limits)
+        several = self.opponents is not None
+        for i, opponent in enumerate(self.opponent_configs):
+            label = f"opponents[{i}] init" if several else "tv_init"
+            problems += opponent._tv_start_problems(label, limits, bodies_overlap)
+        if several and not problems:
+            states = [(start + o.tv_init[0], *o.tv_init[1:]) for o in self.opponent_configs]
+            brakes = [max(-o.tv_u_min[0], 1e-9) for o in self.opponent_configs]
+            problems += spacing_problems(states, brakes, self.veh_length + SPACING_MARGIN, kappa)
+        if problems:
+            raise ConfigError("contradictory start: " + "; ".join(problems))
+
+    def _off_road(
+        self, name: str, lat: str, at: float, v: float, limits: Callable[[float], tuple[float, float]] | None
+    ) -> list[str]:
         if limits is None:
-            problems = [
-                f"{name} starts off the road: |{lat}| = {abs(v):g} > d_max = {self.d_max:g}"
-                for name, lat, v in (("ev_init", "d", d), ("tv_init", "y", y))
-                if abs(v) > self.d_max
-            ]
-        else:
-            start = self.track_start or 0.0
-            problems = []
-            for name, lat, at, v in (("ev_init", "d", s, d), ("tv_init", "y", x, y)):
-                lo, hi = limits(start + at)
-                if not lo <= v <= hi:
-                    problems.append(
-                        f"{name} starts off the road: {lat} = {v:g} outside [{lo:g}, {hi:g}] at "
-                        f"{start + at:g} m of {self.track}"
-                    )
+            bad = abs(v) > self.d_max
+            return (
+                [f"{name} starts off the road: |{lat}| = {abs(v):g} > d_max = {self.d_max:g}"] if bad else []
+            )
+        start = self.track_start or 0.0
+        lo, hi = limits(start + at)
+        if lo <= v <= hi:
+            return []
+        return [
+            f"{name} starts off the road: {lat} = {v:g} outside [{lo:g}, {hi:g}] at {start + at:g} m of {self.track}"
+        ]
+
+    def _tv_start_problems(
+        self,
+        name: str,
+        limits: Callable[[float], tuple[float, float]] | None,
+        bodies_overlap: Callable[[tuple[float, ...], tuple[float, ...]], bool] | None,
+    ) -> list[str]:
+        """This config's TV (``tv_init``) against its EV: on the road, not behind, not overlapping."""
+        (s, d, phi, _), (x, _, y, _) = self.ev_init, self.tv_init
+        problems = self._off_road(name, "y", x, y, limits)
+        what = "the TV" if name == "tv_init" else name.replace(" init", "")
         if x < s:
-            problems.append(f"the TV starts behind the EV: tv_init x = {x:g} < ev_init s = {s:g}")
+            problems.append(f"{what} starts behind the EV: {name} x = {x:g} < ev_init s = {s:g}")
         if bodies_overlap is None:  # the straight road: the rectangles in (s, d)
-            ev_pose, tv_body = (s, d, phi), tv_pose(self.tv_init)
-            overlap = rectangles_overlap(ev_pose, tv_body, self.veh_length, self.veh_width)
+            overlap = rectangles_overlap((s, d, phi), tv_pose(self.tv_init), self.veh_length, self.veh_width)
         else:  # a circuit: the bodies where they are (EV pose, TV state at their arc lengths)
             start = self.track_start or 0.0
             overlap = bodies_overlap((start + s, d, phi), (start + x, *self.tv_init[1:]))
         if overlap:
             problems.append(
-                f"the TV overlaps the EV at the start: ev_init (s, d, phi) = ({s:g}, {d:g}, {phi:g}), "
-                f"tv_init (x, y) = ({x:g}, {y:g}), vehicles {self.veh_length:g} x {self.veh_width:g} m"
+                f"{what} overlaps the EV at the start: ev_init (s, d, phi) = ({s:g}, {d:g}, {phi:g}), "
+                f"{name} (x, y) = ({x:g}, {y:g}), vehicles {self.veh_length:g} x {self.veh_width:g} m"
             )
-        if problems:
-            raise ConfigError("contradictory start: " + "; ".join(problems))
+        return problems
 
     # --- derived quantities ------------------------------------------------------------
     @property
     def d_max(self) -> float:
         """Largest admissible ``|d|`` of a vehicle centre: ``road_width / 2 - veh_width / 2``."""
         return self.road_width / 2.0 - self.veh_width / 2.0
+
+    @property
+    def opponent_configs(self) -> tuple[OvertakeConfig, ...]:
+        """Each opponent's own config: this one with its ``opponents`` entry as the ``tv_*`` fields
+        (``(self,)`` for the flat one-opponent config)."""
+        configs: tuple[OvertakeConfig, ...] = self._opponent_configs  # type: ignore[attr-defined]
+        return configs
+
+    @property
+    def opponent_count(self) -> int:
+        """How many opponents race: ``len(opponents)``, 1 without it."""
+        return 1 if self.opponents is None else len(self.opponents)
 
     @property
     def on_circuit(self) -> bool:
@@ -381,6 +429,10 @@ class OvertakeConfig:
     @property
     def tv_reference_speed(self) -> float:
         return self.tv_init[1] if self.tv_vx_ref is None else float(self.tv_vx_ref)
+
+
+OPPONENT_KEYS = tuple(f.name[3:] for f in dataclasses.fields(OvertakeConfig) if f.name.startswith("tv_"))
+"""The keys of an ``opponents`` entry: the ``tv_*`` fields without the prefix."""
 
 
 def _checked_reward(data: Mapping[str, Any]) -> dict[str, Any]:

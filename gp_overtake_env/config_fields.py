@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -97,3 +99,45 @@ def flag(name: str, value: Any) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ConfigError(f"config field {name!r} must be a bool, got {value!r}")
     return bool(value)
+
+
+def opponent_entries(value: Any, keys: tuple[str, ...], most: int) -> list[dict[str, Any]]:
+    """The ``opponents`` field as a list of ``{key: value}`` (1 to ``most`` entries, known keys only).
+
+    Accepts a sequence of mappings, or the normalised form (a sequence of ``(key, value)`` pairs).
+    """
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+        raise ConfigError(f"config field 'opponents' must be a list of mappings (one per TV), got {value!r}")
+    if not 1 <= len(value) <= most:
+        raise ConfigError(f"config field 'opponents' takes 1 to {most} opponents, got {len(value)}")
+    entries = []
+    for i, entry in enumerate(value):
+        pairs = isinstance(entry, (list, tuple)) and all(isinstance(p, tuple) and len(p) == 2 for p in entry)
+        if isinstance(entry, Mapping) or pairs:
+            entry = dict(entry)
+        else:
+            raise ConfigError(f"config field 'opponents'[{i}] must be a mapping of TV keys, got {entry!r}")
+        unknown = sorted(set(entry) - set(keys), key=str)
+        if unknown:
+            raise ConfigError(
+                f"config field 'opponents'[{i}]: unknown key(s) {unknown}; valid keys are the tv_* fields "
+                f"without the prefix: {', '.join(keys)}"
+            )
+        entries.append(entry)
+    return entries
+
+
+def opponent_configs(config: Any, keys: tuple[str, ...], most: int) -> tuple[tuple[Any, ...], Any]:
+    """Each opponent's own config (``config`` with its entry as the ``tv_*`` fields, validated) and
+    the normalised ``opponents`` (sorted ``(key, value)`` pairs); ``((config,), None)`` without it."""
+    if config.opponents is None:
+        return (config,), None
+    configs, normalised = [], []
+    for i, entry in enumerate(opponent_entries(config.opponents, keys, most)):
+        try:
+            sub = dataclasses.replace(config, opponents=None, **{f"tv_{k}": v for k, v in entry.items()})
+        except ConfigError as exc:
+            raise ConfigError(f"config field 'opponents'[{i}]: {exc}") from None
+        configs.append(sub)
+        normalised.append(tuple((k, getattr(sub, f"tv_{k}")) for k in sorted(entry)))
+    return tuple(configs), tuple(normalised)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import fields
@@ -13,15 +12,15 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from gp_overtake_env.circuit import CircuitRoad, bodies_collide, circuit_road
+from gp_overtake_env.circuit import CircuitRoad, circuit_road
 from gp_overtake_env.config import ConfigError, OvertakeConfig, RewardWeights
 from gp_overtake_env.dynamics import ev_advance, tv_advance, wrap_angle
 from gp_overtake_env.frenet import ev_advance_frenet, steering_limit_for_grip
-from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap, tv_pose
-from gp_overtake_env.opponents import TVBehavior, make_behavior
 from gp_overtake_env.overlay import Overlay
-from gp_overtake_env.rewards import reward_terms
+from gp_overtake_env.rewards import mean_x, reward_terms
 from gp_overtake_env.scenarios import Scenario, get_scenario
+from gp_overtake_env.step_io import check_drawn_start, ev_hits_tv, step_info, validate_action
+from gp_overtake_env.traffic import Traffic
 
 if TYPE_CHECKING:
     from gp_overtake_env.rendering import Renderer
@@ -93,13 +92,17 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
     | 6   | TV lateral position ``y``         | -inf | inf  |
     | 7   | TV lateral speed ``vy``           | -inf | inf  |
 
+    Several opponents (``config={"opponents": [...]}``, up to 4): each TV's ``[x, vx, y, vy]`` in
+    turn, shape ``4 + 4K``. ``obs_curvature_preview`` appends ``κ`` ahead of the EV.
+
     ## Dynamics
 
     EV: continuous kinematic bicycle (``l_f = l_r = 2``) integrated with RK4 (``substeps``
     per period) under a zero-order hold; the speed never goes below 0; ``phi`` is wrapped to
     ``[-pi, pi)``. TV: the paper's double integrator ``xi+ = A xi + B u`` with the saturated
     feedback ``u = clip(K (xi - xi_ref))`` of the chosen behaviour (``tv_behavior``, see
-    :mod:`gp_overtake_env.opponents`).
+    :mod:`gp_overtake_env.opponents`), or any policy (:mod:`gp_overtake_env.policies`). Several
+    opponents keep their order and never touch (:mod:`gp_overtake_env.traffic`).
 
     ## Rewards
 
@@ -125,13 +128,16 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
     Terminated on: ``collision`` (the EV's and TV's oriented 5 x 2 m rectangles overlap at the
     end of the step, or at a pose in between when the closing speed is high enough to drive
     through the TV within one step; the TV's heading is that of its velocity), ``off_road`` (``|d| > road_width/2 - veh_width/2``),
-    ``overtaken`` (the EV is fully ahead: ``s - x >= veh_length``). Each can be disabled with
+    ``overtaken`` (the EV is fully ahead of every TV: ``s - x >= veh_length``; ``collision`` is
+    with any). Each can be disabled with
     ``terminate_on_*``. Truncated by the registered step limit (150 steps = 30 s).
 
     ## Info
 
-    ``ev_state``, ``tv_state`` (true 4-vectors), ``collision``, ``off_road``, ``overtaken``,
-    ``rewards`` (dict of the terms), ``action_raw``, ``action_applied``, ``tv_action``, ``step``.
+    ``ev_state``, ``tv_state`` (true 4-vectors; the first TV's), ``tv_states`` ``(K, 4)``,
+    ``collision``, ``collided_with`` (TV indices), ``off_road``, ``overtaken``, ``overtaken_count``,
+    ``rewards`` (dict of the terms), ``action_raw``, ``action_applied``, ``tv_action``, ``tv_actions``
+    ``(K, 2)``, ``step``; ``lap_time`` on a circuit once a lap completes.
 
     ## Arguments
 
@@ -198,10 +204,12 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(
             low=np.array(cfg.ev_u_min), high=np.array(cfg.ev_u_max), dtype=np.float64
         )
+        drawn_field = self._randomizer is not None and cfg.opponents is None  # the preset's count
+        count = self.scenario.opponents if drawn_field else cfg.opponent_count
         inf, preview = np.inf, cfg.obs_curvature_preview
         self.observation_space = spaces.Box(
-            low=np.array([-inf, -inf, -np.pi, 0.0, -inf, -inf, -inf, -inf] + [-inf] * preview),
-            high=np.array([inf, inf, np.pi, inf, inf, inf, inf, inf] + [inf] * preview),
+            low=np.array([-inf, -inf, -np.pi, 0.0] + [-inf] * (4 * count + preview)),
+            high=np.array([inf, inf, np.pi, inf] + [inf] * (4 * count + preview)),
             dtype=np.float64,
         )
         self.road: CircuitRoad | None = None
@@ -209,14 +217,17 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._lap_start = 0.0
         self._lap_time: float | None = None
         self._ev: State | None = None
-        self._tv: State = (0.0, 0.0, 0.0, 0.0)
-        self._behavior: TVBehavior | None = None
+        self._tvs: tuple[State, ...] = ((0.0, 0.0, 0.0, 0.0),) * count
+        self.traffic = Traffic()
+        """The opponents: their policies and the rules on their inputs (:mod:`gp_overtake_env.traffic`)."""
+        self._opponent_seeds: np.random.Generator | None = None
         self._last_action = (0.0, 0.0)
         self._seen = (False, False, False)  # collision, off_road, overtaken happened this episode
+        self._passed = [False] * count  # each opponent passed this episode (its share of the reward paid)
         self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
         self._noise_std: float | tuple[float, ...] | None = None
         self._step = 0
-        self._history: deque[tuple[State, State]] = deque(maxlen=30)
+        self._history: deque[tuple[State, tuple[State, ...]]] = deque(maxlen=30)
         self._overlay: Overlay | None = None
         self._renderer: Renderer | None = None
 
@@ -241,48 +252,65 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
             # Drawn after the preset's draws, so the straight presets' streams are unchanged.
             cfg = cfg.replace(track_start=float(self.np_random.uniform(0.0, road.length)))
         if self._randomizer is not None or road is not None:
-            try:
-                if road is None:
-                    cfg.check_start()
-                else:  # on a circuit: the local widths, and the bodies where they really are
-                    length, width = cfg.veh_length, cfg.veh_width
-                    cfg.check_start(road.ev_limits, lambda ev, tv: road.bodies_overlap(ev, tv, length, width))
-            except ConfigError as exc:
-                cause = "a bug in the preset's randomiser"
-                if self._user_keys:
-                    cause = f"it clashes with the config's {', '.join(sorted(self._user_keys))}, or {cause}"
-                raise ConfigError(f"scenario {self.scenario.name!r} drew a {exc} ({cause})") from None
+            check_drawn_start(cfg, road, self.scenario.name, self._user_keys)
         self.config = cfg
         # Per-episode constants of step(), read once here instead of from the config each step.
         self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
         self._noise_std = cfg.sensor_noise_std if np.any(np.asarray(cfg.sensor_noise_std) > 0.0) else None
-        ev, tv = _state(cfg.ev_init), _state(cfg.tv_init)
+        count = cfg.opponent_count
+        if count != len(self._passed):  # the spaces are sized at gym.make
+            raise ConfigError(
+                f"the episode races {count} opponents, the env was made for {len(self._passed)}"
+            )
+        if self._noise_std is not None and count > 1 and np.ndim(self._noise_std) == 1:
+            self._noise_std = tuple(np.tile(self._noise_std, count))
+        ev = _state(cfg.ev_init)
+        tvs = tuple(_state(opponent.tv_init) for opponent in cfg.opponent_configs)
         if road is not None:
-            start = cfg.track_start or 0.0  # the EV's s and the TV's x count from the start
-            ev, tv = (ev[0] + start, *ev[1:]), (tv[0] + start, *tv[1:])
-        self._ev, self._tv = ev, tv
+            start = cfg.track_start or 0.0  # the EV's s and the TVs' x count from the start
+            ev = (ev[0] + start, *ev[1:])
+            tvs = tuple((tv[0] + start, *tv[1:]) for tv in tvs)
+        self._ev, self._tvs = ev, tvs
         self._lap_start, self._lap_time = ev[0], None
-        self._behavior = make_behavior(cfg, road)
-        self._behavior.reset(self._tv, ev)
+        if seed is not None or self._opponent_seeds is None:
+            # The opponents' own seeds: a stream apart from np_random, whose draws stay the env's.
+            self._opponent_seeds = np.random.default_rng(None if seed is None else [seed, 1])
+        seeds = [int(v) for v in self._opponent_seeds.integers(0, 2**31 - 1, size=count)]
+        self.traffic.reset(cfg, road, tvs, seeds)
         self._last_action = (0.0, 0.0)
         self._seen = (False, False, False)
+        self._passed = [False] * count
         self._step = 0
         self._history.clear()
-        self._history.append((ev, self._tv))
+        self._history.append((ev, tvs))
         self._overlay = None
         obs = self._observe()
         rewards = dict.fromkeys(REWARD_TERMS, 0.0)
-        info = self._info(ev, False, False, False, rewards, np.zeros(2), (0.0, 0.0), (0.0, 0.0))
+        info = step_info(
+            ev, tvs, (), 0, False, rewards, np.zeros(2), (0.0, 0.0), [(0.0, 0.0)] * count, 0, None
+        )
         if self.render_mode == "human":
             self.render()
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        ev_before, tv_before, behavior = self._ev, self._tv, self._behavior
-        if ev_before is None or behavior is None:
+        return self.joint_step(action)
+
+    def joint_step(
+        self, action: np.ndarray, tv_actions: Any = None
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """:meth:`step`, with ``tv_actions`` (one ``[ux, uy]`` per opponent) replacing the opponents'
+        policies when given (the multi-agent API, :mod:`gp_overtake_env.multiagent`); the rules of
+        :mod:`gp_overtake_env.traffic` apply to them as to any policy's."""
+        ev_before, tvs_before = self._ev, self._tvs
+        if ev_before is None:
             raise ResetNeeded("Cannot call env.step() before calling env.reset()")
         cfg = self.config
-        action_raw = self._validate_action(action)
+        action_raw = validate_action(action)
+        if tv_actions is not None and len(tv_actions) != len(tvs_before):
+            raise ValueError(
+                f"tv_actions must hold one [ux, uy] per opponent ({len(tvs_before)}), got {len(tv_actions)}"
+            )
         (a_lo, delta_lo), (a_hi, delta_hi) = self._u_lo, self._u_hi
         a = min(max(float(action_raw[0]), a_lo), a_hi)
         delta = min(max(float(action_raw[1]), delta_lo), delta_hi)
@@ -296,9 +324,9 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
             grip = steering_limit_for_grip(ev_before[3], cfg.ev_a_lat_max, cfg.l_f, cfg.l_r, lock)
             delta = min(max(delta, -grip), grip)
 
-        # The TV reacts to the current states; then both move over one period.
+        # The TVs react to the current states; then every car moves over one period.
         road = self.road
-        ux, uy = behavior.control(ev_before, tv_before)
+        tv_inputs = self.traffic.inputs(ev_before, tvs_before, tv_actions)
         if road is None:
             s, d, phi, v = ev_advance(*ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
         else:
@@ -306,106 +334,79 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
                 *ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r, road.kappa
             )
         ev = self._ev = (s, d, wrap_angle(phi), v)
-        self._tv = tv_advance(*tv_before, ux, uy, cfg.dt)
+        tvs = self._tvs = tuple(
+            tv_advance(*tv, ux, uy, cfg.dt) for tv, (ux, uy) in zip(tvs_before, tv_inputs, strict=True)
+        )
         self._last_action = (a, delta)
         self._step += 1
-        self._history.append((ev, self._tv))
+        self._history.append((ev, tvs))
 
-        # Collision: the oriented rectangles overlap at the end of the step, or the EV drove
-        # through the TV within it (possible once the relative motion per step exceeds the
-        # cars' combined extent, e.g. 2 * veh_length = 10 m, a closing speed of 50 m/s, in line).
+        ev_pose = (s, d, phi)  # phi as integrated (unwrapped), as the collision check always took it
+        collided_with = tuple(
+            i for i in range(len(tvs)) if ev_hits_tv(cfg, road, ev_before, ev, ev_pose, tvs_before[i], tvs[i])
+        )
         if road is None:
-            ev_now, tv_now = (s, d, phi), tv_pose(self._tv)
-            collision = rectangles_overlap(ev_now, tv_now, cfg.veh_length, cfg.veh_width) or (
-                swept_rectangles_overlap(
-                    ev_before[:3], ev_now, tv_pose(tv_before), tv_now, cfg.veh_length, cfg.veh_width
-                )
-            )
             off_road = abs(d) > self._d_max
         else:
-            collision = bodies_collide(
-                road, ev_before, ev, tv_before, self._tv, cfg.veh_length, cfg.veh_width
-            )
             d_lo, d_hi = road.ev_limits(s)
             off_road = d < d_lo or d > d_hi
             if self._lap_time is None and s - self._lap_start >= road.length:
                 # The step's crossing time, by linear interpolation of s over the step.
                 before = ev_before[0] - self._lap_start
                 self._lap_time = cfg.dt * (self._step - 1 + (road.length - before) / (s - ev_before[0]))
-        overtaken = s - self._tv[0] >= cfg.veh_length
-        # Each event's term is paid on the first step of the episode on which it holds.
+        passed = [s - tv[0] >= cfg.veh_length for tv in tvs]
+        passed_count = sum(passed)
+        collision, overtaken = bool(collided_with), passed_count == len(tvs)
+        # Each event's term is paid on the first step of the episode on which it holds; the
+        # overtake term in shares, 1/K for each opponent the first time it is passed.
         seen = self._seen
-        first = (collision and not seen[0], off_road and not seen[1], overtaken and not seen[2])
+        newly = sum(1 for i, p in enumerate(passed) if p and not self._passed[i])
+        if newly:
+            self._passed = [p or q for p, q in zip(self._passed, passed, strict=True)]
+        first = (collision and not seen[0], off_road and not seen[1], newly / len(tvs))
         if collision or off_road or overtaken:
             self._seen = (seen[0] or collision, seen[1] or off_road, seen[2] or overtaken)
-        rewards = reward_terms(
-            cfg, ev, self._tv[0], ev_before[0] - tv_before[0], a, delta, self._d_max, *first
-        )
+        x_now, x_before = mean_x(tvs), mean_x(tvs_before)
+        rewards = reward_terms(cfg, ev, x_now, ev_before[0] - x_before, a, delta, self._d_max, *first)
         terminated = (
             (collision and cfg.terminate_on_collision)
             or (off_road and cfg.terminate_on_off_road)
             or (overtaken and cfg.terminate_on_overtake)
         )
         obs = self._observe()
-        info = self._info(ev, collision, off_road, overtaken, rewards, action_raw, (a, delta), (ux, uy))
+        info = step_info(
+            ev,
+            tvs,
+            collided_with,
+            passed_count,
+            off_road,
+            rewards,
+            action_raw,
+            (a, delta),
+            tv_inputs,
+            self._step,
+            self._lap_time,
+        )
         if self.render_mode == "human":
             self.render()
         return obs, sum(rewards.values()), terminated, False, info
 
-    # ------------------------------------------------------------------------------------
-    def _validate_action(self, action: object) -> np.ndarray:
-        try:
-            arr = np.array(action, dtype=np.float64)  # a copy: info["action_raw"] is ours
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be numeric [a, delta], got {action!r}") from exc
-        if arr.shape != (2,):
-            raise ValueError(f"action must have shape (2,) = [a, delta], got shape {arr.shape}")
-        if not (math.isfinite(arr[0]) and math.isfinite(arr[1])):
-            raise ValueError(f"action must be finite, got {arr.tolist()}")
-        return arr
-
     def _observe(self) -> np.ndarray:
-        """The observation of the current states (TV part noisy if ``sensor_noise_std`` > 0)."""
+        """The observation of the current states (TV parts noisy if ``sensor_noise_std`` > 0)."""
         ev = self._ev
         assert ev is not None, "reset() first"
-        cfg, road, count = self.config, self.road, self.config.obs_curvature_preview
+        cfg, road, count, tvs = self.config, self.road, self.config.obs_curvature_preview, self._tvs
+        cars = ev + tvs[0] if len(tvs) == 1 else ev + tuple(v for tv in tvs for v in tv)
         if not count:
-            obs = np.array(ev + self._tv)
+            obs = np.array(cars)
         else:
-            obs = np.zeros(8 + count)
-            obs[:8] = ev + self._tv
+            obs = np.zeros(len(cars) + count)
+            obs[: len(cars)] = cars
             if road is not None:  # on the straight road the preview is all zeros
-                obs[8:] = road.track.curvature_preview(ev[0], count, cfg.obs_preview_spacing)
+                obs[len(cars) :] = road.track.curvature_preview(ev[0], count, cfg.obs_preview_spacing)
         if self._noise_std is not None:
-            obs[4:8] += self.np_random.normal(0.0, self._noise_std, size=4)
+            obs[4 : len(cars)] += self.np_random.normal(0.0, self._noise_std, size=len(cars) - 4)
         return obs
-
-    def _info(
-        self,
-        ev: State,
-        collision: bool,
-        off_road: bool,
-        overtaken: bool,
-        rewards: dict[str, float],
-        action_raw: np.ndarray,
-        applied: tuple[float, float],
-        tv_action: tuple[float, float],
-    ) -> dict[str, Any]:
-        info = {
-            "ev_state": np.array(ev),
-            "tv_state": np.array(self._tv),
-            "collision": collision,
-            "off_road": off_road,
-            "overtaken": overtaken,
-            "rewards": rewards,
-            "action_raw": action_raw,
-            "action_applied": np.array(applied),
-            "tv_action": np.array(tv_action),
-            "step": self._step,
-        }
-        if self._lap_time is not None:  # on a circuit, from the step the first lap completes
-            info["lap_time"] = self._lap_time
-        return info
 
     # --- rendering -----------------------------------------------------------------------
     def set_overlay(self, overlay: Overlay | None) -> None:
@@ -430,7 +431,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._renderer.render(
             config=self.config,
             ev_state=self._ev,
-            tv_state=self._tv,
+            tv_states=self._tvs,
             history=list(self._history),
             overlay=self._overlay,
             step=self._step,

@@ -5,6 +5,13 @@ from __future__ import annotations
 from gp_overtake_env.config import OvertakeConfig
 
 
+def mean_x(tv_states: tuple[tuple[float, float, float, float], ...]) -> float:
+    """The TVs' mean ``x``, the progress term's reference: exactly the TV's ``x`` for one."""
+    if len(tv_states) == 1:
+        return tv_states[0][0]
+    return sum(tv[0] for tv in tv_states) / len(tv_states)
+
+
 def reward_terms(
     cfg: OvertakeConfig,
     ev: tuple[float, float, float, float],
@@ -15,11 +22,12 @@ def reward_terms(
     d_max: float,
     collision: bool,
     off_road: bool,
-    overtaken: bool,
+    overtake_share: float,
 ) -> dict[str, float]:
     """The terms of :class:`~gp_overtake_env.config.RewardWeights` (its field docstrings give these
-    formulas) after a step to ``ev`` (TV at ``tv_x``) under ``[a, delta]``; the flags say whether
-    the event happens for the first time in the episode.
+    formulas) after a step to ``ev`` (the TVs' mean ``x`` at ``tv_x``) under ``[a, delta]``; the flags
+    say whether the event happens for the first time in the episode, ``overtake_share`` which share
+    of the opponents is passed for the first time (1 for the one opponent, 1/K per opponent of K).
     """
     w = cfg.reward
     s, d, phi, v = ev
@@ -37,5 +45,5 @@ def reward_terms(
         "effort": -w.effort * effort,
         "collision": -w.collision if collision else 0.0,
         "off_road": -w.off_road if off_road else 0.0,
-        "overtake": w.overtake if overtaken else 0.0,
+        "overtake": w.overtake * overtake_share if overtake_share else 0.0,
     }

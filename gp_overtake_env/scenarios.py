@@ -30,6 +30,7 @@ import numpy as np
 
 from gp_overtake_env.config import OvertakeConfig
 from gp_overtake_env.errors import ConfigError, UnknownScenarioError
+from gp_overtake_env.traffic_presets import blocker_draws, opponent_train
 
 Randomizer = Callable[[np.random.Generator, OvertakeConfig], dict[str, Any]]
 """Draws config fields from the env's generator, given the episode's base config."""
@@ -44,6 +45,9 @@ class Scenario:
     """One line for the docs: what the preset is (the README's scenario table)."""
     overrides: Mapping[str, Any] = field(default_factory=dict)
     randomizer: Randomizer | None = None
+    opponents: int = 1
+    """How many opponents its episodes race (fixed, so the observation space is; ``NAME[opponents=K]``
+    changes it for the presets that draw ``opponents``)."""
 
     @property
     def deterministic(self) -> bool:
@@ -178,6 +182,40 @@ def _circuit(rng: np.random.Generator, config: OvertakeConfig) -> dict[str, Any]
     }
 
 
+def _train(
+    rng: np.random.Generator, config: OvertakeConfig, count: int = 3, mixed: bool = False
+) -> dict[str, Any]:
+    """A train of ``count`` blockers: the ``random`` start for the EV and the first TV (gap ``U(30, 70)``),
+    the others ``U(20, 35)`` m apart at the same speed."""
+    out = random_start(rng, config)
+    x, vx, y, vy = out.pop("tv_init")
+    gap = 30.0 + (x - 40.0) * (40.0 / 70.0)  # the drawn U(40, 110) gap, mapped to U(30, 70)
+    first = {"init": (gap, vx, y, vy), **blocker_draws(rng, config, mixed)}
+    out["opponents"] = opponent_train(rng, config, first, count, mixed)
+    return out
+
+
+def _circuit_train(
+    rng: np.random.Generator, config: OvertakeConfig, count: int = 3, mixed: bool = False
+) -> dict[str, Any]:
+    """The ``circuit`` draw for the EV and the first TV, then a train of ``count`` circuit blockers."""
+    from gp_overtake_env.circuit import CircuitRoad
+
+    out = _circuit(rng, config)
+    road = CircuitRoad.build(
+        out["track"], config.veh_width, config.tv_a_lat_max, config.tv_a_brake, config.tv_corner_lookahead
+    )
+    first = {
+        "init": out.pop("tv_init"),
+        "vx_ref": out.pop("tv_vx_ref"),
+        "max_switches": out.pop("tv_max_switches"),
+        "reaction_delay": out.pop("tv_reaction_delay"),
+    }
+    with_start = config.replace(track_start=out["track_start"])
+    out["opponents"] = opponent_train(rng, with_start, first, count, mixed, road)
+    return out
+
+
 _random = Scenario(
     "random",
     "random starts (EV ``d ~ U(−1.5, 1.5)``, ``v ~ U(55, 65)``; gap ``U(40, 110)``, TV ``vx ~ U(40, 54)``, "
@@ -228,6 +266,28 @@ SCENARIOS: dict[str, Scenario] = {
         CIRCUIT_OVERRIDES,
         _circuit,
     ),
+    "train": Scenario(
+        "train",
+        "a train of 3 multi-blockers (``opponents``; ``train[opponents=2]`` for 2), 20–35 m apart at one "
+        "speed, the first 30–70 m ahead",
+        {"tv_behavior": "multi_blocker"},
+        partial(_train, count=3),
+        opponents=3,
+    ),
+    "mixed_traffic": Scenario(
+        "mixed_traffic",
+        "``train`` with each opponent's behaviour drawn (paper, multi, late blocker, weaver, passive)",
+        {"tv_behavior": "multi_blocker"},
+        partial(_train, count=3, mixed=True),
+        opponents=3,
+    ),
+    "circuit_train": Scenario(
+        "circuit_train",
+        "``circuit`` with a train of 3 circuit blockers, 20–35 m apart (further where speeds differ)",
+        CIRCUIT_OVERRIDES,
+        partial(_circuit_train, count=3),
+        opponents=3,
+    ),
 }
 """Every preset by name; ``blocking`` is the same preset as ``random``."""
 
@@ -235,6 +295,7 @@ SCENARIOS: dict[str, Scenario] = {
 SCENARIO_PARAMETERS: dict[str, str] = {
     "speed_advantage": "the EV's reference speed minus the TV's speed [m/s]: the TV starts at "
     "``ev_v_ref - speed_advantage`` (and, with ``tv_vx_ref`` unset, keeps it); the rest is drawn as the preset draws it",
+    "opponents": "how many opponents (1 to 4) a traffic preset (``train``, ``mixed_traffic``, ``circuit_train``) draws",
 }
 """The parameters a randomised preset takes in its name (``blocking[speed_advantage=4]``)."""
 
@@ -243,13 +304,18 @@ def _speed_advantage_start(
     base: Randomizer, speed_advantage: float, rng: np.random.Generator, config: OvertakeConfig
 ) -> dict[str, Any]:
     out = base(rng, config)  # all of the preset's draws, in its order: the same stream of numbers
-    x, _, y, vy = out["tv_init"]
     speed = config.ev_v_ref - speed_advantage
     if speed < 0.0:
         raise ConfigError(
             f"speed_advantage={speed_advantage:g} puts the TV at {speed:g} m/s (ev_v_ref {config.ev_v_ref:g}): "
             "it must leave a TV speed >= 0"
         )
+    if "opponents" in out:  # every opponent of a traffic preset
+        for entry in out["opponents"]:
+            x, _, y, vy = entry["init"]
+            entry["init"] = (x, speed, y, vy)
+        return out
+    x, _, y, vy = out["tv_init"]
     out["tv_init"] = (x, speed, y, vy)
     return out
 
@@ -274,6 +340,23 @@ def with_speed_advantage(base: Scenario, speed_advantage: float) -> Scenario:
     )
 
 
+def with_opponent_count(base: Scenario, count: float) -> Scenario:
+    """A traffic preset (one whose randomiser draws ``opponents``) racing ``count`` opponents."""
+    randomizer = base.randomizer
+    if not (isinstance(randomizer, partial) and "count" in randomizer.keywords):
+        raise UnknownScenarioError(
+            f"scenario {base.name!r} draws one opponent and takes no 'opponents' parameter"
+        )
+    from gp_overtake_env.traffic import MAX_OPPONENTS
+
+    if count != int(count) or not 1 <= count <= MAX_OPPONENTS:
+        raise UnknownScenarioError(
+            f"opponents must be a whole number from 1 to {MAX_OPPONENTS}, got {count:g}"
+        )
+    keywords = {**randomizer.keywords, "count": int(count)}
+    return replace(base, randomizer=partial(randomizer.func, **keywords), opponents=int(count))
+
+
 def _parametrised(name: str) -> Scenario:
     """``NAME[key=value,...]`` -> the preset with those parameters; UnknownScenarioError naming the problem."""
     base_name, _, rest = name.partition("[")
@@ -295,6 +378,8 @@ def _parametrised(name: str) -> Scenario:
         except ValueError:
             raise UnknownScenarioError(f"scenario {name!r}: {key} must be a number, got {value!r}") from None
     scenario = SCENARIOS[base_name]
+    if "opponents" in params:
+        scenario = with_opponent_count(scenario, params["opponents"])
     if "speed_advantage" in params:
         scenario = with_speed_advantage(scenario, params["speed_advantage"])
     return replace(scenario, name=name)  # as asked for (``blocking``'s own preset is called ``random``)

@@ -33,8 +33,17 @@ from gp_overtake_env import tracks
 from gp_overtake_env.config import OvertakeConfig
 from gp_overtake_env.rendering.circuit_road import CameraSurface, FrenetMap, TrackGeometry
 from gp_overtake_env.rendering.hud import draw_hud
-from gp_overtake_env.rendering.scene import History, _GhostGraphics, _GhostVehicle, _proxy, _tobytes
-from gp_overtake_env.rendering.style import EV_COLOR, GHOST_OUTLINE, GRASS_COLOR, ROAD_COLOR, TV_COLOR
+from gp_overtake_env.rendering.scene import _GhostGraphics, _GhostVehicle, _proxy, _tobytes
+from gp_overtake_env.rendering.states import History, TVState, entry_opponents, opponent_traces
+from gp_overtake_env.rendering.style import (
+    EV_COLOR,
+    GHOST_OUTLINE,
+    GRASS_COLOR,
+    OPPONENT_COLORS,
+    ROAD_COLOR,
+    TV_COLOR,
+    Color,
+)
 
 VIEW_LENGTH = 150.0
 """Default zoom: the frame's width spans this many metres (4.8 px/m at 720 px)."""
@@ -64,7 +73,8 @@ class CircuitScene:
         self.surface.scaling = user_scaling or width / VIEW_LENGTH
         self._track_name: str | None = None
         self.geometry: TrackGeometry | None = None
-        self._ev, self._tv, self._ghost = _proxy(EV_COLOR), _proxy(TV_COLOR), _proxy(EV_COLOR, _GhostVehicle)
+        self._ev, self._ghost = _proxy(EV_COLOR), _proxy(EV_COLOR, _GhostVehicle)
+        self._tvs = [_proxy(color) for color in OPPONENT_COLORS]  # opponent k in OPPONENT_COLORS[k]
         self._s_cam = 0.0
 
     @property
@@ -91,7 +101,7 @@ class CircuitScene:
             self.geometry = TrackGeometry(tracks.load(config.track))
             self._track_name = config.track
         self.surface.scaling = self.user_scaling or self.width / VIEW_LENGTH
-        for proxy in (self._ev, self._tv, self._ghost):
+        for proxy in (self._ev, self._ghost, *self._tvs):
             proxy.LENGTH, proxy.WIDTH = float(config.veh_length), float(config.veh_width)
 
     def follow(self, ev_state: Sequence[float]) -> None:
@@ -185,25 +195,38 @@ class CircuitScene:
         proxy.position = np.array([pose[0], pose[1]])
         proxy.heading = self.surface.angle - pose[2]  # the sprite's clockwise angle on screen
 
-    def draw_cars(self, ev_state: Sequence[float], tv_state: Sequence[float], offscreen: bool) -> None:
-        """Both cars at their current world poses, the EV on top."""
-        for proxy, pose in ((self._tv, self.tv_world(tv_state)), (self._ev, self.ev_world(ev_state))):
+    def draw_cars(
+        self, ev_state: Sequence[float], tv: Sequence[float] | Sequence[Sequence[float]], offscreen: bool
+    ) -> None:
+        """Every car at its current world pose, the opponents in order, the EV on top.
+
+        ``tv`` is one TV state or a sequence of 1 to 4 (each drawn in its ``OPPONENT_COLORS``).
+        """
+        cars = [
+            (proxy, self.tv_world(state))
+            for proxy, state in zip(self._tvs, entry_opponents(tv), strict=False)
+        ]
+        cars.append((self._ev, self.ev_world(ev_state)))
+        for proxy, pose in cars:
             if all(math.isfinite(z) for z in pose):
                 self._place(proxy, pose)
                 VehicleGraphics.display(proxy, self.surface, offscreen=offscreen)
 
     def draw_history(self, history: History, offscreen: bool) -> None:
-        """Past boxes of both cars, older ones fainter (as on the straight road); the last entry is skipped."""
+        """Past boxes of every car, older ones fainter (as on the straight road); the last entry is skipped."""
         history = list(history)
-        past = history[:-1]
-        n = len(past)
-        if n == 0:
+        traces = opponent_traces(history)  # checks every entry, even when none is drawn
+        n = len(history) - 1
+        if n <= 0:
             return
         ghost = self._ghost
         min_gap = 0.5 * ghost.LENGTH
-        for which, color in ((1, TV_COLOR), (0, EV_COLOR)):
-            states = np.array([entry[which] for entry in history], dtype=np.float64)
-            poses = self._poses(states, tv=which == 1)  # one to_world call for the whole history
+        cars: list[tuple[np.ndarray, Color, bool]] = [
+            (trace, color, True) for trace, color in zip(traces, OPPONENT_COLORS, strict=False)
+        ]
+        cars.append((np.array([entry[0] for entry in history], dtype=np.float64), EV_COLOR, False))
+        for states, color, is_tv in cars:
+            poses = self._poses(states, tv=is_tv)  # one to_world call for the whole history
             last = poses[-1]
             for idx in range(n - 1, -1, -1):
                 pose = poses[idx]
@@ -218,8 +241,8 @@ class CircuitScene:
                 self._place(ghost, pose)
                 _GhostGraphics.display(ghost, self.surface, offscreen=offscreen)
 
-    def draw_offscreen_marker(self, tv_state: Sequence[float]) -> None:
-        """A small red arrow at the frame edge, pointing at the TV, when it is out of view."""
+    def draw_offscreen_marker(self, tv_state: Sequence[float], color: Color = TV_COLOR) -> None:
+        """A small arrow (in the opponent's ``color``) at the frame edge, pointing at a TV out of view."""
         x, y, _ = self.tv_world(tv_state)
         if not (math.isfinite(x) and math.isfinite(y)):
             return
@@ -242,7 +265,12 @@ class CircuitScene:
             (tx - 10 * ux + 6 * px, ty - 10 * uy + 6 * py),
             (tx - 10 * ux - 6 * px, ty - 10 * uy - 6 * py),
         ]
-        pygame.draw.polygon(self.surface, TV_COLOR, pts)
+        pygame.draw.polygon(self.surface, color, pts)
+
+    def draw_offscreen_markers(self, tvs: Sequence[TVState]) -> None:
+        """:meth:`draw_offscreen_marker` for every opponent, each in its colour."""
+        for tv_state, color in zip(tvs, OPPONENT_COLORS, strict=False):
+            self.draw_offscreen_marker(tv_state, color)
 
     def draw_hud(self, text: str) -> None:
         """One line of text in the top-left corner, sized as on a frame at most 160 px tall."""

@@ -5,6 +5,9 @@ The env builds one lazily on the first ``render()`` call::
     renderer = Renderer("rgb_array")            # or "human" (a pygame window)
     frame = renderer.render(config=cfg, ev_state=(s, d, phi, v), tv_state=(x, vx, y, vy),
                             history=[(ev_state, tv_state), ...], overlay=None, step=0)
+    # several opponents (1 to 4), each drawn in its colour of style.OPPONENT_COLORS:
+    frame = renderer.render(config=cfg, ev_state=ev, tv_states=[tv_0, tv_1, tv_2],
+                            history=[(ev_state, (tv_0, tv_1, tv_2)), ...])
     renderer.close()
 
 This module imports neither pygame nor highway-env itself: they are imported when the first
@@ -34,12 +37,13 @@ from numpy.typing import ArrayLike
 
 from gp_overtake_env.config import OvertakeConfig
 from gp_overtake_env.overlay import Overlay
+from gp_overtake_env.rendering.states import History, TVState, hud_text, opponent_states
 from gp_overtake_env.rendering.style import RENDER_MODES
 
 if TYPE_CHECKING:
     from gp_overtake_env.rendering.circuit_scene import CircuitScene
     from gp_overtake_env.rendering.overlay_draw import OverlayPainter
-    from gp_overtake_env.rendering.scene import History, Scene
+    from gp_overtake_env.rendering.scene import Scene
     from gp_overtake_env.rendering.window import Window
 
 __all__ = ["INSTALL_HINT", "Renderer", "live_renderer_count", "load_backend", "require_render_extra"]
@@ -93,12 +97,6 @@ def load_backend() -> None:
 def live_renderer_count() -> tuple[int, int]:
     """``(open renderers, open human windows)`` in this process (for tests and debugging)."""
     return _LIVE_RENDERERS, _LIVE_WINDOWS
-
-
-def hud_text(step: int, v_ev: float, v_tv: float, gap: float, label: str | None) -> str:
-    """The HUD line: step, both speeds, the gap ``x - s`` and the overlay's label."""
-    text = f"step {step}   EV {v_ev:5.1f} m/s   TV {v_tv:5.1f} m/s   gap x-s {gap:6.1f} m"
-    return f"{text}   {label}" if label else text
 
 
 def _check_size(name: str, value: object) -> int:
@@ -242,21 +240,27 @@ class Renderer:
         *,
         config: OvertakeConfig,
         ev_state: Sequence[float],
-        tv_state: Sequence[float],
+        tv_state: Sequence[float] | None = None,
+        tv_states: Sequence[Sequence[float]] | None = None,
         history: History = (),
         overlay: Overlay | Mapping[str, object] | None = None,
         step: int = 0,
     ) -> np.ndarray | None:
-        """Draw one frame; ``rgb_array`` returns it as ``(H, W, 3)`` uint8, ``human`` shows it and returns None."""
+        """Draw one frame; ``rgb_array`` returns it as ``(H, W, 3)`` uint8, ``human`` shows it and returns None.
+
+        The opponents are ``tv_state`` (one ``(x, vx, y, vy)``) or ``tv_states`` (1 to 4 of them,
+        opponent ``k`` drawn in ``OPPONENT_COLORS[k]``): exactly one of the two, else ``ValueError``.
+        ``history`` holds ``(ev_state, tv)`` per step, ``tv`` one TV state or a sequence of them.
+        """
+        tvs = opponent_states(tv_state, tv_states)
         # Rendering after close() reopens, like a fresh renderer.
         scene = self._scene if self._scene is not None else self._open_resources()
         assert self._painter is not None  # opened with the scene
         overlay = Overlay.coerce(overlay)
         if config.on_circuit:
-            return self._render_circuit(config, ev_state, tv_state, history, overlay, step)
+            return self._render_circuit(config, ev_state, tvs, history, overlay, step)
         self._last = scene
         s, _, _, v = (float(z) for z in ev_state)
-        x, vx, y, _ = (float(z) for z in tv_state)
         offscreen = self._window is None  # convert_alpha needs a display mode
 
         scene.configure(config)
@@ -265,10 +269,10 @@ class Renderer:
         scene.draw_history(history, offscreen)
         if overlay is not None:
             self._painter.draw(overlay)
-        scene.draw_cars(ev_state, tv_state, offscreen)
-        scene.draw_offscreen_marker(x, y)
+        scene.draw_cars(ev_state, tvs, offscreen)
+        scene.draw_offscreen_markers(tvs)
         if self.show_hud:
-            scene.draw_hud(hud_text(step, v, vx, x - s, overlay.label if overlay is not None else None))
+            scene.draw_hud(hud_text(step, v, s, tvs, overlay.label if overlay is not None else None))
 
         if self._window is not None:
             self._show(scene.surface, (self.width, self.height), max(1, round(1.0 / float(config.dt))))
@@ -279,7 +283,7 @@ class Renderer:
         self,
         config: OvertakeConfig,
         ev_state: Sequence[float],
-        tv_state: Sequence[float],
+        tvs: Sequence[TVState],
         history: History,
         overlay: Overlay | None,
         step: int,
@@ -288,7 +292,6 @@ class Renderer:
         scene = self._last = self._open_circuit()
         assert self._circuit_painter is not None
         s, _, _, v = (float(z) for z in ev_state)
-        x, vx, _, _ = (float(z) for z in tv_state)
         offscreen = self._window is None
 
         scene.configure(config)
@@ -297,10 +300,10 @@ class Renderer:
         scene.draw_history(history, offscreen)
         if overlay is not None:
             self._circuit_painter.draw(overlay)
-        scene.draw_cars(ev_state, tv_state, offscreen)
-        scene.draw_offscreen_marker(tv_state)
+        scene.draw_cars(ev_state, tvs, offscreen)
+        scene.draw_offscreen_markers(tvs)
         if self.show_hud:
-            scene.draw_hud(hud_text(step, v, vx, x - s, overlay.label if overlay is not None else None))
+            scene.draw_hud(hud_text(step, v, s, tvs, overlay.label if overlay is not None else None))
 
         if self._window is not None:
             self._show(scene.surface, self.circuit_size, max(1, round(1.0 / float(config.dt))))

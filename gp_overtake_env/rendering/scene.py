@@ -26,22 +26,23 @@ from numpy.typing import ArrayLike
 from gp_overtake_env.config import OvertakeConfig
 from gp_overtake_env.geometry import ev_pose, tv_pose
 from gp_overtake_env.rendering.hud import draw_hud
+from gp_overtake_env.rendering.states import History, TVState, entry_opponents, opponent_traces
 from gp_overtake_env.rendering.style import (
     EV_COLOR,
     GHOST_OUTLINE,
     GRASS_COLOR,
     LANE_LENGTH,
     LANE_START,
+    OPPONENT_COLORS,
     ROAD_COLOR,
     ROAD_FRACTION,
     TV_COLOR,
     Color,
 )
 
-_tobytes = getattr(pygame.image, "tobytes", None) or pygame.image.tostring  # pygame < 2.1.3
+__all__ = ["History", "Scene"]
 
-History = Sequence[tuple[Sequence[float], Sequence[float]]]
-"""``(ev_state, tv_state)`` per step, oldest first; the last entry is the current state."""
+_tobytes = getattr(pygame.image, "tobytes", None) or pygame.image.tostring  # pygame < 2.1.3
 
 
 class _GhostGraphics(VehicleGraphics):
@@ -93,7 +94,8 @@ class Scene:
         self.half_width = 6.0
         self._road_key: tuple[float, int] | None = None
         self._lanes: list[StraightLane] = []
-        self._ev, self._tv, self._ghost = _proxy(EV_COLOR), _proxy(TV_COLOR), _proxy(EV_COLOR, _GhostVehicle)
+        self._ev, self._ghost = _proxy(EV_COLOR), _proxy(EV_COLOR, _GhostVehicle)
+        self._tvs = [_proxy(color) for color in OPPONENT_COLORS]  # opponent k in OPPONENT_COLORS[k]
 
     # --- camera -------------------------------------------------------------------------
     @property
@@ -109,7 +111,7 @@ class Scene:
             self._road_key = (road_width, lanes)
             self.half_width = road_width / 2.0
         self.surface.scaling = self.user_scaling or ROAD_FRACTION * self.height / road_width
-        for proxy in (self._ev, self._tv, self._ghost):
+        for proxy in (self._ev, self._ghost, *self._tvs):
             proxy.LENGTH, proxy.WIDTH = float(config.veh_length), float(config.veh_width)
 
     def follow(self, s: float) -> None:
@@ -168,27 +170,43 @@ class Scene:
         proxy.position = np.array([s, self.half_width - d])
         proxy.heading = -heading_left
 
-    def draw_cars(self, ev_state: Sequence[float], tv_state: Sequence[float], offscreen: bool) -> None:
-        """Both cars at their current poses, the EV on top (the TV's heading is that of its velocity)."""
-        self._place(self._tv, *tv_pose(tv_state))
-        self._place(self._ev, *ev_pose(ev_state))
-        VehicleGraphics.display(self._tv, self.surface, offscreen=offscreen)
-        VehicleGraphics.display(self._ev, self.surface, offscreen=offscreen)
+    def draw_cars(
+        self, ev_state: Sequence[float], tv: Sequence[float] | Sequence[Sequence[float]], offscreen: bool
+    ) -> None:
+        """Every car at its current pose, the opponents in order, the EV on top.
+
+        ``tv`` is one TV state or a sequence of 1 to 4 (each drawn in its ``OPPONENT_COLORS``);
+        a TV's heading is that of its velocity; a car with a non-finite pose is not drawn.
+        """
+        cars = [(proxy, tv_pose(state)) for proxy, state in zip(self._tvs, entry_opponents(tv), strict=False)]
+        cars.append((self._ev, ev_pose(ev_state)))
+        for proxy, pose in cars:
+            if all(math.isfinite(z) for z in pose):
+                self._place(proxy, *pose)
+                VehicleGraphics.display(proxy, self.surface, offscreen=offscreen)
 
     def draw_history(self, history: History, offscreen: bool) -> None:
-        """Past boxes of both cars, older ones fainter; the last entry is the current state and skipped."""
+        """Past boxes of every car, older ones fainter; the last entry is the current state and skipped.
+
+        Each history entry's TV part is one TV state or a sequence of them (opponent ``k`` in
+        ``OPPONENT_COLORS[k]``); the opponents' boxes are drawn first, the EV's over them.
+        """
         history = list(history)
-        past = history[:-1]
-        n = len(past)
-        if n == 0:
+        traces = opponent_traces(history)  # checks every entry, even when none is drawn
+        n = len(history) - 1
+        if n <= 0:
             return
         ghost = self._ghost
         min_gap = 0.5 * ghost.LENGTH  # a slow car's ghosts would pile up into a solid box
-        for which, color in ((1, TV_COLOR), (0, EV_COLOR)):
-            pose = ev_pose if which == 0 else tv_pose
-            last_drawn = pose(history[-1][which])[:2]
+        cars: list[tuple[Sequence[Sequence[float]], Color, bool]] = [
+            (trace.tolist(), color, True) for trace, color in zip(traces, OPPONENT_COLORS, strict=False)
+        ]
+        cars.append(([entry[0] for entry in history], EV_COLOR, False))
+        for states, color, is_tv in cars:
+            pose = tv_pose if is_tv else ev_pose
+            last_drawn = pose(states[-1])[:2]
             for idx in range(n - 1, -1, -1):  # newest first, so spacing is measured from the current car
-                ps, pd, heading = pose(past[idx][which])
+                ps, pd, heading = pose(states[idx])
                 if not (math.isfinite(ps) and math.isfinite(pd) and math.isfinite(heading)):
                     continue
                 if math.hypot(ps - last_drawn[0], pd - last_drawn[1]) < min_gap:
@@ -200,19 +218,22 @@ class Scene:
                 self._place(ghost, ps, pd, heading)
                 _GhostGraphics.display(ghost, self.surface, offscreen=offscreen)
 
-    def draw_offscreen_marker(self, x: float, y: float) -> None:
-        """A small red arrow at the frame edge when the TV is out of view, so the viewer knows where it is."""
+    def draw_offscreen_marker(self, x: float, y: float, color: Color = TV_COLOR) -> None:
+        """A small arrow (in the opponent's ``color``) at the frame edge when a TV at ``(x, y)`` is out of view."""
         col, row = self.to_px(np.array([x, y]))
         if not (math.isfinite(col) and math.isfinite(row)):
             return
         row = min(max(row, 6.0), self.height - 6.0)
         if col > self.width:
             tip = self.width - 2.0
-            pygame.draw.polygon(
-                self.surface, TV_COLOR, [(tip, row), (tip - 10, row - 6), (tip - 10, row + 6)]
-            )
+            pygame.draw.polygon(self.surface, color, [(tip, row), (tip - 10, row - 6), (tip - 10, row + 6)])
         elif col < 0:
-            pygame.draw.polygon(self.surface, TV_COLOR, [(2.0, row), (12.0, row - 6), (12.0, row + 6)])
+            pygame.draw.polygon(self.surface, color, [(2.0, row), (12.0, row - 6), (12.0, row + 6)])
+
+    def draw_offscreen_markers(self, tvs: Sequence[TVState]) -> None:
+        """:meth:`draw_offscreen_marker` for every opponent, each in its colour."""
+        for (x, _, y, _), color in zip(tvs, OPPONENT_COLORS, strict=False):
+            self.draw_offscreen_marker(x, y, color)
 
     def draw_hud(self, text: str) -> None:
         """One line of text in the top-left corner."""

@@ -9,6 +9,11 @@ EV_COLOR: Color = (30, 90, 230)
 """The ego vehicle is blue, as in the paper."""
 TV_COLOR: Color = (225, 45, 45)
 """The target vehicle is red, as in the paper."""
+OPPONENT_COLORS: tuple[Color, ...] = (TV_COLOR, (245, 200, 20), (170, 60, 215), (0, 190, 190))
+"""Opponent ``k`` is drawn in ``OPPONENT_COLORS[k]``: 0 is :data:`TV_COLOR`, then amber, purple and
+teal (far from the EV's blue, the road's grey, the grass and each other)."""
+MAX_OPPONENTS = len(OPPONENT_COLORS)
+"""The renderer draws 1 to 4 opponents."""
 ROAD_COLOR: Color = (100, 100, 100)
 """The road surface (highway-env's ``WorldSurface.GREY``)."""
 GRASS_COLOR: Color = (86, 150, 70)

@@ -582,9 +582,16 @@ def _tv_episode(seed, steps=300, track=None, ev_action=(-15.0, 0.0)):
     inner = env.unwrapped
     rows = []
     for _ in range(steps):
-        tv0 = inner._tv
+        tv0 = inner._tvs[0]
         _, _, terminated, truncated, info = env.step(np.array(ev_action))
-        rows.append((tv0, info["tv_state"], inner._behavior.vx_ref, inner._behavior.d_max))
+        rows.append(
+            (
+                tv0,
+                info["tv_state"],
+                inner.traffic.policies[0].behavior.vx_ref,
+                inner.traffic.policies[0].behavior.d_max,
+            )
+        )
         if terminated or truncated:
             break
     return inner, rows
@@ -728,7 +735,7 @@ def test_circuit_blocker_defends_the_inside_into_a_corner(sign):
             s, d, phi = obs[:3]
             delta = math.atan(4.0 * road.kappa(s)) - 0.2 * (d + sign * 2.0) - phi  # hold the lane
             obs, _, terminated, _, info = env.step(np.array([0.0, delta]))
-            ys.append((env.unwrapped._behavior.y_ref, info["tv_state"][2]))
+            ys.append((env.unwrapped.traffic.policies[0].behavior.y_ref, info["tv_state"][2]))
             assert not terminated, info
         refs[behavior] = ys
     y_ref, y = refs["circuit_blocker"][-1]
@@ -758,7 +765,7 @@ def test_circuit_blocker_follows_the_ev_where_no_corner_is_ahead():
         )
         env.reset(seed=0)
         env.step(np.zeros(2))
-        refs.append(env.unwrapped._behavior.y_ref)
+        refs.append(env.unwrapped.traffic.policies[0].behavior.y_ref)
     assert refs[0] == refs[1] and refs[0] > 0.5  # towards the EV, like the multi blocker
 
 

@@ -101,7 +101,7 @@ def test_circuit_frame_shows_the_curved_road_and_both_cars(circle_csv):
     assert (col, row) == pytest.approx((0.25 * W, 0.5 * H), abs=1.0)
     assert _blueish(frame[int(row), int(col)])
     # The TV, 80 m ahead on a left-hand circle, is in view and above the EV's row (the road bends up).
-    x, _, y, _ = env.unwrapped._tv
+    x, _, y, _ = env.unwrapped._tvs[0]
     col, row = renderer.world_to_pixel(x, y)
     assert 0 <= col < W and 0 <= row < H / 2
     assert _redish(frame[int(row), int(col)])
@@ -172,7 +172,7 @@ def test_track_geometry_matches_the_tracks_to_world(circle_csv):
 def test_overlay_is_drawn_along_the_curve_and_clears(circle_csv):
     env = _env(circle_csv)
     plain = env.render()
-    ev, tv = np.array(env.unwrapped._ev), np.array(env.unwrapped._tv)
+    ev, tv = np.array(env.unwrapped._ev), np.array(env.unwrapped._tvs[0])
     ov = _overlay(ev, tv)
     env.unwrapped.set_overlay(ov)
     drawn = env.render()
@@ -260,6 +260,31 @@ def test_straight_road_frames_are_unchanged():
     assert hashlib.sha256(frame.tobytes()).hexdigest()[:16] == _STRAIGHT_REFERENCE
 
 
+_MONZA_REFERENCE = "0f674f727fd4932e"
+"""sha256 prefix of the one-opponent Monza frame below, rendered BEFORE several opponents were
+supported (pygame-ce 2.5.8): one opponent must still draw exactly this."""
+
+
+def test_one_opponent_circuit_frame_is_unchanged():
+    import pygame
+
+    cfg = OvertakeConfig(track="Monza", ev_a_lat_max=15)
+    ev, tv = (100.0, 0.5, 0.02, 60.0), (120.0, 50.0, -2.0, 0.3)
+    hist = [
+        ((ev[0] - 12 * k, ev[1], ev[2], ev[3]), (tv[0] - 10 * k, tv[1], tv[2], tv[3]))
+        for k in range(4, -1, -1)
+    ]
+    r = Renderer("rgb_array", show_hud=False)
+    frame = r.render(config=cfg, ev_state=ev, tv_state=tv, history=hist, step=7)
+    # The env's multi-opponent call with one opponent draws the same frame.
+    listed = r.render(config=cfg, ev_state=ev, tv_states=[tv], history=[(e, (t,)) for e, t in hist], step=7)
+    r.close()
+    np.testing.assert_array_equal(listed, frame)
+    if pygame.version.ver != "2.5.8":
+        pytest.skip(f"reference hash made with pygame-ce 2.5.8, this is {pygame.version.ver}")
+    assert hashlib.sha256(frame.tobytes()).hexdigest()[:16] == _MONZA_REFERENCE
+
+
 # --- human mode and video ---------------------------------------------------------------
 def test_human_window_takes_the_circuit_frame_size(circle_csv):
     import pygame
@@ -317,7 +342,7 @@ def test_circuit_overview_writes_a_png(circle_csv, tmp_path):
     for _ in range(20):
         env.step(np.array([0.0, math.atan(4.0 / RADIUS)]))
         ev.append(env.unwrapped._ev)
-        tv.append(env.unwrapped._tv)
+        tv.append(env.unwrapped._tvs[0])
     env.close()
     ev_arr, tv_arr = np.array(ev), np.array(tv)
     out = circuit_overview(

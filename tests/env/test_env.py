@@ -409,6 +409,9 @@ def test_every_scenario_sets_its_behaviour():
         "blocking": "paper_blocker",
         "noisy": "paper_blocker",
         "circuit": "circuit_blocker",
+        "train": "multi_blocker",  # the traffic presets' shared default; mixed_traffic draws each one's
+        "mixed_traffic": "multi_blocker",
+        "circuit_train": "circuit_blocker",
     }
     for name in SCENARIOS:
         env = gym.make("Overtake-v0", scenario=name)

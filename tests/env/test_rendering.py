@@ -147,7 +147,7 @@ def test_hud_does_not_crash_and_text_is_drawn():
 def test_overlay_changes_frame_and_clearing_restores_it():
     env = _make()
     plain = env.render()
-    ev, tv = env.unwrapped._ev, env.unwrapped._tv
+    ev, tv = env.unwrapped._ev, env.unwrapped._tvs[0]
     env.unwrapped.set_overlay(_demo_overlay(np.array(ev), np.array(tv)))
     with_overlay = env.render()
     _assert_valid_frame(with_overlay)
@@ -160,7 +160,7 @@ def test_overlay_changes_frame_and_clearing_restores_it():
 def test_each_overlay_field_draws_something():
     env = _make()
     plain = env.render()
-    full = _demo_overlay(np.array(env.unwrapped._ev), np.array(env.unwrapped._tv))
+    full = _demo_overlay(np.array(env.unwrapped._ev), np.array(env.unwrapped._tvs[0]))
     for name in ("ev_plan", "tv_samples", "tv_mean", "constraints", "safety_rectangles", "label"):
         kwargs = {name: getattr(full, name)}
         env.unwrapped.set_overlay(Overlay(**kwargs))
@@ -345,7 +345,7 @@ def test_make_render_close_cycles_do_not_grow_memory():
 
 def test_rgb_frame_is_fast():
     env = _make()
-    env.unwrapped.set_overlay(_demo_overlay(np.array(env.unwrapped._ev), np.array(env.unwrapped._tv)))
+    env.unwrapped.set_overlay(_demo_overlay(np.array(env.unwrapped._ev), np.array(env.unwrapped._tvs[0])))
     env.render()
     times = []
     for _ in range(30):

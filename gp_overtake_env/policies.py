@@ -1,0 +1,237 @@
+"""Opponents as policies: a small protocol, a registry, and trained SB3 policies as opponents.
+
+An opponent policy drives one TV. The env calls ``reset(seed, config)`` at every episode start
+(``config`` is that opponent's own :class:`~gp_overtake_env.config.OvertakeConfig`: the shared
+fields plus its entry of ``opponents``, so ``config.tv_init`` is its start and ``config.track``
+its road) and ``act(observation)`` every step, which returns its input ``[ux, uy]`` [m/s²].
+The opponent's observation is the *true* state, ``[ev(4), own(4), others(4 (K - 1))]``, the
+others in their configured order (:func:`gp_overtake_env.traffic.opponent_observation`).
+
+A user's opponent is a dozen lines::
+
+    from gp_overtake_env import policies
+
+    class Swerver:
+        \"\"\"Steers towards the EV's side, at full lateral authority.\"\"\"
+
+        def reset(self, seed, config):
+            self.uy_max = config.tv_u_max[1]
+
+        def act(self, observation):
+            ev_d, own_y = observation[1], observation[6]
+            return [0.0, self.uy_max if ev_d > own_y else -self.uy_max]
+
+    policies.register("swerver", Swerver)
+    env = gym.make("Overtake-v0", scenario="blocking", config={"tv_behavior": "swerver"})
+
+The env validates what ``act`` returns (two finite numbers, else ``ValueError`` naming the
+opponent), clips it to ``tv_u_min``/``tv_u_max``, and — for every policy that is not one of
+the built-in behaviours — applies the *road keeper* (the TV can always stop laterally before the
+road edge) and forbids reversing; with several opponents every one keeps its place in the train
+(:mod:`gp_overtake_env.traffic`), so opponents never crash into each other or leave the road, whatever
+a policy asks for.
+
+Built-in members: every behaviour of :data:`gp_overtake_env.opponents.BEHAVIORS`, under its
+name. ``"sb3:<path.zip>"`` names a trained stable-baselines3 policy (:class:`SB3Policy`).
+**Loading a model file unpickles objects it carries, which can run code**: the env loads only
+the shipped models and the paths a user names in ``tv_behavior``, never anything fetched
+implicitly.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from gp_overtake_env.errors import ConfigError
+from gp_overtake_env.opponents import BEHAVIORS, TVBehavior
+
+if TYPE_CHECKING:
+    from gp_overtake_env.config import OvertakeConfig
+
+SB3_PREFIX = "sb3:"
+"""``tv_behavior`` prefix of a trained stable-baselines3 policy: ``"sb3:<path.zip>"``."""
+SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
+"""The stable-baselines3 classes :class:`SB3Policy` tries, in this order."""
+
+
+@runtime_checkable
+class OpponentPolicy(Protocol):
+    """What drives one opponent: ``reset`` at every episode start, ``act`` every step."""
+
+    def reset(self, seed: int | None, config: OvertakeConfig) -> None:
+        """Start of an episode: ``seed`` for any randomness of the policy, ``config`` this opponent's."""
+
+    def act(self, observation: np.ndarray) -> Sequence[float] | np.ndarray:
+        """The input ``[ux, uy]`` for the true ``observation`` ``[ev, own, others...]``."""
+        ...
+
+
+PolicyFactory = Callable[[], OpponentPolicy]
+"""Makes a fresh policy (one per opponent and env)."""
+
+
+class BehaviorPolicy:
+    """A built-in behaviour (:mod:`gp_overtake_env.opponents`) as an :class:`OpponentPolicy`.
+
+    The env drives built-ins through :meth:`control` on its own state tuples (the fast path,
+    bit-identical to the one-opponent env); :meth:`act` is the protocol's entry point on an
+    observation, for users and the multi-agent API.
+    """
+
+    builtin = True
+
+    def __init__(self, behavior_class: type[TVBehavior]) -> None:
+        self.behavior_class = behavior_class
+        self.behavior: TVBehavior | None = None
+        self._started = False
+
+    def reset(self, seed: int | None, config: OvertakeConfig) -> None:
+        from gp_overtake_env.circuit import circuit_road  # circuit imports the config
+
+        self.behavior = self.behavior_class(config, circuit_road(config))
+        self._started = False
+
+    def control(self, ev_state: tuple[float, ...], tv_state: tuple[float, ...]) -> tuple[float, float]:
+        """The behaviour's input for the true states (starts its episode on the first call)."""
+        behavior = self.behavior
+        if behavior is None:
+            raise RuntimeError("reset() the policy before asking it to act")
+        if not self._started:  # the behaviour's own start, from the first states it sees
+            behavior.reset(tv_state, ev_state)
+            self._started = True
+        return behavior.control(ev_state, tv_state)
+
+    def act(self, observation: np.ndarray) -> tuple[float, float]:
+        obs = [float(v) for v in observation]
+        return self.control(tuple(obs[0:4]), tuple(obs[4:8]))
+
+
+class SB3Policy:
+    """A trained stable-baselines3 policy as an opponent (``tv_behavior="sb3:<path.zip>"``).
+
+    The model must take the opponent observation (shape ``(4 + 4K,)``) and act either in
+    physical units or, when its action space is ``Box(-1, 1, (2,))``, normalised: then the
+    action is mapped linearly to ``[tv_u_min, tv_u_max]``. ``predict`` is deterministic (the
+    policy's mean action). The model loads once, at construction, on the CPU; torch's global
+    generator is left untouched. Loading unpickles objects the file carries: trusted files only.
+    """
+
+    builtin = False
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.model = load_sb3_model(self.path)
+        space = self.model.action_space
+        self.normalised = bool(
+            getattr(space, "shape", None) == (2,)
+            and np.all(np.asarray(space.low) == -1.0)
+            and np.all(np.asarray(space.high) == 1.0)
+        )
+        self.obs_shape = tuple(getattr(self.model.observation_space, "shape", ()) or ())
+        self._lo = np.zeros(2)
+        self._hi = np.zeros(2)
+
+    def reset(self, seed: int | None, config: OvertakeConfig) -> None:
+        self._lo, self._hi = np.array(config.tv_u_min), np.array(config.tv_u_max)
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        obs = np.asarray(observation, dtype=np.float32)
+        if self.obs_shape and obs.shape != self.obs_shape:
+            raise ValueError(
+                f"opponent model {self.path} takes observations of shape {self.obs_shape}, the env gives "
+                f"{obs.shape} (4 + 4 per opponent): was it trained with this many opponents?"
+            )
+        action, _ = self.model.predict(obs, deterministic=True)
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if self.normalised:
+            action = self._lo + (np.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (self._hi - self._lo)
+        return action
+
+
+def load_sb3_model(path: Path) -> Any:
+    """Load the SB3 model at ``path`` (the first of :data:`SB3_ALGOS` that reads it) for inference."""
+    if not path.is_file():
+        raise ConfigError(f"tv_behavior 'sb3:{path}': no model file there")
+    try:
+        import stable_baselines3 as sb3
+        import torch
+    except ImportError as exc:
+        raise ImportError(
+            f"an sb3: opponent needs stable-baselines3: pip install 'gp-overtake[rl]'  [{exc}]"
+        ) from exc
+    custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+    errors = []
+    with torch.random.fork_rng(devices=[]):  # building a policy draws weights from torch's generator
+        for name in SB3_ALGOS:
+            try:
+                return getattr(sb3, name).load(path, device="cpu", custom_objects=custom_objects)
+            except Exception as exc:  # noqa: BLE001 - the wrong class for this file: try the next
+                errors.append(f"{name}: {type(exc).__name__}")
+    raise ConfigError(
+        f"tv_behavior 'sb3:{path}': not a model of {', '.join(SB3_ALGOS)} ({'; '.join(errors)})"
+    )
+
+
+_REGISTRY: dict[str, PolicyFactory] = {}
+
+
+def register(name: str, factory: PolicyFactory, *, overwrite: bool = False) -> None:
+    """Make ``factory`` (no arguments, returns an :class:`OpponentPolicy`) available as ``tv_behavior=name``.
+
+    Names are plain (no ``sb3:`` prefix, no whitespace); re-registering a name raises unless
+    ``overwrite``. The built-in behaviours cannot be replaced.
+    """
+    if not isinstance(name, str) or not name or name != name.strip() or name.startswith(SB3_PREFIX):
+        raise ValueError(f"opponent policy name must be a plain non-empty string, got {name!r}")
+    if not callable(factory):
+        raise TypeError(f"register({name!r}, factory): factory must be callable, got {factory!r}")
+    if name in BEHAVIORS:
+        raise ValueError(f"{name!r} is a built-in behaviour and cannot be replaced")
+    if name in _REGISTRY and not overwrite:
+        raise ValueError(f"opponent policy {name!r} is already registered (pass overwrite=True)")
+    _REGISTRY[name] = factory
+
+
+def unregister(name: str) -> None:
+    """Remove a user's policy (built-ins stay)."""
+    if name in BEHAVIORS:
+        raise ValueError(f"{name!r} is a built-in behaviour and cannot be removed")
+    _REGISTRY.pop(name, None)
+
+
+def registered() -> tuple[str, ...]:
+    """Every registered name: the built-in behaviours first, then the user's, in registration order."""
+    return (*BEHAVIORS, *_REGISTRY)
+
+
+def check_name(name: object, field: str = "tv_behavior") -> str:
+    """``name`` if it names a policy (registered, or ``sb3:`` with an existing file), else ConfigError."""
+    if isinstance(name, str):
+        if name in BEHAVIORS or name in _REGISTRY:
+            return name
+        if name.startswith(SB3_PREFIX):
+            path = name[len(SB3_PREFIX) :]
+            if not os.path.isfile(path):
+                raise ConfigError(f"config field {field!r}: no SB3 model file at {path!r}")
+            return name
+    raise ConfigError(
+        f"config field {field!r} must be one of {registered()} or 'sb3:<path.zip>', got {name!r}"
+    )
+
+
+def make_policy(name: str) -> OpponentPolicy:
+    """A fresh policy for ``tv_behavior=name``; a user factory's result must follow the protocol."""
+    if name in BEHAVIORS:
+        return BehaviorPolicy(BEHAVIORS[name])
+    if name.startswith(SB3_PREFIX):
+        return SB3Policy(name[len(SB3_PREFIX) :])
+    check_name(name)
+    policy = _REGISTRY[name]()
+    if not isinstance(policy, OpponentPolicy):
+        raise TypeError(f"opponent policy {name!r}: its factory returned {policy!r}, which lacks reset/act")
+    return policy

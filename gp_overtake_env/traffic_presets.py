@@ -1,0 +1,76 @@
+"""The draws of the traffic presets (``train``, ``mixed_traffic``, ``circuit_train``): a train of
+opponents ahead of the EV, spaced so that order keeping (:mod:`gp_overtake_env.traffic`) holds
+from the start."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from gp_overtake_env.config import OvertakeConfig
+from gp_overtake_env.traffic import SPACING_MARGIN, spacing_margin
+
+TRAIN_BEHAVIORS = ("paper_blocker", "multi_blocker", "late_blocker", "weaver", "passive")
+"""What the ``mixed_traffic`` presets draw each opponent's behaviour from."""
+
+
+def follower_gap(
+    road: Any, back: tuple[float, ...], front_speed: float, wanted: float, brake: float, gap_min: float
+) -> float:
+    """``wanted``, raised in 5 m steps until a car ``front_speed`` fast that far ahead of ``back``
+    leaves order keeping its spacing (:func:`gp_overtake_env.traffic.spacing_margin`)."""
+    kappa = None if road is None else road.kappa
+    gap = wanted
+    while (
+        spacing_margin(back, (back[0] + gap, front_speed, back[2], 0.0), brake, brake, gap_min, kappa) < 0.0
+    ):
+        gap += 5.0
+    return gap
+
+
+def opponent_train(
+    rng: np.random.Generator,
+    config: OvertakeConfig,
+    first: dict[str, Any],
+    count: int,
+    mixed: bool,
+    road: Any = None,
+) -> list[dict[str, Any]]:
+    """``count`` opponents ahead of the EV: ``first`` (its start and blocker draws), then each next one
+    ``U(20, 35)`` m further on (more if the speeds need it), ``y ~ U(-lim, lim)`` with ``lim`` the
+    first's lateral range, each a blocker with its own switches and delay (``mixed``: a behaviour of
+    :data:`TRAIN_BEHAVIORS`, a weaver with its weave)."""
+    x, vx, y, _ = first["init"]
+    lim = min(4.0, config.d_max)  # the first TV's range (random_start's); circuits clip below
+    start = 0.0 if road is None else float(config.track_start or 0.0)
+    entries = [first]
+    for _ in range(count - 1):
+        wanted, y_next = float(rng.uniform(20.0, 35.0)), float(rng.uniform(-lim, lim))
+        speed = vx if road is None else min(first["vx_ref"], road.tv_speed(start + x + wanted))
+        back = (start + x, vx, y, 0.0)
+        x += follower_gap(road, back, speed, wanted, -config.tv_u_min[0], config.veh_length + SPACING_MARGIN)
+        vx, y = speed, y_next
+        entries.append({"init": (x, vx, y, 0.0), **blocker_draws(rng, config, mixed)})
+    if road is not None:
+        for entry in entries:
+            entry["vx_ref"] = first["vx_ref"]
+            lo, hi = road.ev_limits(start + entry["init"][0])
+            half = max(min(-lo, hi) - config.tv_road_margin, 0.0)
+            px, pv, py, pvy = entry["init"]
+            entry["init"] = (px, pv, min(max(py, -half), half), pvy)
+    return entries
+
+
+def blocker_draws(rng: np.random.Generator, config: OvertakeConfig, mixed: bool) -> dict[str, Any]:
+    out: dict[str, Any] = {"max_switches": int(rng.integers(1, 4)), "reaction_delay": int(rng.integers(1, 6))}
+    if mixed:
+        out["behavior"] = TRAIN_BEHAVIORS[int(rng.integers(len(TRAIN_BEHAVIORS)))]
+        if out["behavior"] == "weaver":
+            from gp_overtake_env.scenarios import weave_draw  # scenarios imports this module
+
+            amplitude, period, phase = weave_draw(rng, config.tv_u_max[1])
+            out.update(weave_amplitude=amplitude, weave_period=period, weave_phase=phase)
+        elif out["behavior"] == "late_blocker":
+            out["block_gap"] = float(rng.uniform(10.0, 30.0))
+    return out

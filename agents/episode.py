@@ -62,7 +62,7 @@ class Episode:
     ev_states: np.ndarray
     """``(steps + 1, 4)`` true EV states ``[s, d, phi, v]``."""
     tv_states: np.ndarray
-    """``(steps + 1, 4)`` true TV states ``[x, vx, y, vy]``."""
+    """``(steps + 1, 4)`` true TV states ``[x, vx, y, vy]`` (the first opponent's)."""
     actions: np.ndarray
     """``(steps, 2)`` the agent's actions."""
     applied: np.ndarray
@@ -75,6 +75,8 @@ class Episode:
     """Per step, with ``keep_diagnostics=True``."""
     frames: list[np.ndarray] = field(default_factory=list)
     """Per step (before it) and after the last, with ``render=True``."""
+    opponent_states: np.ndarray | None = None
+    """``(steps + 1, K, 4)`` true states of every opponent (``info["tv_states"]``)."""
 
     @property
     def steps(self) -> int:
@@ -120,6 +122,7 @@ def run_episode(
 
     ev_states = [np.asarray(info["ev_state"], dtype=float).copy()]
     tv_states = [np.asarray(info["tv_state"], dtype=float).copy()]
+    opponents = [np.asarray(info.get("tv_states", [info["tv_state"]]), dtype=float).copy()]
     actions: list[np.ndarray] = []
     applied: list[np.ndarray] = []
     rewards: list[float] = []
@@ -144,6 +147,7 @@ def run_episode(
         act_ms.append(elapsed_ms)
         ev_states.append(np.asarray(next_info["ev_state"], dtype=float).copy())
         tv_states.append(np.asarray(next_info["tv_state"], dtype=float).copy())
+        opponents.append(np.asarray(next_info.get("tv_states", [next_info["tv_state"]]), dtype=float).copy())
         if keep_diagnostics:
             diagnostics.append(diag)
         if callback is not None:
@@ -170,5 +174,5 @@ def run_episode(
         ev_states=np.array(ev_states), tv_states=np.array(tv_states),
         actions=np.array(actions).reshape(-1, 2), applied=np.array(applied).reshape(-1, 2),
         rewards=np.array(rewards), act_ms=np.array(act_ms), final_info=dict(info),
-        diagnostics=diagnostics, frames=frames,
+        diagnostics=diagnostics, frames=frames, opponent_states=np.array(opponents),
     )  # fmt: skip

@@ -206,6 +206,8 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         drawn_field = self._randomizer is not None and cfg.opponents is None  # the preset's count
         count = self.scenario.opponents if drawn_field else cfg.opponent_count
+        self.opponent_count: int = count
+        """How many opponents every episode races (the observation holds ``4 + 4 K`` numbers)."""
         inf, preview = np.inf, cfg.obs_curvature_preview
         self.observation_space = spaces.Box(
             low=np.array([-inf, -inf, -np.pi, 0.0] + [-inf] * (4 * count + preview)),
@@ -258,10 +260,8 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
         self._noise_std = cfg.sensor_noise_std if np.any(np.asarray(cfg.sensor_noise_std) > 0.0) else None
         count = cfg.opponent_count
-        if count != len(self._passed):  # the spaces are sized at gym.make
-            raise ConfigError(
-                f"the episode races {count} opponents, the env was made for {len(self._passed)}"
-            )
+        if count != self.opponent_count:  # the spaces are sized at gym.make
+            raise ConfigError(f"the episode races {count} opponents, the env is for {self.opponent_count}")
         if self._noise_std is not None and count > 1 and np.ndim(self._noise_std) == 1:
             self._noise_std = tuple(np.tile(self._noise_std, count))
         ev = _state(cfg.ev_init)
@@ -286,9 +286,8 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._overlay = None
         obs = self._observe()
         rewards = dict.fromkeys(REWARD_TERMS, 0.0)
-        info = step_info(
-            ev, tvs, (), 0, False, rewards, np.zeros(2), (0.0, 0.0), [(0.0, 0.0)] * count, 0, None
-        )
+        no_input = [(0.0, 0.0)] * count
+        info = self._info((), [False] * count, False, rewards, np.zeros(2), (0.0, 0.0), no_input)
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -355,8 +354,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
                 before = ev_before[0] - self._lap_start
                 self._lap_time = cfg.dt * (self._step - 1 + (road.length - before) / (s - ev_before[0]))
         passed = [s - tv[0] >= cfg.veh_length for tv in tvs]
-        passed_count = sum(passed)
-        collision, overtaken = bool(collided_with), passed_count == len(tvs)
+        collision, overtaken = bool(collided_with), all(passed)
         # Each event's term is paid on the first step of the episode on which it holds; the
         # overtake term in shares, 1/K for each opponent the first time it is passed.
         seen = self._seen
@@ -374,19 +372,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
             or (overtaken and cfg.terminate_on_overtake)
         )
         obs = self._observe()
-        info = step_info(
-            ev,
-            tvs,
-            collided_with,
-            passed_count,
-            off_road,
-            rewards,
-            action_raw,
-            (a, delta),
-            tv_inputs,
-            self._step,
-            self._lap_time,
-        )
+        info = self._info(collided_with, passed, off_road, rewards, action_raw, (a, delta), tv_inputs)
         if self.render_mode == "human":
             self.render()
         return obs, sum(rewards.values()), terminated, False, info
@@ -407,6 +393,21 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._noise_std is not None:
             obs[4 : len(cars)] += self.np_random.normal(0.0, self._noise_std, size=len(cars) - 4)
         return obs
+
+    def _info(
+        self,
+        collided_with: tuple[int, ...],
+        passed: list[bool],
+        off_road: bool,
+        rewards: dict[str, float],
+        action_raw: np.ndarray,
+        applied: tuple[float, float],
+        tv_actions: list[tuple[float, float]],
+    ) -> dict[str, Any]:
+        """:func:`~gp_overtake_env.step_io.step_info` of the current states."""
+        assert self._ev is not None
+        events = (collided_with, passed, off_road, rewards, action_raw, applied, tv_actions)
+        return step_info(self._ev, self._tvs, *events, self._step, self._lap_time)
 
     # --- rendering -----------------------------------------------------------------------
     def set_overlay(self, overlay: Overlay | None) -> None:

@@ -32,7 +32,8 @@ road edge) and forbids reversing; with several opponents every one keeps its pla
 a policy asks for.
 
 Built-in members: every behaviour of :data:`gp_overtake_env.opponents.BEHAVIORS`, under its
-name. ``"sb3:<path.zip>"`` names a trained stable-baselines3 policy (:class:`SB3Policy`).
+name, and the trained opponents that ship with the package (:data:`SHIPPED_MODELS`:
+``learned_defender``). ``"sb3:<path.zip>"`` names a trained stable-baselines3 policy (:class:`SB3Policy`).
 **Loading a model file unpickles objects it carries, which can run code**: the env loads only
 the shipped models and the paths a user names in ``tv_behavior``, never anything fetched
 implicitly.
@@ -40,6 +41,7 @@ implicitly.
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -111,20 +113,56 @@ class BehaviorPolicy:
         return self.control(tuple(obs[0:4]), tuple(obs[4:8]))
 
 
+RELATIVE_SCALES = (50.0, 5.0, 0.2, 10.0, 50.0, 5.0, 1.0, 50.0)
+"""Scales of :func:`relative_opponent_observation`'s first eight features [m, m, rad, m/s, m/s, m, m/s, m/s]."""
+
+
+def relative_opponent_observation(observation: np.ndarray) -> np.ndarray:
+    """An opponent's observation made translation-invariant and scaled to about ``[-1, 1]`` (for learning).
+
+    From ``[ev(4), own(4), others...]`` (:func:`gp_overtake_env.traffic.opponent_observation`): ``[(x - s) / 50, d / 5,
+    phi / 0.2, (v - vx) / 10, vx / 50, y / 5, vy, v / 50]``, then per other opponent
+    ``[(x_o - x) / 50, y_o / 5, (vx_o - vx) / 10, vy_o]``; the same shape ``(4 + 4K,)``, float32.
+    """
+    obs = np.asarray(observation, dtype=np.float64)
+    s, d, phi, v, x, vx, y, vy = obs[:8]
+    scales = RELATIVE_SCALES
+    head = [(x - s) / scales[0], d / scales[1], phi / scales[2], (v - vx) / scales[3], vx / scales[4]]
+    head += [y / scales[5], vy / scales[6], v / scales[7]]
+    others = obs[8:].reshape(-1, 4)
+    rest = np.column_stack(
+        [(others[:, 0] - x) / 50.0, others[:, 2] / 5.0, (others[:, 1] - vx) / 10.0, others[:, 3]]
+    ).reshape(-1)
+    return np.concatenate([head, rest]).astype(np.float32)
+
+
+OBSERVATIONS = ("raw", "relative")
+"""What an SB3 opponent's model takes: the opponent observation as it is, or
+:func:`relative_opponent_observation` of it."""
+
+
 class SB3Policy:
     """A trained stable-baselines3 policy as an opponent (``tv_behavior="sb3:<path.zip>"``).
 
-    The model must take the opponent observation (shape ``(4 + 4K,)``) and act either in
-    physical units or, when its action space is ``Box(-1, 1, (2,))``, normalised: then the
-    action is mapped linearly to ``[tv_u_min, tv_u_max]``. ``predict`` is deterministic (the
-    policy's mean action). The model loads once, at construction, on the CPU; torch's global
-    generator is left untouched. Loading unpickles objects the file carries: trusted files only.
+    The model takes the opponent observation (shape ``(4 + 4K,)``), as it is (``observation=
+    "raw"``) or made relative (``"relative"``, :func:`relative_opponent_observation`);
+    for ``sb3:<path.zip>`` a model card ``<path>.json`` next to it may say which (its
+    ``"observation"`` key; default ``"raw"``). It acts in physical units or, when its action space
+    is ``Box(-1, 1, (2,))``, normalised: then the action is mapped linearly to ``[tv_u_min,
+    tv_u_max]``. ``predict`` is deterministic (the policy's mean action). The model loads once, at
+    construction, on the CPU; torch's global generator is left untouched. Loading unpickles
+    objects the file carries: trusted files only.
     """
 
     builtin = False
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], observation: str | None = None) -> None:
         self.path = Path(path)
+        self.observation = observation if observation is not None else _card_observation(self.path)
+        if self.observation not in OBSERVATIONS:
+            raise ConfigError(
+                f"opponent model {self.path}: observation must be one of {OBSERVATIONS}, got {self.observation!r}"
+            )
         self.model = load_sb3_model(self.path)
         space = self.model.action_space
         self.normalised = bool(
@@ -140,7 +178,10 @@ class SB3Policy:
         self._lo, self._hi = np.array(config.tv_u_min), np.array(config.tv_u_max)
 
     def act(self, observation: np.ndarray) -> np.ndarray:
-        obs = np.asarray(observation, dtype=np.float32)
+        if self.observation == "relative":
+            obs = relative_opponent_observation(observation)
+        else:
+            obs = np.asarray(observation, dtype=np.float32)
         if self.obs_shape and obs.shape != self.obs_shape:
             raise ValueError(
                 f"opponent model {self.path} takes observations of shape {self.obs_shape}, the env gives "
@@ -151,6 +192,18 @@ class SB3Policy:
         if self.normalised:
             action = self._lo + (np.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (self._hi - self._lo)
         return action
+
+
+def _card_observation(path: Path) -> str:
+    """The ``"observation"`` of the model card ``<path>.json`` next to a model, ``"raw"`` without one."""
+    card = path.with_suffix(".json")
+    if not card.is_file():
+        return "raw"
+    try:
+        value = json.loads(card.read_text()).get("observation", "raw")
+    except (OSError, ValueError, AttributeError) as exc:
+        raise ConfigError(f"opponent model card {card} is not a JSON object: {exc}") from None
+    return str(value)
 
 
 def load_sb3_model(path: Path) -> Any:
@@ -179,6 +232,12 @@ def load_sb3_model(path: Path) -> Any:
 
 _REGISTRY: dict[str, PolicyFactory] = {}
 
+SHIPPED_MODELS: dict[str, Path] = {
+    "learned_defender": Path(__file__).resolve().parent / "opponent_models" / "learned_defender.zip",
+}
+"""Trained opponents that ship with the package, by ``tv_behavior`` name (model cards beside them;
+trained by :mod:`experiments.defender`). They need stable-baselines3 (the ``rl`` extra)."""
+
 
 def register(name: str, factory: PolicyFactory, *, overwrite: bool = False) -> None:
     """Make ``factory`` (no arguments, returns an :class:`OpponentPolicy`) available as ``tv_behavior=name``.
@@ -190,7 +249,7 @@ def register(name: str, factory: PolicyFactory, *, overwrite: bool = False) -> N
         raise ValueError(f"opponent policy name must be a plain non-empty string, got {name!r}")
     if not callable(factory):
         raise TypeError(f"register({name!r}, factory): factory must be callable, got {factory!r}")
-    if name in BEHAVIORS:
+    if name in BEHAVIORS or name in SHIPPED_MODELS:
         raise ValueError(f"{name!r} is a built-in behaviour and cannot be replaced")
     if name in _REGISTRY and not overwrite:
         raise ValueError(f"opponent policy {name!r} is already registered (pass overwrite=True)")
@@ -205,14 +264,20 @@ def unregister(name: str) -> None:
 
 
 def registered() -> tuple[str, ...]:
-    """Every registered name: the built-in behaviours first, then the user's, in registration order."""
-    return (*BEHAVIORS, *_REGISTRY)
+    """Every registered name: the built-in behaviours, the shipped trained ones, then the user's."""
+    return (*BEHAVIORS, *SHIPPED_MODELS, *_REGISTRY)
 
 
 def check_name(name: object, field: str = "tv_behavior") -> str:
     """``name`` if it names a policy (registered, or ``sb3:`` with an existing file), else ConfigError."""
     if isinstance(name, str):
         if name in BEHAVIORS or name in _REGISTRY:
+            return name
+        if name in SHIPPED_MODELS:
+            if not SHIPPED_MODELS[name].is_file():
+                raise ConfigError(
+                    f"config field {field!r}: the shipped model of {name!r} is missing ({SHIPPED_MODELS[name]})"
+                )
             return name
         if name.startswith(SB3_PREFIX):
             path = name[len(SB3_PREFIX) :]
@@ -230,6 +295,8 @@ def make_policy(name: str) -> OpponentPolicy:
         return BehaviorPolicy(BEHAVIORS[name])
     if name.startswith(SB3_PREFIX):
         return SB3Policy(name[len(SB3_PREFIX) :])
+    if name in SHIPPED_MODELS:
+        return SB3Policy(SHIPPED_MODELS[name])
     check_name(name)
     policy = _REGISTRY[name]()
     if not isinstance(policy, OpponentPolicy):

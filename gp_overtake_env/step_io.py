@@ -77,7 +77,7 @@ def step_info(
     ev: State,
     tvs: tuple[State, ...],
     collided_with: tuple[int, ...],
-    overtaken_count: int,
+    passed: list[bool],
     off_road: bool,
     rewards: dict[str, float],
     action_raw: np.ndarray,
@@ -87,6 +87,7 @@ def step_info(
     lap_time: float | None,
 ) -> dict[str, Any]:
     """The ``info`` dict of ``reset`` and ``step`` (the env docstring's Info section)."""
+    overtaken_count = sum(passed)
     info = {
         "ev_state": np.array(ev),
         "tv_state": np.array(tvs[0]),
@@ -96,6 +97,7 @@ def step_info(
         "off_road": off_road,
         "overtaken": overtaken_count == len(tvs),
         "overtaken_count": overtaken_count,
+        "passed": tuple(passed),
         "rewards": rewards,
         "action_raw": action_raw,
         "action_applied": np.array(applied),

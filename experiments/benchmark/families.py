@@ -131,6 +131,14 @@ for _seed in PROCEDURAL_SEEDS:
     )
 
 
+TRAFFIC_STEPS = 300
+"""Step limit of the traffic families (60 s: three blockers take a while to pass)."""
+TRAFFIC_FAMILIES = ("train", "mixed_traffic", "circuit_train")
+"""The traffic families (SPEC §10): a train of three opponents, on the straight road or a circuit."""
+for _name in TRAFFIC_FAMILIES:
+    register_family(Family(_name, _name, max_episode_steps=TRAFFIC_STEPS))
+
+
 def family_table() -> str:
     """The Markdown table of :data:`FAMILIES` (the README's)."""
     lines = ["| family | env scenario | config overrides | episodes |", "|---|---|---|---|"]

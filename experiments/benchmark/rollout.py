@@ -300,12 +300,16 @@ class StepLog:
 
 
 def min_clearance(episode: Episode, length: float, width: float) -> float:
-    """Least body clearance over the episode's true states; 0 after a collision."""
+    """Least body clearance to any opponent over the episode's true states; 0 after a collision."""
     if episode.outcome == "collision":
         return 0.0  # also when the env found the overlap between two steps (swept test)
+    opponents = episode.opponent_states
+    if opponents is None:
+        opponents = episode.tv_states[:, None, :]
     return min(
         rectangle_clearance(ev_pose(ev), tv_pose(tv), length, width)
-        for ev, tv in zip(episode.ev_states, episode.tv_states, strict=True)
+        for ev, tvs in zip(episode.ev_states, opponents, strict=True)
+        for tv in tvs
     )
 
 

@@ -74,7 +74,8 @@ def test_three_opponents_spaces_info_and_the_overtake_paid_in_thirds():
         obs, _, term, trunc, info = env.step(np.array([0.0, 0.0]))
         counts.append(info["overtaken_count"])
         overtake_paid.append(info["rewards"]["overtake"])
-        assert info["overtaken"] == (info["overtaken_count"] == 3)
+        assert info["overtaken"] == (info["overtaken_count"] == 3) == all(info["passed"])
+        assert info["overtaken_count"] == sum(info["passed"]) and len(info["passed"]) == 3
         if term or trunc:
             break
     assert info["overtaken"] and term and not info["collision"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from typing import get_args
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 import agents
-from agents.episode import Outcome
+from agents.episode import Outcome, run_episode
 from experiments.benchmark.families import FAMILIES, UnknownFamilyError, episode_seeds, get_family
 from experiments.benchmark.rollout import (
     OUTCOMES,
@@ -246,3 +247,22 @@ def test_a_planned_violation_is_recorded_even_without_a_collision():
     )
     rule = record_episode("rule", {}, "multi_blocker", 0)
     assert rule.max_slack is None and not rule.planned_violation
+
+
+def test_traffic_families_measure_every_opponent():
+    """The least clearance is over all opponents; an agent that races one opponent is an error record."""
+    from experiments.benchmark.families import TRAFFIC_FAMILIES
+    from experiments.benchmark.rollout import min_clearance, record_episode
+
+    assert set(TRAFFIC_FAMILIES) <= set(FAMILIES)
+    record = record_episode("idle", None, "train", 3)
+    assert record.outcome == "timeout" and record.min_clearance is not None
+    env = get_family("train").make_env()
+    agent = agents.make("idle", env)
+    episode = run_episode(env, agent, seed=3)
+    assert episode.opponent_states.shape == (episode.steps + 1, 3, 4)
+    first_only = dataclasses.replace(episode, opponent_states=None)
+    assert min_clearance(episode, 5.0, 2.0) <= min_clearance(first_only, 5.0, 2.0)
+    assert record.min_clearance == pytest.approx(min_clearance(episode, 5.0, 2.0))
+    error = record_episode("mpc", None, "train", 3)
+    assert error.outcome == "error" and "races at most 1 opponent" in error.error

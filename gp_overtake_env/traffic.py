@@ -7,7 +7,10 @@ every step, in this order, to each opponent's input ``[ux, uy]``:
    governor): ``uy`` is limited so that the TV can still stop laterally, at its full lateral
    authority, before its lateral limit (``d_max``, on a circuit the local half width), checked
    at the end of every step. Exact under the double integrator: full braking keeps the stop.
-2. **No reversing** (same policies): ``ux >= -vx / dt``, the speed never goes below 0.
+2. **Top speed and no reversing** (same policies): the speed after the step is at most the TV's
+   reference speed (``tv_vx_ref``, else its start speed; on a circuit also the grip-limited
+   profile, its braking for corners) and never below 0 — a learned opponent blocks, it cannot
+   simply outrun the EV with an engine the built-in TVs do not have.
 3. **Order keeping** (several opponents, every policy): the opponents keep the order of their
    starts along the road, front to back. Each follower's ``ux`` is capped so that, after the
    step, the gap to the car ahead satisfies the responsibility-sensitive-safety distance
@@ -179,6 +182,12 @@ def keep_on_road(tv_state: State, uy: float, uy_lo: float, uy_hi: float, limit: 
     return uy
 
 
+def top_speed(vx: float, ux: float, v_top: float, ux_lo: float, dt: float) -> float:
+    """``ux`` capped so that the speed after the step is at most ``v_top`` (above it, the car brakes
+    towards it, at most at full braking ``ux_lo``)."""
+    return min(ux, max((v_top - vx) / dt, ux_lo))
+
+
 def no_reverse(vx: float, ux: float, dt: float) -> float:
     """``ux`` raised so that the speed after the step is not below 0 (a car brakes to a stop, no further)."""
     return max(ux, -max(vx, 0.0) / dt)
@@ -267,12 +276,17 @@ class Traffic:
         return raw
 
     def _governed(self, u: tuple[float, float], tv: State, opponent: OvertakeConfig) -> tuple[float, float]:
-        """Clip to the bounds, keep on the road, no reversing (inputs not from a built-in behaviour)."""
+        """Clip to the bounds, keep on the road, no reversing, the top speed (inputs not from a
+        built-in behaviour)."""
         (ux_lo, uy_lo), (ux_hi, uy_hi) = opponent.tv_u_min, opponent.tv_u_max
         ux, uy = min(max(u[0], ux_lo), ux_hi), min(max(u[1], uy_lo), uy_hi)
-        limit = opponent.d_max if self.road is None else self.road.tv_half_width(tv[0])
+        x, vx = tv[0], tv[1]
+        if self.road is None:
+            limit, top = opponent.d_max, opponent.tv_reference_speed
+        else:  # the grip-limited profile caps it too (the TV's own braking for corners)
+            limit, top = self.road.tv_half_width(x), min(opponent.tv_reference_speed, self.road.tv_speed(x))
         uy = keep_on_road(tv, uy, uy_lo, uy_hi, limit, self.dt)
-        return no_reverse(tv[1], ux, self.dt), uy
+        return no_reverse(vx, top_speed(vx, ux, top, ux_lo, self.dt), self.dt), uy
 
     def _keep_order(self, inputs: list[tuple[float, float]], tv_states: Sequence[State]) -> None:
         kappa = None if self.road is None else self.road.kappa

@@ -229,6 +229,31 @@ def test_a_policy_cannot_leave_the_road_or_reverse(scenario):
         assert vx >= -1e-12
 
 
+class Sprinter:
+    """Full throttle: the top speed must hold it."""
+
+    def reset(self, seed, config):
+        self.u_max = config.tv_u_max
+
+    def act(self, observation):
+        return [self.u_max[0], 0.0]
+
+
+@pytest.mark.parametrize("scenario", ["blocking", "circuit"])
+def test_a_policy_cannot_outrun_its_top_speed(scenario):
+    policies.register("test_sprinter", Sprinter, overwrite=True)
+    try:
+        for env, info in _race(scenario, range(3), 150, {"tv_behavior": "test_sprinter"}):
+            top = env.unwrapped.config.tv_reference_speed
+            x, vx = info["tv_state"][:2]
+            assert vx <= top + 1e-9
+            road = env.unwrapped.road
+            if road is not None:  # and, after the braking it needs, the grip-limited profile
+                assert vx <= max(road.tv_speed(x - vx * 0.2), road.tv_speed(x)) + 15.0 * 0.2 + 1e-6
+    finally:
+        policies.unregister("test_sprinter")
+
+
 def test_rammer_is_held_behind_the_car_ahead():
     opponents = [
         {"init": (60.0, 30.0, 0.0, 0.0), "behavior": "passive"},

@@ -1,0 +1,126 @@
+"""Step time against the number of opponents K = 1..4: the env, and every controller that races K.
+
+The env: ``train[opponents=K]`` (and ``circuit_train[opponents=K]`` with ``--circuit``) stepped
+unwrapped with random EV actions and auto-reset, every ``step`` timed on its own. The
+controllers: seeded episodes of the same presets through :func:`agents.episode.run_episode`, every
+``act`` timed (one thread, :func:`agents.threads.limit_threads`). Prints a Markdown table of median,
+p95 and p99 per K and the machine; ``--json`` writes the numbers.
+
+    python scripts/bench_opponents.py                          # env + rule, K = 1..4
+    python scripts/bench_opponents.py --agents rule,gp_smpc --episodes 10 --circuit
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+import agents  # noqa: E402
+import gp_overtake_env  # noqa: E402,F401  (registers Overtake-v0)
+from agents.base import AgentError  # noqa: E402
+from agents.episode import run_episode  # noqa: E402
+from agents.threads import limit_threads  # noqa: E402
+
+
+def _stats(times: Sequence[float] | np.ndarray) -> dict[str, float]:
+    arr = np.asarray(times, dtype=float)
+    return {
+        "n": int(arr.size),
+        "median": float(np.median(arr)),
+        "p95": float(np.percentile(arr, 95)),
+        "p99": float(np.percentile(arr, 99)),
+    }
+
+
+def env_step_us(preset: str, steps: int, seed: int) -> dict[str, float]:
+    """Per-step times [µs] of the unwrapped env under random EV actions, with auto-reset."""
+    env = gym.make("Overtake-v0", scenario=preset).unwrapped
+    rng = np.random.default_rng(seed)
+    box = env.action_space
+    assert isinstance(box, gym.spaces.Box)
+    actions = rng.uniform(box.low, box.high, size=(steps, 2))
+    times = np.empty(steps)
+    env.reset(seed=seed)
+    clock, taken = time.perf_counter, 0
+    for i, action in enumerate(actions):
+        t0 = clock()
+        _, _, terminated, truncated, _ = env.step(action)
+        times[i] = clock() - t0
+        taken += 1
+        if terminated or truncated or taken >= 300:
+            env.reset()
+            taken = 0
+    return _stats(times * 1e6)
+
+
+def agent_act_ms(name: str, preset: str, episodes: int, seed: int) -> dict[str, float] | None:
+    """Per-step ``act`` times [ms] over seeded episodes; ``None`` if the agent does not race K."""
+    env = gym.make("Overtake-v0", scenario=preset, max_episode_steps=300)
+    agent = agents.make(name, env)
+    times: list[float] = []
+    outcomes: dict[str, int] = {}
+    for episode_seed in range(seed, seed + episodes):
+        try:
+            episode = run_episode(env, agent, episode_seed)
+        except AgentError:
+            return None
+        times.extend(episode.act_ms.tolist())
+        outcomes[episode.outcome] = outcomes.get(episode.outcome, 0) + 1
+    return {**_stats(times), "outcomes": outcomes}  # type: ignore[dict-item]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--agents", default="rule", help="comma-separated controllers (empty: env only)")
+    parser.add_argument("--max-opponents", type=int, default=4)
+    parser.add_argument("--env-steps", type=int, default=5000)
+    parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--circuit", action="store_true", help="circuit_train instead of train")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args(argv)
+    base = "circuit_train" if args.circuit else "train"
+    names = [a for a in args.agents.split(",") if a]
+    results: dict[str, Any] = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+                               "cpus": os.cpu_count(), "python": platform.python_version(), "rows": []}  # fmt: skip
+    print(
+        f"| K | env step µs median / p95 / p99 | {' | '.join(f'{n} ms median / p95 / p99' for n in names)} |"
+    )
+    print("|---|---|" + "---|" * len(names))
+    with warnings.catch_warnings(), limit_threads(1):
+        warnings.simplefilter("ignore")
+        for count in range(1, args.max_opponents + 1):
+            preset = f"{base}[opponents={count}]"
+            row: dict[str, Any] = {"K": count, "env_us": env_step_us(preset, args.env_steps, args.seed)}
+            cells = [_cell(row["env_us"], "{:.1f}")]
+            for name in names:
+                row[name] = agent_act_ms(name, preset, args.episodes, args.seed)
+                cells.append("—" if row[name] is None else _cell(row[name], "{:.2f}"))
+            results["rows"].append(row)
+            print(f"| {count} | {' | '.join(cells)} |", flush=True)
+    print(
+        f"\nmachine: {results['machine']}, {results['cpus']} CPUs, Python {results['python']}; preset {base}"
+    )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=2)
+    return 0
+
+
+def _cell(stats: dict[str, Any], fmt: str) -> str:
+    return " / ".join(fmt.format(stats[k]) for k in ("median", "p95", "p99"))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

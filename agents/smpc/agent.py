@@ -36,9 +36,9 @@ import numpy as np
 from agents.base import Agent
 from agents.road import AgentRoad, agent_road
 from agents.smpc.circuit_stages import CircuitStages, circuit_stages, tightened_for
-from agents.smpc.constraints import ConstraintGenerator, ConstraintGeometry
+from agents.smpc.constraints import ConstraintGenerator
 from agents.smpc.diagnostics import SMPCDiagnostics
-from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter, changed_materially
+from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter
 from agents.smpc.fallback import (
     ROAD_CHECK_BAND,
     ROAD_TOLERANCE,
@@ -46,6 +46,8 @@ from agents.smpc.fallback import (
     relax_rows,
     rollout_ev,
 )
+from agents.smpc.gap_choice import choose_sides
+from agents.smpc.opponent_model import OpponentModel
 from agents.smpc.options import FixedSMPCOptions, GPSMPCOptions, MPCOptions, SMPCOptions
 from agents.smpc.prediction_model import linearize_discretize
 from agents.smpc.predictors import (
@@ -53,7 +55,6 @@ from agents.smpc.predictors import (
     FixedGaussianPredictor,
     GPPredictor,
     TVPredictor,
-    shift_longitudinally,
 )
 from agents.smpc.qp import OvertakeQP, QPResult, VehicleLimits
 from agents.spec import ControllerSpec
@@ -68,6 +69,7 @@ class SMPCAgent(Agent):
 
     name: ClassVar[str] = "smpc"
     Options: ClassVar[type] = SMPCOptions
+    max_opponents: ClassVar[int] = 4
     options: SMPCOptions
     diagnostics: SMPCDiagnostics | None
 
@@ -91,79 +93,38 @@ class SMPCAgent(Agent):
                 reference=(spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref),
                 l_f=spec.l_f, l_r=spec.l_r, grip_rows=self.road.circuit and spec.ev_a_lat_max is not None,
             ),
+            opponents=spec.opponent_count,
         )  # fmt: skip
-        self.constraints = ConstraintGenerator(
-            opt.constraints,
-            ConstraintGeometry(
-                veh_length=spec.veh_length, veh_width=spec.veh_width, d_max=spec.d_max,
-                brake_decel=-spec.ev_u_min[0],
-            ),
-        )  # fmt: skip
-        self.noise_estimator = self._make_noise_estimator(spec)
-        self._initial_noise_std = self._prior_noise_std(spec)
-        self.noise_std = self._initial_noise_std.copy()
-        self._told_noise_std = self.noise_std.copy()  # what the predictor was last told
-        self.tv_filter: TVKalmanFilter | None = None
-        self._sync_filter(self.noise_std)
-        self.predictor = self._make_predictor(spec)
+        # One estimator, predictor and constraint generator per opponent (one: the paper's agent).
+        self.opponent_models = [
+            OpponentModel(opt, spec, self._make_predictor(spec), self.road)
+            for _ in range(spec.opponent_count)
+        ]
 
-    # --- sensor noise and the filter ---------------------------------------------------------
-    def _prior_noise_std(self, spec: ControllerSpec) -> np.ndarray:
-        """The noise std before any measurement: the explicit prior, else the spec's sensor model."""
-        opt = self.options.estimator
-        if opt.sensor_noise == "estimate" and opt.sensor_noise_prior is not None:
-            return np.broadcast_to(np.asarray(opt.sensor_noise_prior, dtype=float), (4,)).copy()
-        return spec.tv_noise_std
+    # --- the first (or only) opponent's parts, by their old names ----------------------------
+    @property
+    def predictor(self) -> TVPredictor:
+        return self.opponent_models[0].predictor
 
-    def _make_noise_estimator(self, spec: ControllerSpec) -> SensorNoiseEstimator | None:
-        opt = self.options.estimator
-        if opt.sensor_noise == "config":
-            return None
-        return SensorNoiseEstimator(
-            spec.dt,
-            self._prior_noise_std(spec),
-            prior_weight=opt.noise_prior_weight,
-            noise_floor=opt.noise_floor,
-        )
+    @predictor.setter
+    def predictor(self, predictor: TVPredictor) -> None:  # e.g. a recorder in its place
+        self.opponent_models[0].predictor = predictor
 
-    def _sync_filter(self, noise_std: np.ndarray) -> None:
-        """Filter (or not) according to ``state_estimator`` and the noise std; R follows it.
+    @property
+    def constraints(self) -> ConstraintGenerator:
+        return self.opponent_models[0].constraints
 
-        With ``auto`` the filter exists only while some channel's noise is above 0: it switches on
-        (starting from the next measurement) when noise is detected, also if the prior said
-        noise-free, and off when the data show the measurement is exact.
-        """
-        opt = self.options.estimator
-        wanted = opt.state_estimator == "kalman" or (
-            opt.state_estimator == "auto" and bool(np.any(noise_std > 0))
-        )
-        if not wanted:
-            self.tv_filter = None
-        elif self.tv_filter is None:
-            self.tv_filter = TVKalmanFilter(self.spec.dt, opt.filter_accel_std, noise_std)
-        else:
-            self.tv_filter.set_measurement_std(noise_std)
+    @property
+    def tv_filter(self) -> TVKalmanFilter | None:
+        return self.opponent_models[0].tv_filter
 
-    def _estimate_error_var(self) -> np.ndarray:
-        """Variance ``(4,)`` of the error of the TV estimates the predictor learns from.
+    @property
+    def noise_estimator(self) -> SensorNoiseEstimator | None:
+        return self.opponent_models[0].noise_estimator
 
-        Filtered: the filter's steady-state covariance at the current noise estimate; raw
-        measurements: the noise variance itself (0 when noise-free).
-        """
-        if self.tv_filter is not None:
-            return np.diag(self.tv_filter.steady_state_covariance()).copy()
-        return np.square(self.noise_std)
-
-    def _observe_noise(self, z: np.ndarray) -> None:
-        """Update the noise estimate with measurement ``z``; the filter follows it every step, the
-        predictor only on a material change (the GP refactorises when told)."""
-        if self.noise_estimator is None:
-            return
-        self.noise_std = self.noise_estimator.update(z)
-        self._sync_filter(self.noise_std)
-        if changed_materially(self._told_noise_std, self.noise_std):
-            self._told_noise_std = self.noise_std.copy()
-            self.predictor.set_estimate_error(self._estimate_error_var())
+    @property
+    def noise_std(self) -> np.ndarray:
+        return self.opponent_models[0].noise_std
 
     def _make_predictor(self, spec: ControllerSpec) -> TVPredictor:
         return ConstantVelocityPredictor(spec.dt, self.options.qp.horizon)
@@ -179,16 +140,8 @@ class SMPCAgent(Agent):
         if spec != self._built_for:  # e.g. another road or sensor model: rebuild
             self._setup(spec)
         self._rng = np.random.default_rng(seed)
-        self.predictor.reset(self._rng)
-        self.constraints.reset()
-        if self.noise_estimator is not None:
-            self.noise_estimator.reset()
-        self.noise_std = self._initial_noise_std.copy()
-        self._sync_filter(self.noise_std)
-        if self.tv_filter is not None:
-            self.tv_filter.reset()
-        self._told_noise_std = self.noise_std.copy()
-        self.predictor.set_estimate_error(self._estimate_error_var())
+        for model in self.opponent_models:
+            model.reset(self._rng)
         self._u_prev = np.zeros(2)
         self._plan_states: np.ndarray | None = None
         self._plan_inputs: np.ndarray | None = None
@@ -211,28 +164,23 @@ class SMPCAgent(Agent):
         t_start = time.perf_counter()
         ev = obs[:4].copy()
         n = self.horizon
-        self._observe_noise(obs[4:])
-        if self.tv_filter is not None:
-            tv, _ = self.tv_filter.update(obs[4:])
-        else:
-            tv = obs[4:].copy()
-
-        self.predictor.observe(ev, tv)
         ev_expected = self._expected_ev_states(ev)
-        prediction = self.predictor.predict(tv, self._predictor_ev_plan(ev, ev_expected))
-        if self.road.circuit:  # the TV brakes for the corners ahead: no prediction knows the track
-            dx, dvx = self.road.brake_for_corners(tv, n, self.spec.dt)
-            prediction = shift_longitudinally(prediction, dx, dvx)
-        var = prediction.var
-        if self.tv_filter is not None:
-            var = var + self.tv_filter.propagate_variance(n)
+        reach_cap = self.road.lateral_reach(ev_expected, self.spec.dt) if self.road.circuit else None
+        tracked = []
+        for i, model in enumerate(self.opponent_models):
+            estimate, prediction, var = model.track(
+                obs[4 + 4 * i : 8 + 4 * i], ev, lambda: self._predictor_ev_plan(ev, ev_expected), n
+            )
+            tracked.append((estimate, prediction, var))
         t_pred = time.perf_counter()
-
-        road_at_tv, reach_cap = None, None
-        if self.road.circuit:
-            road_at_tv = self.road.limits_along(prediction.mean[1:, 0])
-            reach_cap = self.road.lateral_reach(ev_expected, self.spec.dt)
-        cons = self.constraints.generate(ev, ev_expected[1:, 0], prediction.mean, var, road_at_tv, reach_cap)
+        sides = self._gap_choice(ev, tracked)
+        sets = [
+            model.constraints_for(ev, ev_expected, prediction, var, reach_cap, side)
+            for model, (_, prediction, var), side in zip(self.opponent_models, tracked, sides, strict=True)
+        ]
+        cons = sets[0]
+        rows = cons.rows if len(sets) == 1 else np.concatenate([c.rows for c in sets])
+        tv, prediction, var = tracked[0]
         t_cons = time.perf_counter()
 
         self._stages = (
@@ -242,15 +190,15 @@ class SMPCAgent(Agent):
             if self.road.circuit
             else None
         )
-        result = self.qp.solve(ev, self._u_prev, cons.rows, stages=self._stages)
+        result = self.qp.solve(ev, self._u_prev, rows, stages=self._stages)
         recovery, road_check = "", ""
         if result.solved:
-            result, road_check = self._kept_on_road(ev, cons.rows, result)
+            result, road_check = self._kept_on_road(ev, rows, result)
             self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
             action, fallback = result.inputs[0].copy(), "none"
         else:
             self.counters["qp_failures"] += 1
-            action, fallback, recovery = self._fallback(ev, cons.rows)
+            action, fallback, recovery = self._fallback(ev, rows)
             self.counters["fallback_shifted" if fallback == "shifted_plan" else "fallback_safe"] += 1
         t_qp = time.perf_counter()
         self._u_prev = action
@@ -268,14 +216,36 @@ class SMPCAgent(Agent):
             plan_states=self._plan_states if self._plan_states is not None else ev_expected,
             plan_inputs=self._plan_inputs if self._plan_inputs is not None else np.zeros((n, 2)),
             tv_estimate=tv, tv_mean=prediction.mean, tv_var=var, tv_samples=prediction.samples,
-            constraint_rows=cons.rows, case=cons.case, side=cons.side, rectangles=cons.rectangles,
+            constraint_rows=rows, case=cons.case, side=cons.side, rectangles=cons.rectangles,
             levelled=cons.levelled, beta=self.options.constraints.beta, eta=self.options.constraints.eta,
             solver_status=result.status, solved=result.solved, fallback=fallback, recovery_status=recovery,
             road_check=road_check,
             slack=result.slack if result.solved else np.full(n, np.nan),
             gp_size=0 if gp is None else int(gp.n), sensor_noise_estimate=self.noise_std.copy(),
+            opponent_cases=tuple(f"{c.case}{'' if c.side is None else c.side[0]}" for c in sets),
         )  # fmt: skip
         return action
+
+    def _gap_choice(
+        self, ev: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]]
+    ) -> list[str | None]:
+        """Each opponent's pass side, chosen together (:mod:`agents.smpc.gap_choice`); with one
+        opponent ``[None]``: its generator decides, as in the paper."""
+        if len(tracked) == 1:
+            return [None]
+        models = self.opponent_models
+        found = [
+            (i, model.gap(ev, p, var))
+            for i, (model, (_, p, var)) in enumerate(zip(models, tracked, strict=True))
+        ]
+        mattering = sorted(((i, g) for i, g in found if g is not None), key=lambda item: item[1].x)
+        sides: list[str | None] = [None] * len(tracked)
+        if mattering:
+            speed = self.options.constraints.lateral_reach / self.spec.dt
+            chosen = choose_sides([g for _, g in mattering], float(ev[0]), float(ev[1]), float(ev[3]), speed)
+            for (i, _), side in zip(mattering, chosen, strict=True):
+                sides[i] = side
+        return sides
 
     def _expected_ev_states(self, ev: np.ndarray) -> np.ndarray:
         """EV states expected at steps 0..N: the previous plan shifted, extended at constant speed."""
@@ -360,15 +330,20 @@ class SMPCAgent(Agent):
         safe_inputs, safe_states = brake_and_hold_lane(ev, self._u_prev, self.spec, n)
         if self._stages is None:
             model = linearize_discretize(ev, self.spec.dt, self.spec.l_f, self.spec.l_r)
-            relaxed = relax_rows(rows, model.rollout(safe_inputs)[1:])
+            relaxed = relax_rows(rows, self._per_row(model.rollout(safe_inputs)[1:]))
         else:  # on a circuit the linear model of one point is no guide: the true trajectory
-            relaxed = relax_rows(rows, safe_states[1:])
+            relaxed = relax_rows(rows, self._per_row(safe_states[1:]))
         result = self.qp.solve(ev, self._u_prev, relaxed, stages=self._stages)
         if result.solved and self._stays_on_road(rollout_ev(ev, result.inputs, self.spec)):
             self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
             return result.inputs[0].copy(), "safe", result.status
         # Not stored as a plan: recomputed at every failing step, the hold-lane input is feedback.
         return safe_inputs[0].copy(), "safe", result.status
+
+    def _per_row(self, states: np.ndarray) -> np.ndarray:
+        """EV states ``(N, 4)`` repeated for every opponent's block of collision rows."""
+        count = len(self.opponent_models)
+        return states if count == 1 else np.tile(states, (count, 1))
 
     def _stays_on_road(self, states: np.ndarray) -> bool:
         """Do the EV states ``(k, 4)`` keep its centre within the road (the env's off-road limit)?"""

@@ -205,6 +205,7 @@ class ConstraintGenerator:
         tv_var: np.ndarray,
         road_at_tv: tuple[np.ndarray, np.ndarray] | None = None,
         reach_cap: np.ndarray | None = None,
+        side: str | None = None,
     ) -> ConstraintSet:
         """Rows for steps ``1..N``.
 
@@ -214,7 +215,9 @@ class ConstraintGenerator:
         ``road_at_tv``: on a circuit, the EV centre's limits ``(d_lo, d_hi)`` ``(N,)`` at the TV's
         predicted ``x`` (the room beside it); ``None``: ``±d_max`` (the straight road);
         ``reach_cap (N,)``: on a circuit, the most the EV can move sideways by step ``k`` with the
-        grip a corner leaves it (``None``: ``lateral_reach`` per step, the straight road's).
+        grip a corner leaves it (``None``: ``lateral_reach`` per step, the straight road's);
+        ``side``: the pass side chosen for it (with several opponents, :mod:`agents.smpc.gap_choice`),
+        taken as is: no side memory or switch of its own.
 
         On a circuit the rows live in ``(s, d)``, where the rectangle stays a rectangle: in a
         corner of curvature ``κ`` a body at offset ``d`` really spans ``1/(1 - κ d)`` times its
@@ -244,14 +247,18 @@ class ConstraintGenerator:
             lo, hi = road_at_tv
             room_left = float(np.min(hi - (rect.center_y + rect.half_width)))
             room_right = float(np.min((rect.center_y - rect.half_width) - lo))
-        if self.side is None or not st.side_memory:
+        if side is not None:
+            if side != self.side and self.side is not None:
+                self.steps_since_switch = 0
+            self.side = side
+        elif self.side is None or not st.side_memory:
             self.side = "left" if ev_left else "right"
         # Locked once close, or once inside the rectangle's rear extent: switching sides there
         # means crossing right behind the TV.
         inside = s0 >= float(rect.center_x[0] - rect.rear[0])
         self.locked = st.side_memory and (gap < st.lock_gap or inside)
         self.steps_since_switch += 1
-        if not self.locked and self.steps_since_switch > st.switch_dwell:
+        if side is None and not self.locked and self.steps_since_switch > st.switch_dwell:
             here, there = (room_left, room_right) if self.side == "left" else (room_right, room_left)
             # Blocked by the road edge: pass on the other side, if that one is open and the EV
             # can still get there. When both are blocked, keep the side: flipping between two

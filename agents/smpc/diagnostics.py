@@ -31,9 +31,9 @@ class SMPCDiagnostics(Diagnostics):
     tv_samples: np.ndarray | None = None
     """``(M, N+1, 4)`` sampled TV trajectories (GP only)."""
     constraint_rows: np.ndarray
-    """``(N, 3)`` collision rows ``(q_y, q_x, q_t)`` for steps 1..N."""
+    """``(K N, 3)`` collision rows ``(q_y, q_x, q_t)`` for steps 1..N, one block per opponent."""
     case: str
-    """Constraint case A-E."""
+    """Constraint case A-F (of the first opponent; ``opponent_cases`` holds every one's)."""
     side: str | None
     """The pass side, ``left``/``right``, or None."""
     rectangles: SafetyRectangle
@@ -56,3 +56,5 @@ class SMPCDiagnostics(Diagnostics):
     """Data points in the GP (0 for predictors without one)."""
     sensor_noise_estimate: np.ndarray = field(default_factory=lambda: np.zeros(4))
     """``(4,)`` the sensor-noise std ``[x, vx, y, vy]`` the step used (estimated, or the configured one)."""
+    opponent_cases: tuple[str, ...] = ()
+    """Per opponent: its constraint case and pass side's initial (``"Bl"``: case B, passing left)."""

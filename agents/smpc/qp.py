@@ -33,75 +33,10 @@ import scipy.sparse as sp
 
 from agents.smpc.circuit_stages import CircuitStages
 from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
+from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPTuning, VehicleLimits
 from agents.smpc.sparsity import SparsityPattern
-from agents.validation import check_bool, check_int, check_real
 
-NX, NU = 4, 2
-MAX_HORIZON = 200
-"""Longest horizon accepted (40 s at 0.2 s; the QP grows with it)."""
-
-
-@dataclass(frozen=True)
-class QPTuning:
-    """The tunable part of the QP (agent options)."""
-
-    horizon: int = 10
-    """Prediction horizon ``N``."""
-    soft_collision: bool = True
-    """Collision rows with an exact-penalty slack; False: the paper's hard rows."""
-    slack_linear: float = 100.0
-    """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
-    hard problem seen on the benchmark was ~2, so the penalty is exact)."""
-    slack_quadratic: float = 100.0
-    """Quadratic slack penalty ``rho_2``."""
-    eps_abs: float = 1e-6
-    eps_rel: float = 1e-6
-    max_iter: int = 10000
-    polish: bool = True
-    road_margin: float = 0.01
-    """The QP keeps the EV's centre ``road_margin`` [m] inside the env's off-road limit: the
-    solver's tolerance and the linearisation error would otherwise put it micrometres outside."""
-
-    def __post_init__(self) -> None:
-        check_int("horizon", self.horizon, low=1, high=MAX_HORIZON)
-        check_bool("soft_collision", self.soft_collision)
-        check_real("slack_linear", self.slack_linear, low=0.0)
-        check_real("slack_quadratic", self.slack_quadratic, low=0.0)
-        check_real("eps_abs", self.eps_abs, low=0.0, low_open=True, high=1.0)
-        check_real("eps_rel", self.eps_rel, low=0.0, low_open=True, high=1.0)
-        check_int("max_iter", self.max_iter, low=1)
-        check_bool("polish", self.polish)
-        check_real("road_margin", self.road_margin, low=0.0, high=1.0)
-
-
-@dataclass(frozen=True)
-class CostWeights:
-    """The paper's cost weights (``results.tex``)."""
-
-    q: tuple[float, float, float, float] = (0.0, 0.25, 0.2, 10.0)
-    """State weights ``Q`` on ``[s, d, phi, v]``."""
-    r: tuple[float, float] = (0.33, 5.0)
-    """Input weights ``R`` on ``[a, delta]``."""
-    s: tuple[float, float] = (0.33, 15.0)
-    """Input-rate weights ``S``."""
-
-
-@dataclass(frozen=True)
-class VehicleLimits:
-    """The EV's model, bounds and references: what :class:`~agents.spec.ControllerSpec` fixes."""
-
-    dt: float = 0.2
-    u_min: tuple[float, float] = (-15.0, -0.2)
-    u_max: tuple[float, float] = (10.0, 0.2)
-    du_max: tuple[float, float] = (5.0, 0.1)
-    d_max: float = 5.0
-    """Road bound ``|d| <= d_max`` of the EV's centre [m]."""
-    reference: tuple[float, float, float] = (0.0, 0.0, 60.0)
-    """``(d_ref, phi_ref, v_ref)``."""
-    l_f: float = 2.0
-    l_r: float = 2.0
-    grip_rows: bool = False
-    """Circuits with grip: rows ``|delta_k| <= g_k + g'_k (v_k - v_bar_k)``, ``k >= 1`` (braking buys steering)."""
+__all__ = ["MAX_HORIZON", "NU", "NX", "CostWeights", "OvertakeQP", "QPResult", "QPTuning", "VehicleLimits"]
 
 
 @dataclass
@@ -128,7 +63,12 @@ class OvertakeQP:
         tuning: QPTuning | None = None,
         limits: VehicleLimits | None = None,
         weights: CostWeights | None = None,
+        opponents: int = 1,
     ) -> None:
+        if opponents < 1:
+            raise ValueError(f"opponents must be >= 1, got {opponents}")
+        self.opponents = opponents
+        """Collision rows per step: one per opponent, all sharing that step's slack."""
         self.tuning = tuning or QPTuning()
         self.limits = limits or VehicleLimits()
         self.weights = weights or CostWeights()
@@ -235,14 +175,18 @@ class OvertakeQP:
                     self._slot_fixed.append((steer, np.array([sign])))
                     self._slot_grip.append(pat.entries(np.array([row]), np.array([self.ix(k) + 3])))
                     row += 1
-        # Collision rows: q_y d_k + q_x s_k - eps_k <= -q_t.
+        # Collision rows: q_y d_k + q_x s_k - eps_k <= -q_t, a block of N per opponent (the step's
+        # slack shared: it prices the largest violation at that step).
         self._col_rows = row
         self._slot_col: list[slice] = []
-        for k in range(1, n + 1):
-            self._slot_col.append(pat.entries(np.array([row, row]), np.array([self.ix(k) + 1, self.ix(k)])))
-            eps = pat.entries(np.array([row]), np.array([self.ie(k)]))
-            self._slot_fixed.append((eps, -np.ones(1)))
-            row += 1
+        for _ in range(self.opponents):
+            for k in range(1, n + 1):
+                self._slot_col.append(
+                    pat.entries(np.array([row, row]), np.array([self.ix(k) + 1, self.ix(k)]))
+                )
+                eps = pat.entries(np.array([row]), np.array([self.ie(k)]))
+                self._slot_fixed.append((eps, -np.ones(1)))
+                row += 1
         self.n_con = row
         self.a_matrix, self._perm = pat.build((self.n_con, self.n_var))
         self._values = np.zeros(pat.count)
@@ -325,9 +269,9 @@ class OvertakeQP:
         lo[r : r + NU], hi[r : r + NU] = u_prev - du, u_prev + du
         lo[r + NU : r + NU * n] = np.tile(-du, n - 1)
         hi[r + NU : r + NU * n] = np.tile(du, n - 1)
-        c = self._col_rows
-        lo[c : c + n] = -inf
-        hi[c : c + n] = -rows[:, 2]
+        c, m = self._col_rows, len(self._slot_col)
+        lo[c : c + m] = -inf
+        hi[c : c + m] = -rows[:, 2]
         if self._slot_grip:
             g = self._grip_rows
             lo[g : g + 2 * (n - 1)] = -inf
@@ -343,7 +287,7 @@ class OvertakeQP:
         """Set OSQP up for a new episode at ``xi0`` (pattern and ``P`` are fixed from here on)."""
         u_prev = np.zeros(NU) if u_prev is None else np.asarray(u_prev, float)
         model = linearize_discretize(xi0, self.limits.dt, self.limits.l_f, self.limits.l_r)
-        rows = np.zeros((self.tuning.horizon, 3))
+        rows = np.zeros((self.opponents * self.tuning.horizon, 3))
         a = self.a_matrix.copy()
         a.data = self._constraint_values(model, rows)
         lo, hi = self._bounds(model, u_prev, rows)
@@ -379,9 +323,10 @@ class OvertakeQP:
         road_bounds: np.ndarray | None = None,
         stages: CircuitStages | None = None,
     ) -> QPResult:
-        """Solve about the current state ``xi0`` given the last applied input and ``(N, 3)`` rows.
+        """Solve about the current state ``xi0`` given the last applied input and ``(K N, 3)`` rows.
 
-        ``collision_rows[k-1] = (q_y, q_x, q_t)`` for step ``k``; an all-zero row is inactive.
+        ``collision_rows[i N + k - 1] = (q_y, q_x, q_t)`` for opponent ``i`` at step ``k``; an
+        all-zero row is inactive.
         ``road_bounds (N,)``: per-step bounds ``|d_k| <= road_bounds[k-1]``, each at most
         ``limits.d_max`` (default: ``limits.d_max`` at every step). ``stages``: a circuit's
         time-varying model, bounds and references (:class:`CircuitStages`); ``None``: the
@@ -392,9 +337,10 @@ class OvertakeQP:
         xi0 = np.asarray(xi0, dtype=float)
         u_prev = np.asarray(u_prev, dtype=float)
         rows = np.asarray(collision_rows, dtype=float)
-        if rows.shape != (self.tuning.horizon, 3) or not np.all(np.isfinite(rows)):
+        shape = (self.opponents * self.tuning.horizon, 3)
+        if rows.shape != shape or not np.all(np.isfinite(rows)):
             raise ValueError(
-                f"collision_rows must be finite with shape ({self.tuning.horizon}, 3), got {rows.shape}"
+                f"collision_rows must be finite with shape {shape} (N per opponent), got {rows.shape}"
             )
         # Solve in coordinates where the EV is at s = 0: absolute s grows by ~12 m per step and
         # would leave the collision rows' intercepts in the hundreds, badly scaled for OSQP.

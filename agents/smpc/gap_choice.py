@@ -1,0 +1,93 @@
+"""Which gap to go for with several opponents: one pass side per opponent, chosen together.
+
+Each opponent's constraint generator would choose its side on its own (the side the EV is on),
+and two opponents a few car lengths apart can then ask for a slalom no car can drive: right of
+the first, left of the second 20 m later (measured: ``mpc`` collided in 7 of 10 ``train``
+episodes that way). So with ``K > 1`` the agent enumerates the ``2^m`` side combinations of the
+``m`` opponents that matter now (within ``far_gap`` and not yet passed; at most 16) and scores
+each one along the pack, front of the EV to the back of the pack:
+
+* the EV's centre must get beyond the pass-side edge of each opponent's safety rectangle
+  (``y ± half_width``), ``target``, before it is alongside: lateral travel from where it is (or
+  from where passing the previous opponent left it) at ``lateral_reach`` per step, in the time
+  until its rectangle's rear, ``(x - rear - s) / (v - vx)``, after the previous one is cleared;
+* the target must lie within the road beside the opponent (``road`` limits);
+
+``cost = travel + 100 (missing room + missing time)`` [m], plus ``switch_cost`` for every
+opponent whose side changes from the one its generator holds (no flip-flopping on a noisy
+prediction). A locked side (the generator's own lock: close behind or inside the rectangle's
+rear) is kept. The cheapest combination is imposed on the generators (``side=``). With one
+opponent nothing here runs: the paper's agent, exactly.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+SIDES = ("left", "right")
+PENALTY = 100.0
+"""Cost [per m] of missing room or missing lateral time: a combination that needs either loses."""
+SWITCH_COST = 0.5
+"""Cost [m] of changing an opponent's side from the one its generator holds."""
+
+
+@dataclass(frozen=True)
+class OpponentGap:
+    """What the choice needs of one opponent that matters now."""
+
+    x: float
+    vx: float
+    y: float
+    half_width: float
+    """The safety rectangle's half width (incl. its tightening) [m]."""
+    rear: float
+    front: float
+    room: tuple[float, float]
+    """``(d_lo, d_hi)``: where the EV's centre may be beside it."""
+    held: str | None
+    """The side its generator holds (``None``: none yet)."""
+    locked: bool
+
+
+def combination_cost(
+    sides: Sequence[str], gaps: Sequence[OpponentGap], s0: float, d0: float, v0: float, lateral_speed: float
+) -> float:
+    """The cost of passing ``gaps`` (sorted by ``x``) on ``sides`` (module doc)."""
+    cost, d, t_free = 0.0, d0, 0.0
+    for side, gap in zip(sides, gaps, strict=True):
+        closing = max(v0 - gap.vx, 0.5)
+        lo, hi = gap.room
+        if side == "left":
+            target = gap.y + gap.half_width
+            travel, missing_room = max(target - d, 0.0), max(target - hi, 0.0)
+            d = max(d, target)
+        else:
+            target = gap.y - gap.half_width
+            travel, missing_room = max(d - target, 0.0), max(lo - target, 0.0)
+            d = min(d, target)
+        t_alongside = max(gap.x - gap.rear - s0, 0.0) / closing
+        missing_time = max(travel - lateral_speed * max(t_alongside - t_free, 0.0), 0.0)
+        cost += travel + PENALTY * (missing_room + missing_time)
+        if gap.held is not None and side != gap.held:
+            cost += SWITCH_COST
+        t_free = max(gap.x + gap.front - s0, 0.0) / closing  # past it: free to move again
+    return cost
+
+
+def choose_sides(
+    gaps: Sequence[OpponentGap], s0: float, d0: float, v0: float, lateral_speed: float
+) -> tuple[str, ...]:
+    """The cheapest side combination for ``gaps`` (sorted by ``x``); locked sides are kept."""
+    options = [((gap.held,) if gap.locked and gap.held is not None else SIDES) for gap in gaps]
+    best: tuple[str, ...] | None = None
+    best_cost = np.inf
+    for combo in itertools.product(*options):
+        cost = combination_cost(combo, gaps, s0, d0, v0, lateral_speed)
+        if cost < best_cost:
+            best, best_cost = tuple(str(side) for side in combo), cost
+    assert best is not None
+    return best

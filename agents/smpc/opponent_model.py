@@ -1,0 +1,174 @@
+"""What an MPC agent keeps of one opponent: its sensor-noise estimate, state filter, predictor and
+constraint generator (with its own pass-side memory).
+
+The agent holds one :class:`OpponentModel` per opponent (``config["opponents"]``); with one opponent
+this is the agent of the paper, exactly. Each control step :meth:`OpponentModel.track` turns the
+opponent's measurement into its state estimate and prediction over the horizon, and
+:meth:`OpponentModel.constraints_for` that prediction into collision rows (one per step).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from agents.road import AgentRoad
+from agents.smpc.constraints import ConstraintGenerator, ConstraintGeometry, ConstraintSet, safety_rectangle
+from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter, changed_materially
+from agents.smpc.gap_choice import OpponentGap
+from agents.smpc.options import SMPCOptions
+from agents.smpc.predictors import TVPrediction, TVPredictor, shift_longitudinally
+from agents.spec import ControllerSpec
+
+
+class OpponentModel:
+    """One opponent's estimator, predictor and constraint generator (see the module doc)."""
+
+    def __init__(
+        self, options: SMPCOptions, spec: ControllerSpec, predictor: TVPredictor, road: AgentRoad
+    ) -> None:
+        self.options, self.spec, self.road = options, spec, road
+        self.constraints = ConstraintGenerator(
+            options.constraints,
+            ConstraintGeometry(
+                veh_length=spec.veh_length, veh_width=spec.veh_width, d_max=spec.d_max,
+                brake_decel=-spec.ev_u_min[0],
+            ),
+        )  # fmt: skip
+        self.noise_estimator = self._make_noise_estimator(spec)
+        self.initial_noise_std = self._prior_noise_std(spec)
+        self.noise_std = self.initial_noise_std.copy()
+        self.told_noise_std = self.noise_std.copy()  # what the predictor was last told
+        self.tv_filter: TVKalmanFilter | None = None
+        self._sync_filter(self.noise_std)
+        self.predictor = predictor
+
+    # --- sensor noise and the filter ---------------------------------------------------------
+    def _prior_noise_std(self, spec: ControllerSpec) -> np.ndarray:
+        """The noise std before any measurement: the explicit prior, else the spec's sensor model."""
+        opt = self.options.estimator
+        if opt.sensor_noise == "estimate" and opt.sensor_noise_prior is not None:
+            return np.broadcast_to(np.asarray(opt.sensor_noise_prior, dtype=float), (4,)).copy()
+        return spec.tv_noise_std
+
+    def _make_noise_estimator(self, spec: ControllerSpec) -> SensorNoiseEstimator | None:
+        opt = self.options.estimator
+        if opt.sensor_noise == "config":
+            return None
+        return SensorNoiseEstimator(
+            spec.dt,
+            self._prior_noise_std(spec),
+            prior_weight=opt.noise_prior_weight,
+            noise_floor=opt.noise_floor,
+        )
+
+    def _sync_filter(self, noise_std: np.ndarray) -> None:
+        """Filter (or not) according to ``state_estimator`` and the noise std; R follows it.
+
+        With ``auto`` the filter exists only while some channel's noise is above 0: it switches on
+        (starting from the next measurement) when noise is detected, also if the prior said
+        noise-free, and off when the data show the measurement is exact.
+        """
+        opt = self.options.estimator
+        wanted = opt.state_estimator == "kalman" or (
+            opt.state_estimator == "auto" and bool(np.any(noise_std > 0))
+        )
+        if not wanted:
+            self.tv_filter = None
+        elif self.tv_filter is None:
+            self.tv_filter = TVKalmanFilter(self.spec.dt, opt.filter_accel_std, noise_std)
+        else:
+            self.tv_filter.set_measurement_std(noise_std)
+
+    def estimate_error_var(self) -> np.ndarray:
+        """Variance ``(4,)`` of the error of the TV estimates the predictor learns from.
+
+        Filtered: the filter's steady-state covariance at the current noise estimate; raw
+        measurements: the noise variance itself (0 when noise-free).
+        """
+        if self.tv_filter is not None:
+            return np.diag(self.tv_filter.steady_state_covariance()).copy()
+        return np.square(self.noise_std)
+
+    def _observe_noise(self, z: np.ndarray) -> None:
+        """Update the noise estimate with measurement ``z``; the filter follows it every step, the
+        predictor only on a material change (the GP refactorises when told)."""
+        if self.noise_estimator is None:
+            return
+        self.noise_std = self.noise_estimator.update(z)
+        self._sync_filter(self.noise_std)
+        if changed_materially(self.told_noise_std, self.noise_std):
+            self.told_noise_std = self.noise_std.copy()
+            self.predictor.set_estimate_error(self.estimate_error_var())
+
+    # --- the episode ---------------------------------------------------------------------------
+    def reset(self, rng: np.random.Generator) -> None:
+        self.predictor.reset(rng)
+        self.constraints.reset()
+        if self.noise_estimator is not None:
+            self.noise_estimator.reset()
+        self.noise_std = self.initial_noise_std.copy()
+        self._sync_filter(self.noise_std)
+        if self.tv_filter is not None:
+            self.tv_filter.reset()
+        self.told_noise_std = self.noise_std.copy()
+        self.predictor.set_estimate_error(self.estimate_error_var())
+
+    def track(
+        self, measurement: np.ndarray, ev: np.ndarray, ev_plan: Callable[[], np.ndarray], horizon: int
+    ) -> tuple[np.ndarray, TVPrediction, np.ndarray]:
+        """``(estimate, prediction, variance)`` of the opponent from its measured ``[x, vx, y, vy]``.
+
+        The predictor observes the step (a GP adds a data point) and predicts over the horizon with
+        the EV inputs of ``ev_plan()``; on a circuit the TV is expected to brake for the corners
+        ahead; the variance adds the filter's propagated estimate error.
+        """
+        self._observe_noise(measurement)
+        if self.tv_filter is not None:
+            tv, _ = self.tv_filter.update(measurement)
+        else:
+            tv = measurement.copy()
+        self.predictor.observe(ev, tv)
+        prediction = self.predictor.predict(tv, ev_plan())
+        if self.road.circuit:  # the TV brakes for the corners ahead: no prediction knows the track
+            dx, dvx = self.road.brake_for_corners(tv, horizon, self.spec.dt)
+            prediction = shift_longitudinally(prediction, dx, dvx)
+        var = prediction.var
+        if self.tv_filter is not None:
+            var = var + self.tv_filter.propagate_variance(horizon)
+        return tv, prediction, var
+
+    def constraints_for(
+        self,
+        ev: np.ndarray,
+        ev_expected: np.ndarray,
+        prediction: TVPrediction,
+        var: np.ndarray,
+        reach_cap: np.ndarray | None,
+        side: str | None = None,
+    ) -> ConstraintSet:
+        """Collision rows ``(N, 3)`` against this opponent's prediction (cases A-F), on ``side`` if given."""
+        road_at_tv = self.road.limits_along(prediction.mean[1:, 0]) if self.road.circuit else None
+        return self.constraints.generate(
+            ev, ev_expected[1:, 0], prediction.mean, var, road_at_tv, reach_cap, side
+        )
+
+    def gap(self, ev: np.ndarray, prediction: TVPrediction, var: np.ndarray) -> OpponentGap | None:
+        """What the gap choice needs of this opponent, or ``None`` if it does not matter now (far
+        ahead or passed: case A)."""
+        gen = self.constraints
+        mean = prediction.mean
+        rect = safety_rectangle(float(ev[3]), mean[1:], var[1:], gen.tuning, gen.geometry)
+        x0, s0 = float(mean[0, 0]), float(ev[0])
+        if x0 - s0 > gen.tuning.far_gap or s0 >= x0 + float(rect.front[0]):
+            return None
+        if self.road.circuit:
+            lo, hi = self.road.limits_along(mean[1:, 0])
+            room = (float(np.max(lo)), float(np.min(hi)))
+        else:
+            room = (-gen.geometry.d_max, gen.geometry.d_max)
+        return OpponentGap(
+            x=x0, vx=float(mean[0, 1]), y=float(mean[0, 2]), half_width=float(np.max(rect.half_width)),
+            rear=float(rect.rear[0]), front=float(rect.front[0]), room=room, held=gen.side, locked=gen.locked,
+        )  # fmt: skip

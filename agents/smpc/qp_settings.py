@@ -1,0 +1,75 @@
+"""The settings of the MPC QP (:mod:`agents.smpc.qp`): its tuning, the paper's cost weights and the
+EV's model limits, each a frozen dataclass (the agent options' ``qp`` group is :class:`QPTuning`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from agents.validation import check_bool, check_int, check_real
+
+NX, NU = 4, 2
+MAX_HORIZON = 200
+"""Longest horizon accepted (40 s at 0.2 s; the QP grows with it)."""
+
+
+@dataclass(frozen=True)
+class QPTuning:
+    """The tunable part of the QP (agent options)."""
+
+    horizon: int = 10
+    """Prediction horizon ``N``."""
+    soft_collision: bool = True
+    """Collision rows with an exact-penalty slack; False: the paper's hard rows."""
+    slack_linear: float = 100.0
+    """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
+    hard problem seen on the benchmark was ~2, so the penalty is exact)."""
+    slack_quadratic: float = 100.0
+    """Quadratic slack penalty ``rho_2``."""
+    eps_abs: float = 1e-6
+    eps_rel: float = 1e-6
+    max_iter: int = 10000
+    polish: bool = True
+    road_margin: float = 0.01
+    """The QP keeps the EV's centre ``road_margin`` [m] inside the env's off-road limit: the
+    solver's tolerance and the linearisation error would otherwise put it micrometres outside."""
+
+    def __post_init__(self) -> None:
+        check_int("horizon", self.horizon, low=1, high=MAX_HORIZON)
+        check_bool("soft_collision", self.soft_collision)
+        check_real("slack_linear", self.slack_linear, low=0.0)
+        check_real("slack_quadratic", self.slack_quadratic, low=0.0)
+        check_real("eps_abs", self.eps_abs, low=0.0, low_open=True, high=1.0)
+        check_real("eps_rel", self.eps_rel, low=0.0, low_open=True, high=1.0)
+        check_int("max_iter", self.max_iter, low=1)
+        check_bool("polish", self.polish)
+        check_real("road_margin", self.road_margin, low=0.0, high=1.0)
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """The paper's cost weights (``results.tex``)."""
+
+    q: tuple[float, float, float, float] = (0.0, 0.25, 0.2, 10.0)
+    """State weights ``Q`` on ``[s, d, phi, v]``."""
+    r: tuple[float, float] = (0.33, 5.0)
+    """Input weights ``R`` on ``[a, delta]``."""
+    s: tuple[float, float] = (0.33, 15.0)
+    """Input-rate weights ``S``."""
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    """The EV's model, bounds and references: what :class:`~agents.spec.ControllerSpec` fixes."""
+
+    dt: float = 0.2
+    u_min: tuple[float, float] = (-15.0, -0.2)
+    u_max: tuple[float, float] = (10.0, 0.2)
+    du_max: tuple[float, float] = (5.0, 0.1)
+    d_max: float = 5.0
+    """Road bound ``|d| <= d_max`` of the EV's centre [m]."""
+    reference: tuple[float, float, float] = (0.0, 0.0, 60.0)
+    """``(d_ref, phi_ref, v_ref)``."""
+    l_f: float = 2.0
+    l_r: float = 2.0
+    grip_rows: bool = False
+    """Circuits with grip: rows ``|delta_k| <= g_k + g'_k (v_k - v_bar_k)``, ``k >= 1`` (braking buys steering)."""

@@ -36,7 +36,7 @@ import numpy as np
 from agents.base import Agent
 from agents.road import AgentRoad, agent_road
 from agents.smpc.circuit_stages import CircuitStages, circuit_stages, tightened_for
-from agents.smpc.constraints import ConstraintGenerator
+from agents.smpc.constraints import ConstraintGenerator, ConstraintSet
 from agents.smpc.diagnostics import SMPCDiagnostics
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter
 from agents.smpc.fallback import (
@@ -62,6 +62,8 @@ from agents.threads import ThreadScope
 from gp_overtake_env.overlay import Overlay
 
 FALLBACKS = ("none", "shifted_plan", "safe")
+REACH_MARGIN = 10.0
+"""[m] Several opponents: an opponent's rows count once the plan comes this close to its rectangle's rear."""
 
 
 class SMPCAgent(Agent):
@@ -179,7 +181,13 @@ class SMPCAgent(Agent):
             for model, (_, prediction, var), side in zip(self.opponent_models, tracked, sides, strict=True)
         ]
         cons = sets[0]
-        rows = cons.rows if len(sets) == 1 else np.concatenate([c.rows for c in sets])
+        if len(sets) == 1:
+            rows = cons.rows
+        else:  # only the opponents the plan can reach constrain it: the others are for the gap choice
+            reached = [self._reachable(ev_expected, c) for c in sets]
+            rows = np.concatenate(
+                [c.rows if r else np.zeros_like(c.rows) for c, r in zip(sets, reached, strict=True)]
+            )
         tv, prediction, var = tracked[0]
         t_cons = time.perf_counter()
 
@@ -246,6 +254,14 @@ class SMPCAgent(Agent):
             for (i, _), side in zip(mattering, chosen, strict=True):
                 sides[i] = side
         return sides
+
+    @staticmethod
+    def _reachable(ev_expected: np.ndarray, cons: ConstraintSet) -> bool:
+        """Can the EV's expected plan reach the rear of this opponent's safety rectangle within the
+        horizon? (Several opponents: one further up the road, out of reach, does not yet bend the
+        plan towards its corner; the gap choice has already made its side consistent.)"""
+        rect = cons.rectangles
+        return bool(np.any(ev_expected[1:, 0] >= rect.center_x - rect.rear - REACH_MARGIN))
 
     def _expected_ev_states(self, ev: np.ndarray) -> np.ndarray:
         """EV states expected at steps 0..N: the previous plan shifted, extended at constant speed."""

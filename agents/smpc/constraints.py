@@ -61,6 +61,8 @@ from agents.validation import check_bool, check_int, check_real
 
 NEVER = 1 << 30
 """Steps since the last switch before any switch."""
+FOLLOW = "follow"
+"""The ``side`` that asks for no pass now: stay behind the TV (rows of case F)."""
 
 
 @dataclass(frozen=True)
@@ -217,7 +219,7 @@ class ConstraintGenerator:
         ``reach_cap (N,)``: on a circuit, the most the EV can move sideways by step ``k`` with the
         grip a corner leaves it (``None``: ``lateral_reach`` per step, the straight road's);
         ``side``: the pass side chosen for it (with several opponents, :mod:`agents.smpc.gap_choice`),
-        taken as is: no side memory or switch of its own.
+        taken as is: no side memory or switch of its own; :data:`FOLLOW`: stay behind it (case F).
 
         On a circuit the rows live in ``(s, d)``, where the rectangle stays a rectangle: in a
         corner of curvature ``κ`` a body at offset ``d`` really spans ``1/(1 - κ d)`` times its
@@ -247,6 +249,9 @@ class ConstraintGenerator:
             lo, hi = road_at_tv
             room_left = float(np.min(hi - (rect.center_y + rect.half_width)))
             room_right = float(np.min((rect.center_y - rect.half_width) - lo))
+        if side == FOLLOW:  # the gap choice: no gap now, fall in behind it (as case F)
+            rows[:, 1], rows[:, 2] = 1.0, -(rect.center_x - rect.front)
+            return ConstraintSet(rows, "F", self.side, rect, levelled)
         if side is not None:
             if side != self.side and self.side is not None:
                 self.steps_since_switch = 0

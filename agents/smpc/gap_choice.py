@@ -7,11 +7,13 @@ episodes that way). So with ``K > 1`` the agent enumerates the ``2^m`` side comb
 ``m`` opponents that matter now (within ``far_gap`` and not yet passed; at most 16) and scores
 each one along the pack, front of the EV to the back of the pack:
 
-* the EV's centre must get beyond the pass-side edge of each opponent's safety rectangle
-  (``y ± half_width``), ``target``, before it is alongside: lateral travel from where it is (or
+* the EV's centre must get beyond the pass-side edge of each opponent's safety rectangles over
+  the horizon (``max(y_k + half_width_k)`` on the left, the predicted motion included), its
+  ``target``, before it is alongside: lateral travel from where it is (or
   from where passing the previous opponent left it) at ``lateral_reach`` per step, in the time
-  until its rectangle's rear, ``(x - rear - s) / (v - vx)``, after the previous one is cleared;
-* the target must lie within the road beside the opponent (``road`` limits);
+  until the EV reaches its body, ``(x - l_veh - s) / (v - vx)``, after the previous one is cleared;
+* the target must lie within the road beside the opponent, ``block_margin`` inside its limits
+  (where the generator would call the side blocked);
 
 ``cost = travel + 100 (missing room + missing time)`` [m], plus ``switch_cost`` for every
 opponent whose side changes from the one its generator holds (no flip-flopping on a noisy
@@ -28,11 +30,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agents.smpc.constraints import FOLLOW
+
 SIDES = ("left", "right")
 PENALTY = 100.0
 """Cost [per m] of missing room or missing lateral time: a combination that needs either loses."""
 SWITCH_COST = 0.5
 """Cost [m] of changing an opponent's side from the one its generator holds."""
+FOLLOW_COST = 50.0
+"""Cost [m] of not passing now (falling in behind the first opponent): cheaper than a pass that
+misses half a metre of room or lateral time."""
 
 
 @dataclass(frozen=True)
@@ -41,16 +48,24 @@ class OpponentGap:
 
     x: float
     vx: float
-    y: float
-    half_width: float
-    """The safety rectangle's half width (incl. its tightening) [m]."""
+    left_target: float
+    """Where the EV's centre must be to pass on the left: the predicted rectangles' highest left
+    edge over the horizon (``max(y_k + half_width_k)``) [m]."""
+    right_target: float
+    """...on the right: their lowest right edge (``min(y_k - half_width_k)``) [m]."""
     rear: float
+    """How far behind its centre the EV must be beside it: its body's length (a late pass inclines
+    through the body, :class:`~agents.smpc.constraints.ConstraintGenerator`) [m]."""
     front: float
+    """How far ahead of its centre the EV is past it: the rectangle's front extent [m]."""
     room: tuple[float, float]
-    """``(d_lo, d_hi)``: where the EV's centre may be beside it."""
+    """``(d_lo, d_hi)``: where the EV's centre may be beside it, ``block_margin`` inside the road
+    limits (as the generator judges a side blocked)."""
     held: str | None
     """The side its generator holds (``None``: none yet)."""
     locked: bool
+    can_follow: bool = False
+    """Can the EV still fall in behind it, braking at its limit (the generator's case F test)?"""
 
 
 def combination_cost(
@@ -62,11 +77,11 @@ def combination_cost(
         closing = max(v0 - gap.vx, 0.5)
         lo, hi = gap.room
         if side == "left":
-            target = gap.y + gap.half_width
+            target = gap.left_target
             travel, missing_room = max(target - d, 0.0), max(target - hi, 0.0)
             d = max(d, target)
         else:
-            target = gap.y - gap.half_width
+            target = gap.right_target
             travel, missing_room = max(d - target, 0.0), max(lo - target, 0.0)
             d = min(d, target)
         t_alongside = max(gap.x - gap.rear - s0, 0.0) / closing
@@ -80,11 +95,17 @@ def combination_cost(
 
 def choose_sides(
     gaps: Sequence[OpponentGap], s0: float, d0: float, v0: float, lateral_speed: float
-) -> tuple[str, ...]:
-    """The cheapest side combination for ``gaps`` (sorted by ``x``); locked sides are kept."""
+) -> tuple[str | None, ...]:
+    """The cheapest side combination for ``gaps`` (sorted by ``x``); locked sides are kept.
+
+    When even the best one misses room or time (costs more than :data:`FOLLOW_COST`) and the EV can
+    still fall in behind the first opponent: ``(FOLLOW, None, ...)``, no pass now.
+    """
     options = [((gap.held,) if gap.locked and gap.held is not None else SIDES) for gap in gaps]
-    best: tuple[str, ...] | None = None
-    best_cost = np.inf
+    best: tuple[str | None, ...] | None = None
+    best_cost = FOLLOW_COST if gaps and gaps[0].can_follow else np.inf
+    if np.isfinite(best_cost):
+        best = (FOLLOW, *([None] * (len(gaps) - 1)))
     for combo in itertools.product(*options):
         cost = combination_cost(combo, gaps, s0, d0, v0, lateral_speed)
         if cost < best_cost:

@@ -168,7 +168,12 @@ class OpponentModel:
             room = (float(np.max(lo)), float(np.min(hi)))
         else:
             room = (-gen.geometry.d_max, gen.geometry.d_max)
+        closing = max(float(ev[3]) - float(mean[0, 1]), 0.0)
+        margin = gen.tuning.block_margin  # a side this close to the road limit counts as blocked
+        room = (room[0] + margin, room[1] - margin)
         return OpponentGap(
-            x=x0, vx=float(mean[0, 1]), y=float(mean[0, 2]), half_width=float(np.max(rect.half_width)),
-            rear=float(rect.rear[0]), front=float(rect.front[0]), room=room, held=gen.side, locked=gen.locked,
+            x=x0, vx=float(mean[0, 1]), left_target=float(np.max(rect.center_y + rect.half_width)),
+            right_target=float(np.min(rect.center_y - rect.half_width)),
+            rear=gen.geometry.veh_length, front=float(rect.front[0]), room=room, held=gen.side, locked=gen.locked,
+            can_follow=x0 - s0 - float(rect.front[0]) >= closing * closing / gen.geometry.brake_decel,
         )  # fmt: skip

@@ -9,14 +9,16 @@ import pytest
 import agents
 import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
 from agents.episode import run_episode
+from agents.smpc.constraints import FOLLOW
 from agents.smpc.gap_choice import OpponentGap, choose_sides, combination_cost
 from agents.smpc.qp import OvertakeQP, QPTuning, VehicleLimits
 
 
-def _gap(x, y, held=None, locked=False, vx=45.0):
+def _gap(x, y, held=None, locked=False, vx=45.0, can_follow=False):
     return OpponentGap(
-        x=x, vx=vx, y=y, half_width=2.5, rear=8.0, front=8.0, room=(-5.0, 5.0), held=held, locked=locked
-    )
+        x=x, vx=vx, left_target=y + 2.5, right_target=y - 2.5, rear=5.0, front=8.0, room=(-4.0, 4.0),
+        held=held, locked=locked, can_follow=can_follow,
+    )  # fmt: skip
 
 
 def test_the_qp_enforces_every_opponents_block_of_rows():
@@ -40,6 +42,14 @@ def test_the_gap_choice_refuses_a_slalom_the_car_cannot_drive():
     assert choose_sides(gaps, 0.0, -1.5, 60.0, 5.0) == ("left", "left")
     slalom = combination_cost(("right", "left"), gaps, 0.0, -1.5, 60.0, 5.0)
     assert slalom > combination_cost(("left", "left"), gaps, 0.0, -1.5, 60.0, 5.0) + 50.0
+
+
+def test_no_gap_means_falling_in_behind_if_the_car_still_can():
+    # Both TVs side by side in the pack's middle, the road leaves no room beside either: follow.
+    boxed = [_gap(30.0, 2.0, can_follow=True), _gap(32.0, -2.0, can_follow=True)]
+    assert choose_sides(boxed, 0.0, 0.0, 60.0, 5.0) == (FOLLOW, None)
+    too_late = [_gap(30.0, 2.0), _gap(32.0, -2.0)]
+    assert FOLLOW not in choose_sides(too_late, 0.0, 0.0, 60.0, 5.0)
 
 
 def test_a_locked_side_is_kept_and_holding_a_side_is_preferred():

@@ -189,8 +189,12 @@ class Agent(ABC):
         """What the controller may know of the current episode (re-read at every reset)."""
 
     def read_spec(self) -> ControllerSpec:
-        """The :class:`ControllerSpec` of the env's current episode."""
-        return ControllerSpec.from_config(self.env.unwrapped.config)  # type: ignore[attr-defined]
+        """The :class:`ControllerSpec` of the env's current episode (its opponents: the env's count,
+        fixed at ``gym.make`` even where a preset draws them at ``reset``)."""
+        base = self.env.unwrapped
+        spec = ControllerSpec.from_config(base.config)  # type: ignore[attr-defined]
+        count = getattr(base, "opponent_count", spec.opponent_count)
+        return spec if count == spec.opponent_count else dataclasses.replace(spec, opponent_count=count)
 
     def reset(self, seed: int | None = None) -> None:
         """Start of an episode; call it after ``env.reset``."""

@@ -4,7 +4,7 @@
 ``blocking`` episodes with ``tv_behavior`` set to the defender (default: the shipped
 ``learned_defender``) and draws per attacker the lateral positions (EV ``d``, defender ``y``), the
 gap ``x - s`` and both speeds over time (``behaviour.png``), plus rendered frames of one episode
-(``frames.png``, highway-env's graphics). Prints each attacker's outcomes.
+(``frames.png``, highway-env's graphics, the first attacker). Prints each attacker's outcomes.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for attacker, episodes in results.items():
         print(attacker, [f"{ep.seed}: {ep.outcome} after {ep.steps} steps" for ep in episodes])
     plot_behaviour(results, args.out / "behaviour.png", results[attackers[0]][0].dt)
-    shown = episodes_against(args.defender, attackers[-1], seeds[:1], render=True)[0]
+    shown = episodes_against(args.defender, attackers[0], seeds[:1], render=True)[0]  # the first attacker
     steps = np.linspace(0, len(shown.frames) - 1, 6).round().astype(int).tolist()
     plot_frames(shown.frames, steps, args.out / "frames.png")
     print(f"wrote {args.out / 'behaviour.png'} and {args.out / 'frames.png'}")

@@ -9,7 +9,8 @@ inputs ``[a, delta]``, one collision slack per step). Cost (``results.tex``)::
 subject to the linearised, exactly discretised EV model
 (:mod:`agents.smpc.prediction_model`), input bounds, input-rate bounds, the road
 ``|d_k| <= d_max``, ``v_k >= 0`` and one collision half-plane per step
-``q_y d_k + q_x s_k + q_t <= eps_k``. With ``soft_collision=False`` the slack is fixed at 0
+``q_y d_k + q_x s_k + q_t <= eps_k`` (a block per opponent). With hard rows (``soft_collision=False``,
+and by default against several opponents) the slack is fixed at 0
 (the paper's hard constraint); otherwise it is an exact penalty (``rho_1`` larger than any
 multiplier the hard problem needs, so the soft QP returns the hard solution whenever that
 is feasible).
@@ -70,6 +71,10 @@ class OvertakeQP:
         self.opponents = opponents
         """Collision rows per step: one per opponent, all sharing that step's slack."""
         self.tuning = tuning or QPTuning()
+        soft = self.tuning.soft_collision
+        self.soft_collision = opponents == 1 if soft is None else soft
+        """The collision rows' mode as resolved: ``tuning.soft_collision``, or for ``None`` soft
+        against one opponent and hard against several."""
         self.limits = limits or VehicleLimits()
         self.weights = weights or CostWeights()
         n = self.tuning.horizon
@@ -132,7 +137,7 @@ class OvertakeQP:
             for k in range(n):
                 q[self.iu(k) : self.iu(k) + NU] = -2.0 * w_r * stages.u_ref[k]
         q[self.iu(0) : self.iu(0) + NU] += -2.0 * (self._s_matrix @ u_prev)
-        q[self.n_x + self.n_u :] = self.tuning.slack_linear if self.tuning.soft_collision else 0.0
+        q[self.n_x + self.n_u :] = self.tuning.slack_linear if self.soft_collision else 0.0
         return q
 
     # --- constraints -----------------------------------------------------------------------
@@ -263,7 +268,7 @@ class OvertakeQP:
             lo[delta : b + self.n_x + self.n_u : NU] = np.maximum(u_lo, -boxed)
             hi[delta : b + self.n_x + self.n_u : NU] = np.minimum(u_hi, boxed)
         lo[b + self.n_x + self.n_u : b + self.n_var] = 0.0
-        hi[b + self.n_x + self.n_u : b + self.n_var] = inf if self.tuning.soft_collision else 0.0
+        hi[b + self.n_x + self.n_u : b + self.n_var] = inf if self.soft_collision else 0.0
         du = np.asarray(self.limits.du_max)
         r = self._rate_rows
         lo[r : r + NU], hi[r : r + NU] = u_prev - du, u_prev + du

@@ -18,8 +18,11 @@ class QPTuning:
 
     horizon: int = 10
     """Prediction horizon ``N``."""
-    soft_collision: bool = True
-    """Collision rows with an exact-penalty slack; False: the paper's hard rows."""
+    soft_collision: bool | None = None
+    """Collision rows with an exact-penalty slack; False: the paper's hard rows; None (default):
+    soft against one opponent, hard against several (measured on the traffic families: with soft
+    rows GP-SMPC planned violations in 58 of 80 episodes and collided in 32, with hard rows in 0
+    and 19; README, traffic)."""
     slack_linear: float = 100.0
     """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
     hard problem seen on the benchmark was ~2, so the penalty is exact)."""
@@ -35,7 +38,8 @@ class QPTuning:
 
     def __post_init__(self) -> None:
         check_int("horizon", self.horizon, low=1, high=MAX_HORIZON)
-        check_bool("soft_collision", self.soft_collision)
+        if self.soft_collision is not None:
+            check_bool("soft_collision", self.soft_collision)
         check_real("slack_linear", self.slack_linear, low=0.0)
         check_real("slack_quadratic", self.slack_quadratic, low=0.0)
         check_real("eps_abs", self.eps_abs, low=0.0, low_open=True, high=1.0)

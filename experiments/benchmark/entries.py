@@ -7,7 +7,8 @@ is a fixed set of options (:data:`VARIANTS`); its entry's records are labelled
 ``name[variant]`` (``gp_smpc[hard]``), and a row of the report says which collision rows it used
 (the record's ``collision_rows``).
 
-* ``hard`` — ``soft_collision=False``; ``soft`` — ``soft_collision=True`` (the default, named).
+* ``hard`` — ``soft_collision=False``; ``soft`` — ``soft_collision=True`` (the default against one
+  opponent, named; against several the default is hard).
 
 Both only for agents with a ``soft_collision`` option (the MPC agents ``gp_smpc``,
 ``smpc_fixed``, ``mpc``). Options from ``--agent-options`` keyed by the agent's name apply to all

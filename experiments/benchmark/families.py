@@ -139,6 +139,18 @@ for _name in TRAFFIC_FAMILIES:
     register_family(Family(_name, _name, max_episode_steps=TRAFFIC_STEPS))
 
 
+register_family(
+    Family(
+        "learned_defender",
+        "blocking",
+        {"tv_behavior": "learned_defender"},
+        description="``blocking`` starts vs the shipped defender trained with PPO against ``rule`` and ``mpc`` "
+        "(``gp_overtake_env/opponent_models/learned_defender.json``)",
+    )
+)
+"""The trained defender's family (SPEC §10; needs stable-baselines3)."""
+
+
 def family_table() -> str:
     """The Markdown table of :data:`FAMILIES` (the README's)."""
     lines = ["| family | env scenario | config overrides | episodes |", "|---|---|---|---|"]

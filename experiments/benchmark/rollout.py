@@ -255,9 +255,13 @@ def _gp_size(diag: Diagnostics | Mapping[str, Any] | None) -> int | None:
 
 
 def _collision_rows(agent: Agent) -> str | None:
-    """``soft`` / ``hard`` from the agent's flat ``soft_collision`` option; None if it has none."""
+    """``soft`` / ``hard``: the agent's collision rows as its QP resolved them (``soft_collision``,
+    whose default depends on the opponents), else its flat option; None if it has none."""
     from agents.base import flat_options
 
+    resolved = getattr(getattr(agent, "qp", None), "soft_collision", None)
+    if isinstance(resolved, bool):
+        return "soft" if resolved else "hard"
     try:
         soft = flat_options(agent.options).get("soft_collision")
     except TypeError:  # options that are not a dataclass: no such option

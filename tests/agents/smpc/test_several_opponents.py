@@ -70,3 +70,12 @@ def test_mpc_agents_race_a_train(name):
     assert diag.constraint_rows.shape == (3 * agent.horizon, 3) and len(diag.opponent_cases) == 3
     assert len(agent.opponent_models) == 3
     assert len({id(m.predictor) for m in agent.opponent_models}) == 3  # one predictor (GP) each
+
+
+def test_collision_rows_are_soft_against_one_opponent_and_hard_against_several():
+    one = gym.make("Overtake-v0", scenario="blocking")
+    train = gym.make("Overtake-v0", scenario="train")  # the preset draws its 3 opponents at reset
+    assert agents.make("gp_smpc", one).qp.soft_collision is True
+    assert agents.make("gp_smpc", train).qp.soft_collision is False
+    assert agents.make("gp_smpc", train, soft_collision=True).qp.soft_collision is True
+    assert agents.make("mpc", one, soft_collision=False).qp.soft_collision is False

@@ -27,7 +27,8 @@ def test_hard_entry_parses_and_builds_an_agent_with_hard_rows():
     env = get_family("paper").make_env()
     hard = agents.make(entry.name, env, **entry.options)
     soft = agents.make("gp_smpc", env)
-    assert hard.options.qp.soft_collision is False and soft.options.qp.soft_collision is True
+    assert hard.options.qp.soft_collision is False and soft.options.qp.soft_collision is None
+    assert hard.qp.soft_collision is False and soft.qp.soft_collision is True  # one opponent: soft
     assert dict(parse_entry("mpc:soft", {"beta": 0.9}).options) == {"beta": 0.9, "soft_collision": True}
     plain = parse_entry("rule")
     assert plain == AgentEntry("rule") and plain.label == "rule"

@@ -264,5 +264,5 @@ def test_traffic_families_measure_every_opponent():
     first_only = dataclasses.replace(episode, opponent_states=None)
     assert min_clearance(episode, 5.0, 2.0) <= min_clearance(first_only, 5.0, 2.0)
     assert record.min_clearance == pytest.approx(min_clearance(episode, 5.0, 2.0))
-    error = record_episode("mpc", None, "train", 3)
+    error = record_episode("ppo", None, "train", 3)
     assert error.outcome == "error" and "races at most 1 opponent" in error.error

@@ -33,22 +33,17 @@ import numpy as np
 
 import agents
 from agents.base import Agent
+from agents.sb3 import MODELS_DIR
 from agents.threads import limit_threads
 from experiments.learning_curves import plot_learning_curve, read_evaluations
-from experiments.rl_training import _make_eval_callback_class, versions
+from experiments.rl_training import PPO_DEFAULTS, _make_eval_callback_class, versions
 from gp_overtake_env.multiagent import parallel_env
 from gp_overtake_env.policies import SHIPPED_MODELS, relative_opponent_observation
+from gp_overtake_env.wrappers import make_rl_env
 
 DEFAULT_ATTACKERS = ("rule", "mpc")
 HYPERPARAMETERS: dict[str, Any] = {
-    "n_steps": 1024,
-    "batch_size": 256,
-    "n_epochs": 10,
-    "gamma": 0.99,
-    "gae_lambda": 0.95,
-    "learning_rate": 3e-4,
-    "clip_range": 0.2,
-    "ent_coef": 0.0,
+    **PPO_DEFAULTS,  # the EV's PPO baseline's, with a smaller network and a wider initial std
     "policy_kwargs": {"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "log_std_init": -0.5},
 }
 
@@ -196,6 +191,53 @@ def train(
     return card
 
 
+def retrain_attacker(
+    timesteps: int = 100_000,
+    out_path: Path = MODELS_DIR / "ppo_vs_defender.zip",
+    start_from: Path = MODELS_DIR / "ppo.zip",
+    defender: str = "learned_defender",
+    seed: int = 0,
+    n_envs: int = 4,
+) -> dict[str, Any]:
+    """The other side's round: the shipped PPO EV fine-tuned against the defender.
+
+    ``blocking`` starts with ``tv_behavior=defender``, the EV's RL view
+    (:func:`gp_overtake_env.wrappers.make_rl_env`), SB3's ``learn`` continued from ``start_from``;
+    writes ``out_path`` and its card (``.json``) and returns the card. Race it with
+    ``agents.make("ppo", env, model_path=...)``.
+    """
+    import stable_baselines3 as sb3
+    import torch  # noqa: F401  (imported first, so that limit_threads limits it)
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    config = {"tv_behavior": defender}
+    with limit_threads(1):
+        env = make_vec_env(
+            make_rl_env, n_envs=n_envs, seed=seed, vec_env_cls=DummyVecEnv,
+            env_kwargs={"scenario": "blocking", "config": config},
+        )  # fmt: skip
+        # The baseline's own schedules (its card: 3e-4, clip 0.2), not the inference loader's zeros.
+        lr, clip = PPO_DEFAULTS["learning_rate"], PPO_DEFAULTS["clip_range"]
+        schedules = {"learning_rate": lr, "lr_schedule": lambda _: lr, "clip_range": lambda _: clip}
+        model = sb3.PPO.load(start_from, env=env, device="cpu", custom_objects=schedules)
+        model.set_random_seed(seed)
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=timesteps, reset_num_timesteps=False, progress_bar=False)
+        wall = time.perf_counter() - t0
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(out_path)
+    card = {
+        "name": out_path.stem, "algo": "ppo", "sb3_class": sb3.PPO.__name__, "start_from": str(start_from.name),
+        "opponent": defender, "scenario": "blocking", "timesteps": timesteps, "n_envs": n_envs, "seed": seed,
+        "wall_time_s": round(wall, 1), "versions": versions(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+    }  # fmt: skip
+    out_path.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
+    env.close()
+    return card
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.defender", description=__doc__.splitlines()[0]
@@ -209,7 +251,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="model directory (default: the shipped one's)")
     parser.add_argument("--log-dir", type=Path, default=None)
     parser.add_argument("--docs-dir", type=Path, default=None)
+    parser.add_argument(
+        "--retrain-attacker", type=Path, default=None, metavar="OUT.zip",
+        help="instead: fine-tune the shipped PPO EV against the shipped defender for --timesteps, into OUT.zip",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    if args.retrain_attacker is not None:
+        card = retrain_attacker(args.timesteps, args.retrain_attacker, seed=args.seed)
+        print(json.dumps({k: card[k] for k in ("timesteps", "wall_time_s", "opponent")}))
+        return 0
     card = train(
         args.timesteps, tuple(a for a in args.attackers.split(",") if a), args.seed, args.n_envs,
         args.out, args.log_dir, args.docs_dir,

@@ -20,9 +20,9 @@ class QPTuning:
     """Prediction horizon ``N``."""
     soft_collision: bool | None = None
     """Collision rows with an exact-penalty slack; False: the paper's hard rows; None (default):
-    soft against one opponent, hard against several (measured on the traffic families: with soft
-    rows GP-SMPC planned violations in 58 of 80 episodes and collided in 32, with hard rows in 0
-    and 19; README, traffic)."""
+    soft against one opponent, hard against several (measured on the three traffic families, 60
+    episodes: with soft rows GP-SMPC planned violations in 53 and collided in 32, with hard rows in
+    0 and 18; README, traffic)."""
     slack_linear: float = 100.0
     """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
     hard problem seen on the benchmark was ~2, so the penalty is exact)."""

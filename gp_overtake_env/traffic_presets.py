@@ -11,6 +11,8 @@ import numpy as np
 from gp_overtake_env.config import OvertakeConfig
 from gp_overtake_env.traffic import SPACING_MARGIN, spacing_margin
 
+_MAX_SHIFT = 500
+"""[m] The most a car of a train is moved on to keep the spacing (1 m at a time)."""
 TRAIN_BEHAVIORS = ("paper_blocker", "multi_blocker", "late_blocker", "weaver", "passive")
 """What the ``mixed_traffic`` presets draw each opponent's behaviour from."""
 
@@ -55,11 +57,37 @@ def opponent_train(
     if road is not None:
         for entry in entries:
             entry["vx_ref"] = first["vx_ref"]
-            lo, hi = road.ev_limits(start + entry["init"][0])
-            half = max(min(-lo, hi) - config.tv_road_margin, 0.0)
-            px, pv, py, pvy = entry["init"]
-            entry["init"] = (px, pv, min(max(py, -half), half), pvy)
+            _clip_to_road(entry, road, start, config)
+    _keep_spacing(entries, road, start, config)
     return entries
+
+
+def _clip_to_road(entry: dict[str, Any], road: Any, start: float, config: OvertakeConfig) -> None:
+    """A circuit's entry: ``y`` within its lateral limit, the speed within the grip profile where it is."""
+    lo, hi = road.ev_limits(start + entry["init"][0])
+    half = max(min(-lo, hi) - config.tv_road_margin, 0.0)
+    px, pv, py, pvy = entry["init"]
+    speed = min(pv, entry.get("vx_ref", pv), road.tv_speed(start + px))
+    entry["init"] = (px, speed, min(max(py, -half), half), pvy)
+
+
+def _keep_spacing(entries: list[dict[str, Any]], road: Any, start: float, config: OvertakeConfig) -> None:
+    """Move each car (and those ahead of it) on by 1 m until the one behind keeps the spacing that
+    order keeping needs with the states as drawn (the lateral offsets and, on a circuit, the speed
+    where it ends up): what :meth:`OvertakeConfig.check_start` checks."""
+    kappa = None if road is None else road.kappa
+    brake, gap_min = -config.tv_u_min[0], config.veh_length + SPACING_MARGIN
+    for i in range(1, len(entries)):
+        for _ in range(_MAX_SHIFT):
+            back, front = entries[i - 1]["init"], entries[i]["init"]
+            back_abs, front_abs = (start + back[0], *back[1:]), (start + front[0], *front[1:])
+            if spacing_margin(back_abs, front_abs, brake, brake, gap_min, kappa) >= 0.0:
+                break
+            for entry in entries[i:]:
+                px, pv, py, pvy = entry["init"]
+                entry["init"] = (px + 1.0, pv, py, pvy)
+                if road is not None:
+                    _clip_to_road(entry, road, start, config)
 
 
 def blocker_draws(rng: np.random.Generator, config: OvertakeConfig, mixed: bool) -> dict[str, Any]:

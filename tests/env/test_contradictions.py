@@ -91,7 +91,10 @@ def test_presets_never_draw_a_contradictory_start(name, config):
     for _ in range(500 if config else 2000):
         drawn = base.replace(**scenario.randomizer(rng, base))
         road = circuit_road(drawn)  # on a circuit its local widths, not road_width, bound the start
-        drawn.check_start(None if road is None else road.ev_limits)
+        # On a circuit its local widths, and its curvature for several opponents' spacing.
+        drawn.check_start(
+            None if road is None else road.ev_limits, None, None if road is None else road.kappa
+        )
     env = gym.make("Overtake-v0", scenario=name, config=config)
     for seed in range(50):
         env.reset(seed=seed)

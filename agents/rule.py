@@ -228,8 +228,6 @@ class _IDMLaneAgent(Agent):
             self._interaction_with(obs[:4], obs[4 + 4 * i : 8 + 4 * i], follow_any_lane)
             for i in range(len(obs) // 4 - 1)
         ]
-        if len(modes) == 1:
-            return modes[0]
         for mode in ("blocked", "following", "squeezed"):
             ratios = [ratio for m, ratio in modes if m == mode]
             if ratios:

@@ -30,6 +30,7 @@ from gymnasium.wrappers.utils import rescale_box
 
 from agents.base import Agent
 from agents.validation import check_bool
+from gp_overtake_env.policies import load_for_inference
 from gp_overtake_env.wrappers import relative_observation
 
 ALGOS = ("ppo", "sac")
@@ -71,14 +72,7 @@ def load_model(algo: str, path: str | Path) -> Any:
     path = Path(path)
     if not path.is_file():
         raise _missing_model(algo, path)
-    custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
-    cls = getattr(sb3, SB3_CLASSES[algo])
-    import torch
-
-    # Building the policy draws its initial weights from torch's global generator (then the
-    # saved ones replace them): fork it, so loading a model leaves the caller's RNG untouched.
-    with torch.random.fork_rng(devices=[]):
-        return cls.load(path, device="cpu", custom_objects=custom_objects, print_system_info=False)
+    return load_for_inference(getattr(sb3, SB3_CLASSES[algo]), path)
 
 
 @dataclass(frozen=True)

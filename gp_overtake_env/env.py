@@ -224,7 +224,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         """The opponents: their policies and the rules on their inputs (:mod:`gp_overtake_env.traffic`)."""
         self._opponent_seeds: np.random.Generator | None = None
         self._last_action = (0.0, 0.0)
-        self._seen = (False, False, False)  # collision, off_road, overtaken happened this episode
+        self._seen = (False, False)  # collision, off_road happened this episode (the overtake: _passed)
         self._passed = [False] * count  # each opponent passed this episode (its share of the reward paid)
         self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
         self._noise_std: float | tuple[float, ...] | None = None
@@ -278,7 +278,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         seeds = [int(v) for v in self._opponent_seeds.integers(0, 2**31 - 1, size=count)]
         self.traffic.reset(cfg, road, tvs, seeds)
         self._last_action = (0.0, 0.0)
-        self._seen = (False, False, False)
+        self._seen = (False, False)
         self._passed = [False] * count
         self._step = 0
         self._history.clear()
@@ -362,8 +362,8 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         if newly:
             self._passed = [p or q for p, q in zip(self._passed, passed, strict=True)]
         first = (collision and not seen[0], off_road and not seen[1], newly / len(tvs))
-        if collision or off_road or overtaken:
-            self._seen = (seen[0] or collision, seen[1] or off_road, seen[2] or overtaken)
+        if collision or off_road:
+            self._seen = (seen[0] or collision, seen[1] or off_road)
         x_now, x_before = mean_x(tvs), mean_x(tvs_before)
         rewards = reward_terms(cfg, ev, x_now, ev_before[0] - x_before, a, delta, self._d_max, *first)
         terminated = (

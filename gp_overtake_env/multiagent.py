@@ -210,7 +210,6 @@ class OvertakeParallelEnv(ParallelEnv):
             self.action_spaces[name] = spaces.Box(np.array(lo), np.array(hi), dtype=np.float64)
         self.state_space = spaces.Box(-np.inf, np.inf, tv_obs, dtype=np.float64)
         """The space of :meth:`state`: the true ``[ev(4), tv_0(4), ...]``."""
-        self._steps = 0
         self._passed = [False] * count  # the EV has passed TV i this episode (its penalty paid)
         self._hit = [False] * count  # TV i has been in a collision this episode (its penalty paid)
         self._info: dict[str, Any] | None = None
@@ -240,7 +239,6 @@ class OvertakeParallelEnv(ParallelEnv):
                     f"{tv_agent(i)}'s action space was made for {want[0]}..{want[1]}"
                 )
         self.agents = list(self.possible_agents)
-        self._steps = 0
         self._passed = [False] * self.opponent_count
         self._hit = [False] * self.opponent_count
         zeros = dict.fromkeys(DEFENDER_TERMS, 0.0)
@@ -260,8 +258,7 @@ class OvertakeParallelEnv(ParallelEnv):
             raise ResetNeeded("the episode is over (no agents left): call reset() before step()")
         ev_action, tv_actions = self._checked_actions(actions)
         obs, ev_reward, terminated, _, info = self.core.joint_step(ev_action, tv_actions)
-        self._steps += 1
-        truncated = self.max_episode_steps is not None and self._steps >= self.max_episode_steps
+        truncated = self.max_episode_steps is not None and info["step"] >= self.max_episode_steps
         passed = self._passed_now(info)
         terms = self._defender_terms(passed, info["collided_with"])
         names = self.possible_agents

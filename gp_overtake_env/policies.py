@@ -206,25 +206,33 @@ def _card_observation(path: Path) -> str:
     return str(value)
 
 
+def load_for_inference(cls: Any, path: str | os.PathLike[str]) -> Any:
+    """``cls.load(path)`` for inference: CPU, schedules replaced (so other SB3 versions load it too),
+    torch's global generator left untouched (building the policy draws initial weights from it,
+    then the saved ones replace them). Shared by the opponents and :func:`agents.sb3.load_model`."""
+    import torch
+
+    custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+    with torch.random.fork_rng(devices=[]):
+        return cls.load(path, device="cpu", custom_objects=custom_objects, print_system_info=False)
+
+
 def load_sb3_model(path: Path) -> Any:
     """Load the SB3 model at ``path`` (the first of :data:`SB3_ALGOS` that reads it) for inference."""
     if not path.is_file():
         raise ConfigError(f"tv_behavior 'sb3:{path}': no model file there")
     try:
         import stable_baselines3 as sb3
-        import torch
     except ImportError as exc:
         raise ImportError(
             f"an sb3: opponent needs stable-baselines3: pip install 'gp-overtake[rl]'  [{exc}]"
         ) from exc
-    custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
     errors = []
-    with torch.random.fork_rng(devices=[]):  # building a policy draws weights from torch's generator
-        for name in SB3_ALGOS:
-            try:
-                return getattr(sb3, name).load(path, device="cpu", custom_objects=custom_objects)
-            except Exception as exc:  # noqa: BLE001 - the wrong class for this file: try the next
-                errors.append(f"{name}: {type(exc).__name__}")
+    for name in SB3_ALGOS:
+        try:
+            return load_for_inference(getattr(sb3, name), path)
+        except Exception as exc:  # noqa: BLE001 - the wrong class for this file: try the next
+            errors.append(f"{name}: {type(exc).__name__}")
     raise ConfigError(
         f"tv_behavior 'sb3:{path}': not a model of {', '.join(SB3_ALGOS)} ({'; '.join(errors)})"
     )

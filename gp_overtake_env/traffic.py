@@ -228,7 +228,6 @@ class Traffic:
         self.policies: list[OpponentPolicy] = []
         self.order: tuple[int, ...] = ()
         self.road: CircuitRoad | None = None
-        self._one_builtin = False
 
     def reset(
         self,
@@ -245,7 +244,6 @@ class Traffic:
         self.order = train_order(tv_states)
         self.gap_min = config.veh_length + SPACING_MARGIN
         self.brakes = [max(-c.tv_u_min[0], 1e-9) for c in self.configs]
-        self._one_builtin = len(self.policies) == 1 and isinstance(self.policies[0], BehaviorPolicy)
 
     def _policy(self, index: int, name: str) -> OpponentPolicy:
         key = (index, name)
@@ -257,11 +255,8 @@ class Traffic:
         self, ev_state: State, tv_states: Sequence[State], external: Sequence[Sequence[float]] | None = None
     ) -> list[tuple[float, float]]:
         """Each opponent's input ``(ux, uy)`` for this step; ``external`` replaces the policies' own."""
-        policies = self.policies
-        if external is None and self._one_builtin:  # the one-opponent env, exactly as it always was
-            return [policies[0].control(ev_state, tv_states[0])]  # type: ignore[attr-defined]
         raw: list[tuple[float, float]] = []
-        for i, (policy, opponent) in enumerate(zip(policies, self.configs, strict=True)):
+        for i, (policy, opponent) in enumerate(zip(self.policies, self.configs, strict=True)):
             if external is None and isinstance(policy, BehaviorPolicy):
                 raw.append(policy.control(ev_state, tv_states[i]))
                 continue

@@ -382,7 +382,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         ev = self._ev
         assert ev is not None, "reset() first"
         cfg, road, count, tvs = self.config, self.road, self.config.obs_curvature_preview, self._tvs
-        cars = ev + tvs[0] if len(tvs) == 1 else ev + tuple(v for tv in tvs for v in tv)
+        cars = ev + sum(tvs, ())
         if not count:
             obs = np.array(cars)
         else:

@@ -6,9 +6,7 @@ from gp_overtake_env.config import OvertakeConfig
 
 
 def mean_x(tv_states: tuple[tuple[float, float, float, float], ...]) -> float:
-    """The TVs' mean ``x``, the progress term's reference: exactly the TV's ``x`` for one."""
-    if len(tv_states) == 1:
-        return tv_states[0][0]
+    """The TVs' mean ``x``, the progress term's reference (the TV's ``x`` for one)."""
     return sum(tv[0] for tv in tv_states) / len(tv_states)
 
 

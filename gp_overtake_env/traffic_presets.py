@@ -17,20 +17,6 @@ TRAIN_BEHAVIORS = ("paper_blocker", "multi_blocker", "late_blocker", "weaver", "
 """What the ``mixed_traffic`` presets draw each opponent's behaviour from."""
 
 
-def follower_gap(
-    road: Any, back: tuple[float, ...], front_speed: float, wanted: float, brake: float, gap_min: float
-) -> float:
-    """``wanted``, raised in 5 m steps until a car ``front_speed`` fast that far ahead of ``back``
-    leaves order keeping its spacing (:func:`gp_overtake_env.traffic.spacing_margin`)."""
-    kappa = None if road is None else road.kappa
-    gap = wanted
-    while (
-        spacing_margin(back, (back[0] + gap, front_speed, back[2], 0.0), brake, brake, gap_min, kappa) < 0.0
-    ):
-        gap += 5.0
-    return gap
-
-
 def opponent_train(
     rng: np.random.Generator,
     config: OvertakeConfig,
@@ -40,20 +26,18 @@ def opponent_train(
     road: Any = None,
 ) -> list[dict[str, Any]]:
     """``count`` opponents ahead of the EV: ``first`` (its start and blocker draws), then each next one
-    ``U(20, 35)`` m further on (more if the speeds need it), ``y ~ U(-lim, lim)`` with ``lim`` the
+    ``U(20, 35)`` m further on (more where :func:`_keep_spacing` needs it), ``y ~ U(-lim, lim)`` with ``lim`` the
     first's lateral range, each a blocker with its own switches and delay (``mixed``: a behaviour of
     :data:`TRAIN_BEHAVIORS`, a weaver with its weave)."""
-    x, vx, y, _ = first["init"]
+    x, vx, _, _ = first["init"]
     lim = min(4.0, config.d_max)  # the first TV's range (random_start's); circuits clip below
     start = 0.0 if road is None else float(config.track_start or 0.0)
+    speed = vx if road is None else first["vx_ref"]  # on a circuit capped where it ends up, below
     entries = [first]
     for _ in range(count - 1):
-        wanted, y_next = float(rng.uniform(20.0, 35.0)), float(rng.uniform(-lim, lim))
-        speed = vx if road is None else min(first["vx_ref"], road.tv_speed(start + x + wanted))
-        back = (start + x, vx, y, 0.0)
-        x += follower_gap(road, back, speed, wanted, -config.tv_u_min[0], config.veh_length + SPACING_MARGIN)
-        vx, y = speed, y_next
-        entries.append({"init": (x, vx, y, 0.0), **blocker_draws(rng, config, mixed)})
+        x += float(rng.uniform(20.0, 35.0))
+        y = float(rng.uniform(-lim, lim))
+        entries.append({"init": (x, speed, y, 0.0), **blocker_draws(rng, config, mixed)})
     if road is not None:
         for entry in entries:
             entry["vx_ref"] = first["vx_ref"]

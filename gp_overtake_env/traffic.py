@@ -23,6 +23,12 @@ every step, in this order, to each opponent's input ``[ux, uy]``:
    lateral offsets (an arc of length Δx at offset y spans ``(1 - κ y) Δx``), which is what
    keeps bodies apart inside tight corners; the factor is floored at ``MIN_ARC_FACTOR``.
 
+   The EV counts as a car ahead for every opponent behind it in its lane (laterally within
+   ``veh_width + LANE_MARGIN``): the rule is held against the EV's hardest braking over the
+   step (its worst next state, ``b`` its full braking ``-ev_u_min[0]``), so a blocker the EV has
+   passed never runs into it from behind, whatever the EV does. Blocking (moving sideways into
+   the EV's path, from beside or ahead) stays the opponents' game.
+
 The leader's input is fixed first, so each follower's cap uses the leader's true next state.
 """
 
@@ -49,6 +55,8 @@ SPACING_MARGIN = 1.5
 """[m] Clearance beyond a car length that order keeping holds between consecutive opponents."""
 HEADWAY = 0.2
 """[s] Time gap (one step at the default ``dt``) on top of the clearance: covers the discrete step."""
+LANE_MARGIN = 0.5
+"""[m] An opponent behind the EV is in its lane while their centres are within ``veh_width`` plus this."""
 MIN_ARC_FACTOR = 0.2
 """Floor of ``1 - κ y`` when measuring a gap on a circuit (a centre of curvature within the road)."""
 _BISECTIONS = 30
@@ -244,6 +252,7 @@ class Traffic:
         self.order = train_order(tv_states)
         self.gap_min = config.veh_length + SPACING_MARGIN
         self.brakes = [max(-c.tv_u_min[0], 1e-9) for c in self.configs]
+        self.ev_brake, self.lane = max(-config.ev_u_min[0], 1e-9), config.veh_width + LANE_MARGIN
 
     def _policy(self, index: int, name: str) -> OpponentPolicy:
         key = (index, name)
@@ -267,7 +276,7 @@ class Traffic:
                 wanted, who = external[i], f"the action of tv_{i}"
             raw.append(self._governed(checked_input(wanted, who), tv_states[i], opponent))
         if len(raw) > 1:
-            self._keep_order(raw, tv_states)
+            self._keep_order(raw, tv_states, ev_state)
         return raw
 
     def _governed(self, u: tuple[float, float], tv: State, opponent: OvertakeConfig) -> tuple[float, float]:
@@ -283,12 +292,37 @@ class Traffic:
         uy = keep_on_road(tv, uy, uy_lo, uy_hi, limit, self.dt)
         return no_reverse(vx, top_speed(vx, ux, top, ux_lo, self.dt), self.dt), uy
 
-    def _keep_order(self, inputs: list[tuple[float, float]], tv_states: Sequence[State]) -> None:
+    def _keep_order(
+        self, inputs: list[tuple[float, float]], tv_states: Sequence[State], ev_state: State
+    ) -> None:
         kappa = None if self.road is None else self.road.kappa
         ahead: State | None = None
         front = -1
+        s, d, phi, v = ev_state
+        dv = self.ev_brake * self.dt  # the EV's hardest braking over the step: its worst next state
+        ev_worst = (
+            s + self.dt * (v - 0.5 * dv) if v > dv else s + 0.5 * v * v / self.ev_brake,
+            max(v - dv, 0.0),
+            d,
+            0.0,
+        )
         for i in self.order:
             ux, uy = inputs[i]
+            x, vx, y, vy = tv_states[i]
+            if x < s and abs(y - d) < self.lane:  # behind the EV, in its lane
+                lo = self.configs[i].tv_u_min[0]
+                ux = keep_order(
+                    tv_states[i],
+                    ux,
+                    ev_worst,
+                    self.brakes[i],
+                    self.ev_brake,
+                    self.gap_min,
+                    lo,
+                    self.dt,
+                    kappa,
+                )
+                inputs[i] = (ux, uy)
             if ahead is not None:
                 lo = self.configs[i].tv_u_min[0]
                 ux = keep_order(
@@ -303,7 +337,6 @@ class Traffic:
                     kappa,
                 )
                 inputs[i] = (ux, uy)
-            x, vx, y, vy = tv_states[i]
             ahead, front = tv_advance(x, vx, y, vy, ux, uy, self.dt), i
 
 

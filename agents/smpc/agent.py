@@ -13,15 +13,21 @@ Each control step (:meth:`SMPCAgent.act`):
 2. the predictor observes the step (the GP adds one data point) and predicts the TV over the
    horizon, its EV inputs taken from the previous plan shifted by one step;
 3. the constraint generator turns the TV mean and variance into one half-plane per step
-   (cases A-E, tightened by ``beta``), :mod:`agents.smpc.constraints`;
+   (cases A-F, tightened by ``beta``), :mod:`agents.smpc.constraints`; with several opponents the
+   pass sides are chosen together (:mod:`agents.smpc.gap_choice`). Follow rows (case F: stay
+   behind it) ask no more than the hardest braking gives, and while one binds the speed reference
+   is the followed car's predicted speed (:func:`~agents.smpc.recovery.follow_speed`);
 4. the QP (:mod:`agents.smpc.qp`) is updated about the current state and solved; a plan that
    comes near the road edge is rolled out with the EV's own nonlinear model and, if it would
    leave the road in reality, re-solved with the road bound tightened by the excess;
-5. solved: apply ``u_0``. Not solved (counted in ``qp_failures``): the previous optimal sequence
-   shifted by one step (the paper's rule) if it keeps the EV on the road from where it is now;
-   else the QP once more with the collision rows relaxed to what braking and holding the lane
-   achieves; else that brake-and-hold-lane input itself (:meth:`SMPCAgent._fallback`). Every
-   fallback is counted (``fallback_shifted``, ``fallback_safe``).
+5. solved: apply ``u_0``. Not solved with several opponents (hard rows): fall in behind the
+   nearest opponent the EV can still brake behind, else the plan of least violation, else brake
+   and hold the lane (:meth:`~agents.smpc.recovery.PlanRecovery._recover`). Still not solved
+   (counted in ``qp_failures``): the previous optimal sequence shifted by one step (the paper's
+   rule) if it keeps the EV on the road from where it is now; else the QP once more with the
+   collision rows relaxed to what braking and holding the lane achieves; else that
+   brake-and-hold-lane input itself (:meth:`~agents.smpc.recovery.PlanRecovery._fallback`).
+   Every recovery and fallback is counted (``fallback_<how>``, :data:`~agents.smpc.recovery.FALLBACKS`).
 """
 
 from __future__ import annotations
@@ -35,38 +41,28 @@ import numpy as np
 
 from agents.base import Agent
 from agents.road import AgentRoad, agent_road
-from agents.smpc.circuit_stages import CircuitStages, circuit_stages, tightened_for
-from agents.smpc.constraints import ConstraintGenerator, ConstraintSet
+from agents.smpc.circuit_stages import CircuitStages, circuit_stages
+from agents.smpc.constraints import ConstraintGenerator
 from agents.smpc.diagnostics import SMPCDiagnostics
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter
-from agents.smpc.fallback import (
-    ROAD_CHECK_BAND,
-    ROAD_TOLERANCE,
-    brake_and_hold_lane,
-    relax_rows,
-    rollout_ev,
-)
-from agents.smpc.gap_choice import choose_sides
+from agents.smpc.fallback import behind_within_reach, braking_progress
+from agents.smpc.gap_choice import OpponentGap, choose_sides
 from agents.smpc.opponent_model import OpponentModel
 from agents.smpc.options import FixedSMPCOptions, GPSMPCOptions, MPCOptions, SMPCOptions
-from agents.smpc.prediction_model import linearize_discretize
 from agents.smpc.predictors import (
     ConstantVelocityPredictor,
     FixedGaussianPredictor,
     GPPredictor,
     TVPredictor,
 )
-from agents.smpc.qp import OvertakeQP, QPResult, VehicleLimits
+from agents.smpc.qp import OvertakeQP, VehicleLimits
+from agents.smpc.recovery import FALLBACKS, PlanRecovery, reachable
 from agents.spec import ControllerSpec
 from agents.threads import ThreadScope
 from gp_overtake_env.overlay import Overlay
 
-FALLBACKS = ("none", "shifted_plan", "safe")
-REACH_MARGIN = 10.0
-"""[m] Several opponents: an opponent's rows count once the plan comes this close to its rectangle's rear."""
 
-
-class SMPCAgent(Agent):
+class SMPCAgent(PlanRecovery, Agent):
     """MPC over the paper's QP with a pluggable TV predictor (subclasses pick the predictor)."""
 
     name: ClassVar[str] = "smpc"
@@ -131,11 +127,6 @@ class SMPCAgent(Agent):
     def _make_predictor(self, spec: ControllerSpec) -> TVPredictor:
         return ConstantVelocityPredictor(spec.dt, self.options.qp.horizon)
 
-    @property
-    def horizon(self) -> int:
-        """The prediction horizon ``N``."""
-        return self.options.qp.horizon
-
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
         spec = self.spec
@@ -154,7 +145,14 @@ class SMPCAgent(Agent):
         # linearisation point is only a nominal one (the first solve updates it to the real state).
         nominal = np.array([0.0, spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref])
         self.qp.reset(nominal, self._u_prev)
-        self.counters = {"qp_failures": 0, "fallback_shifted": 0, "fallback_safe": 0}
+        self.counters = {
+            "qp_failures": 0,
+            "fallback_shifted": 0,
+            "fallback_safe": 0,
+            "fallback_follow": 0,
+            "fallback_brake": 0,
+            "fallback_least_violation": 0,
+        }
 
     # --- the control step ------------------------------------------------------------------
     def act(self, obs: np.ndarray, info: Mapping[str, Any] | None = None) -> np.ndarray:
@@ -175,7 +173,7 @@ class SMPCAgent(Agent):
             )
             tracked.append((estimate, prediction, var))
         t_pred = time.perf_counter()
-        sides = self._gap_choice(ev, tracked)
+        sides = self._gap_choice(ev, ev_expected, tracked)
         sets = [
             model.constraints_for(ev, ev_expected, prediction, var, reach_cap, side)
             for model, (_, prediction, var), side in zip(self.opponent_models, tracked, sides, strict=True)
@@ -184,10 +182,13 @@ class SMPCAgent(Agent):
         if len(sets) == 1:
             rows = cons.rows
         else:  # only the opponents the plan can reach constrain it: the others are for the gap choice
-            reached = [self._reachable(ev_expected, c) for c in sets]
+            reached = [reachable(ev_expected, c) for c in sets]
             rows = np.concatenate(
                 [c.rows if r else np.zeros_like(c.rows) for c, r in zip(sets, reached, strict=True)]
             )
+        rows = behind_within_reach(
+            rows, braking_progress(ev, self._u_prev, self.spec, n), self._holding(ev, tracked)
+        )
         tv, prediction, var = tracked[0]
         t_cons = time.perf_counter()
 
@@ -198,12 +199,15 @@ class SMPCAgent(Agent):
             if self.road.circuit
             else None
         )
-        result = self.qp.solve(ev, self._u_prev, rows, stages=self._stages)
+        self._speed_cap = self._follow_cap(rows, tracked)
+        result = self.qp.solve(ev, self._u_prev, rows, stages=self._stages, speed_cap=self._speed_cap)
         recovery, road_check = "", ""
+        if not result.solved and len(sets) > 1:
+            result, rows, recovery = self._recover(ev, ev_expected, tracked, sets, reach_cap, rows, result)
         if result.solved:
             result, road_check = self._kept_on_road(ev, rows, result)
             self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
-            action, fallback = result.inputs[0].copy(), "none"
+            action, fallback = result.inputs[0].copy(), (recovery if recovery in FALLBACKS else "none")
         else:
             self.counters["qp_failures"] += 1
             action, fallback, recovery = self._fallback(ev, rows)
@@ -235,18 +239,20 @@ class SMPCAgent(Agent):
         return action
 
     def _gap_choice(
-        self, ev: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]]
+        self, ev: np.ndarray, ev_expected: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]]
     ) -> list[str | None]:
         """Each opponent's pass side, chosen together (:mod:`agents.smpc.gap_choice`); with one
         opponent ``[None]``: its generator decides, as in the paper."""
+        self._mattering: list[tuple[int, OpponentGap]] = []
         if len(tracked) == 1:
             return [None]
         models = self.opponent_models
         found = [
-            (i, model.gap(ev, p, var))
+            (i, model.gap(ev, p, var, ev_expected))
             for i, (model, (_, p, var)) in enumerate(zip(models, tracked, strict=True))
         ]
         mattering = sorted(((i, g) for i, g in found if g is not None), key=lambda item: item[1].x)
+        self._mattering = mattering
         sides: list[str | None] = [None] * len(tracked)
         if mattering:
             speed = self.options.constraints.lateral_reach / self.spec.dt
@@ -254,14 +260,6 @@ class SMPCAgent(Agent):
             for (i, _), side in zip(mattering, chosen, strict=True):
                 sides[i] = side
         return sides
-
-    @staticmethod
-    def _reachable(ev_expected: np.ndarray, cons: ConstraintSet) -> bool:
-        """Can the EV's expected plan reach the rear of this opponent's safety rectangle within the
-        horizon? (Several opponents: one further up the road, out of reach, does not yet bend the
-        plan towards its corner; the gap choice has already made its side consistent.)"""
-        rect = cons.rectangles
-        return bool(np.any(ev_expected[1:, 0] >= rect.center_x - rect.rear - REACH_MARGIN))
 
     def _expected_ev_states(self, ev: np.ndarray) -> np.ndarray:
         """EV states expected at steps 0..N: the previous plan shifted, extended at constant speed."""
@@ -289,83 +287,6 @@ class SMPCAgent(Agent):
         if self._plan_inputs is None:
             return None
         return self._plan_inputs[min(self._plan_age + 1, self.horizon) :]
-
-    def _kept_on_road(self, ev: np.ndarray, rows: np.ndarray, result: QPResult) -> tuple[QPResult, str]:
-        """The solved plan, re-solved once if the EV's own model says it leaves the road.
-
-        The QP plans with the model linearised at the current state; a plan that swerves at the
-        road bound (heading and speed changing together) can leave the road by centimetres in
-        reality, and the next steps then start from a state with no way back. Plans that come
-        within ``ROAD_CHECK_BAND`` of the bound are rolled out with the nonlinear model; where the
-        rollout passes the bound, the bound is tightened by that excess and the QP re-solved.
-        If the re-solve fails the plan is kept (its first input is still the best there is) and
-        the status says so; no plan far from the edge pays for any of it.
-        """
-        if self._stages is not None:
-            rolled = rollout_ev(ev, result.inputs, self.spec)
-            tightened_stages = tightened_for(self._stages, rolled)
-            if tightened_stages is None:
-                return result, ""
-            tightened = self.qp.solve(ev, self._u_prev, rows, stages=tightened_stages)
-            return (
-                (tightened, tightened.status) if tightened.solved else (result, f"kept: {tightened.status}")
-            )
-        limit = self.spec.d_max - self.options.qp.road_margin  # the QP's own bound
-        if float(np.max(np.abs(result.states[1:, 1]))) < limit - ROAD_CHECK_BAND:
-            return result, ""
-        excess = np.abs(rollout_ev(ev, result.inputs, self.spec)[:, 1]) - limit
-        if float(np.max(excess)) <= ROAD_TOLERANCE:
-            return result, ""
-        bounds = np.maximum(limit - np.maximum(excess, 0.0), 0.0)
-        tightened = self.qp.solve(ev, self._u_prev, rows, road_bounds=bounds)
-        if tightened.solved:
-            return tightened, tightened.status
-        return result, f"kept: {tightened.status}"
-
-    # --- when the QP fails ---------------------------------------------------------------------
-    def _fallback(self, ev: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, str, str]:
-        """``(action, fallback, recovery_status)`` after a failed solve.
-
-        1. ``shifted_plan`` (the paper's rule): the previous optimal inputs shifted by one step,
-           if any are left and, rolled out from the *current* state with the EV's own (nonlinear)
-           model, they keep it on the road (a plan made at an older state can drift off it).
-        2. ``safe``: the QP re-solved once with each collision row relaxed just enough that the
-           brake-and-hold-lane trajectory satisfies it (so the problem is feasible whenever that
-           trajectory is: as safe as braking, better where the QP can do more), accepted if it
-           solves and its rollout stays on the road; ``recovery_status`` is its solver status.
-        3. ``safe``: else the brake-and-hold-lane input itself.
-
-        The failed solve is counted by the caller, each fallback here by its counter.
-        """
-        n = self.horizon
-        self._plan_age += 1
-        if self._plan_inputs is not None and self._plan_age < n:
-            shifted = self._plan_inputs[self._plan_age :]
-            if self._stays_on_road(rollout_ev(ev, shifted, self.spec)):
-                return shifted[0].copy(), "shifted_plan", ""
-        safe_inputs, safe_states = brake_and_hold_lane(ev, self._u_prev, self.spec, n)
-        if self._stages is None:
-            model = linearize_discretize(ev, self.spec.dt, self.spec.l_f, self.spec.l_r)
-            relaxed = relax_rows(rows, self._per_row(model.rollout(safe_inputs)[1:]))
-        else:  # on a circuit the linear model of one point is no guide: the true trajectory
-            relaxed = relax_rows(rows, self._per_row(safe_states[1:]))
-        result = self.qp.solve(ev, self._u_prev, relaxed, stages=self._stages)
-        if result.solved and self._stays_on_road(rollout_ev(ev, result.inputs, self.spec)):
-            self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
-            return result.inputs[0].copy(), "safe", result.status
-        # Not stored as a plan: recomputed at every failing step, the hold-lane input is feedback.
-        return safe_inputs[0].copy(), "safe", result.status
-
-    def _per_row(self, states: np.ndarray) -> np.ndarray:
-        """EV states ``(N, 4)`` repeated for every opponent's block of collision rows."""
-        count = len(self.opponent_models)
-        return states if count == 1 else np.tile(states, (count, 1))
-
-    def _stays_on_road(self, states: np.ndarray) -> bool:
-        """Do the EV states ``(k, 4)`` keep its centre within the road (the env's off-road limit)?"""
-        if not self.road.circuit:
-            return bool(np.all(np.abs(states[:, 1]) <= self.spec.d_max))
-        return bool(np.all(self.road.excess(states) <= 0.0))
 
     # --- drawing -----------------------------------------------------------------------------
     def overlay(self) -> Overlay | None:

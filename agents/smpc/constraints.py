@@ -13,7 +13,10 @@ Safety rectangle (about the predicted TV centre, for the EV's *centre*; half-dim
 * front extent ``l_veh + e_x + front_margin`` (past it, the EV is ahead and step ``k`` has no
   constraint; the margin keeps the EV from swinging back while its tail is still beside the TV);
 * half-width ``b_r = w_veh + eps_safe + e_y`` (so a satisfied constraint leaves ``eps_safe``
-  between the bodies).
+  between the bodies); on a circuit plus both bodies' yaw, ``l_veh/2 (|sin φ_k| + |sin ψ_k|)``
+  with the EV's expected heading ``φ_k`` and the TV's ``ψ_k = atan2(vy, vx)`` (in a slow corner the
+  body holds ``φ = -α``, up to 0.2 rad; measured: collisions in hairpins with the road-aligned
+  rectangle's 2.5 m between the centres).
 
 Tightening for the chance constraint ``Pr(no overlap) >= beta`` with the step's Gaussian
 TV position: ``e_x = sigma_x sqrt(eta)``, ``e_y = sigma_y sqrt(eta)``, ``eta = chi2.ppf(beta, 2)
@@ -30,7 +33,8 @@ B     left of the TV, passes left                 inclined (pos.) through the re
 C     right of the TV, passes right               inclined (neg.) through the rear-right corner
 D     left of the TV, left blocked by road edge   inclined (neg.): plan to pass on the right
 E     right of the TV, right blocked              inclined (pos.): plan to pass on the left
-F     circuits only: centre behind, no side open  follow: ``s_k <= x_k - front_k`` (stay behind)
+F     circuits: centre behind, no side open;      follow: ``s_k <= x_k - front_k`` (stay behind)
+      several TVs: the gap choice's "no gap now"
 ====  ==========================================  =========================================
 
 The inclined line passes through the rear corner on the pass side with slope at least
@@ -164,8 +168,16 @@ def safety_rectangle(
     tv_var: np.ndarray,
     tuning: ConstraintTuning,
     geometry: ConstraintGeometry,
+    ev_heading: np.ndarray | None = None,
 ) -> SafetyRectangle:
-    """Safety rectangles for TV means/variances ``(N, 4)`` (see module docstring)."""
+    """Safety rectangles for TV means/variances ``(N, 4)`` (see module docstring).
+
+    ``ev_heading (N,)``: on a circuit, the EV's expected heading relative to the road at steps
+    ``1..N``; the half-width then also covers both bodies' yaw, ``l/2 (|sin φ| + |sin ψ|)`` with the
+    TV's ``ψ = atan2(vy, vx)``. In a slow corner the body holds ``φ = -α`` (up to 0.2 rad in a
+    hairpin, where a rectangle aligned with the road misses half a metre of the EV's tail);
+    ``None`` (the straight road, where the steady heading is 0): the paper's rectangle.
+    """
     if tuning.tighten:
         e_x, e_y = tighten_constraints(tv_var[:, 0], tv_var[:, 2], tuning.eta)
     else:
@@ -177,8 +189,18 @@ def safety_rectangle(
         center_y=tv_mean[:, 2].copy(),
         rear=geometry.veh_length + a_tilde + e_x,
         front=geometry.veh_length + e_x + tuning.front_margin,
-        half_width=geometry.veh_width + tuning.eps_safe + e_y,
+        half_width=geometry.veh_width + tuning.eps_safe + e_y + yaw_widening(ev_heading, tv_mean, geometry),
     )
+
+
+def yaw_widening(
+    ev_heading: np.ndarray | None, tv_mean: np.ndarray, geometry: ConstraintGeometry
+) -> np.ndarray | float:
+    """``l/2 (|sin φ_k| + |sin ψ_k|)`` [m] (:func:`safety_rectangle`); 0 without ``ev_heading``."""
+    if ev_heading is None:
+        return 0.0
+    tv_heading = np.arctan2(tv_mean[:, 3], np.maximum(tv_mean[:, 1], 1e-6))
+    return 0.5 * geometry.veh_length * (np.abs(np.sin(ev_heading)) + np.abs(np.sin(tv_heading)))
 
 
 class ConstraintGenerator:
@@ -208,6 +230,7 @@ class ConstraintGenerator:
         road_at_tv: tuple[np.ndarray, np.ndarray] | None = None,
         reach_cap: np.ndarray | None = None,
         side: str | None = None,
+        ev_heading: np.ndarray | None = None,
     ) -> ConstraintSet:
         """Rows for steps ``1..N``.
 
@@ -219,7 +242,9 @@ class ConstraintGenerator:
         ``reach_cap (N,)``: on a circuit, the most the EV can move sideways by step ``k`` with the
         grip a corner leaves it (``None``: ``lateral_reach`` per step, the straight road's);
         ``side``: the pass side chosen for it (with several opponents, :mod:`agents.smpc.gap_choice`),
-        taken as is: no side memory or switch of its own; :data:`FOLLOW`: stay behind it (case F).
+        taken as is: no side memory or switch of its own; :data:`FOLLOW`: stay behind it (case F);
+        ``ev_heading (N,)``: on a circuit, the EV's expected heading at steps ``1..N``, for the
+        rectangles' yaw widening (:func:`safety_rectangle`).
 
         On a circuit the rows live in ``(s, d)``, where the rectangle stays a rectangle: in a
         corner of curvature ``κ`` a body at offset ``d`` really spans ``1/(1 - κ d)`` times its
@@ -231,7 +256,7 @@ class ConstraintGenerator:
         self._reach_cap = reach_cap
         s0, d0, _, v0 = (float(z) for z in ev_state)
         n = len(tv_mean) - 1
-        rect = safety_rectangle(v0, tv_mean[1:], tv_var[1:], st, geo)
+        rect = safety_rectangle(v0, tv_mean[1:], tv_var[1:], st, geo, ev_heading)
         rows = np.zeros((n, 3))
         levelled = np.zeros(n, dtype=bool)
         x0, y0 = float(tv_mean[0, 0]), float(tv_mean[0, 2])

@@ -8,7 +8,9 @@ own car) to check plans against the road and to compute the fallback when the QP
 * :func:`hold_lane_input` / :func:`brake_and_hold_lane` — brake at the rate limit and hold the
   lane without leaving the road (a small search over the admissible steering angles);
 * :func:`relax_rows` — collision rows relaxed just enough for a given trajectory to meet them
-  (the brake-and-hold one: a re-solve that is feasible whenever braking is).
+  (the brake-and-hold one: a re-solve that is feasible whenever braking is);
+* :func:`braking_progress` / :func:`behind_within_reach` — follow rows ("stay behind it")
+  that never ask the EV for more than holding its gap, or than its brakes deliver.
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ LOOKAHEAD = 3
 """Steps each candidate is rolled out for."""
 RELAX_MARGIN = 0.01
 """[m] A relaxed collision row holds the brake-and-hold trajectory with this much to spare."""
+BRAKING_MARGIN = 1.0
+"""[m] An eased follow row leaves the hardest braking this much room (the QP's discretised and
+linearised model brakes a little differently from :func:`braking_progress`)."""
 
 
 def rollout_ev(ev: np.ndarray, inputs: np.ndarray, spec: ControllerSpec) -> np.ndarray:
@@ -141,3 +146,38 @@ def relax_rows(rows: np.ndarray, states: np.ndarray) -> np.ndarray:
     relaxed = rows.copy()
     relaxed[:, 2] -= np.where(active, np.maximum(value + RELAX_MARGIN, 0.0), 0.0)
     return relaxed
+
+
+def braking_progress(ev: np.ndarray, u_prev: np.ndarray, spec: ControllerSpec, horizon: int) -> np.ndarray:
+    """``(N,)`` the EV's ``s`` at steps ``1..N`` braking as hard as the rate bound allows (speed
+    held at 0 once stopped; along the road, heading ignored: the least progress braking gives)."""
+    s, v, a = float(ev[0]), float(ev[3]), float(u_prev[0])
+    out = np.empty(horizon)
+    for k in range(horizon):
+        a = max(spec.ev_u_min[0], a - spec.ev_du_max[0])
+        v_next = max(v + a * spec.dt, 0.0)
+        s += 0.5 * spec.dt * (v + v_next)
+        v = v_next
+        out[k] = s
+    return out
+
+
+def behind_within_reach(rows: np.ndarray, s_brake: np.ndarray, s_hold: np.ndarray) -> np.ndarray:
+    """Follow rows (``s_k <= b_k``: ``q_y = 0``, ``q_x > 0``) of ``rows (K N, 3)`` eased to
+    ``s_k <= max(b_k, s_hold_k, s_brake_k + BRAKING_MARGIN)``; every other row unchanged.
+
+    ``s_brake (N,)``: the EV's progress braking its hardest (:func:`braking_progress`);
+    ``s_hold (K N,)``: per opponent, the progress that holds today's gap to it, its predicted
+    ``x_k - (x_0 - s_0)``. A follow row asks for the rectangle's front extent behind the TV at
+    every step, and that extent grows with the predicted longitudinal spread (on circuits to
+    30 m by step 10). From closer in, the row would have the EV drop back at once, at any cost:
+    braking its hardest behind a car that pulls away, or (softened, or with braking saturated)
+    buying the missing metres with what the linearised model offers instead, a slalom across the
+    road that "covers less ``s``" (measured on circuits). Eased, it asks the EV never to close
+    in on the car it follows, and at most to brake its hardest.
+    """
+    bound = np.maximum(np.tile(s_brake, len(rows) // len(s_brake)) + BRAKING_MARGIN, s_hold)
+    follow = (rows[:, 0] == 0.0) & (rows[:, 1] > 0.0)
+    eased = rows.copy()
+    eased[follow, 2] = np.minimum(rows[follow, 2], -bound[follow] * rows[follow, 1])
+    return eased

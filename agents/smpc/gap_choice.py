@@ -112,3 +112,13 @@ def choose_sides(
             best, best_cost = tuple(str(side) for side in combo), cost
     assert best is not None
     return best
+
+
+def follow_instead(mattering: Sequence[tuple[int, OpponentGap]]) -> int | None:
+    """The opponent to fall in behind when the chosen passes cannot be planned (the QP failed):
+    the nearest of ``mattering`` (``(index, gap)`` sorted by ``x``) that the EV can still brake
+    behind (``can_follow``); ``None`` if there is none."""
+    for index, gap in mattering:
+        if gap.can_follow:
+            return index
+    return None

@@ -151,15 +151,32 @@ class OpponentModel:
         """Collision rows ``(N, 3)`` against this opponent's prediction (cases A-F), on ``side`` if given."""
         road_at_tv = self.road.limits_along(prediction.mean[1:, 0]) if self.road.circuit else None
         return self.constraints.generate(
-            ev, ev_expected[1:, 0], prediction.mean, var, road_at_tv, reach_cap, side
+            ev,
+            ev_expected[1:, 0],
+            prediction.mean,
+            var,
+            road_at_tv,
+            reach_cap,
+            side,
+            self._heading(ev_expected),
         )
 
-    def gap(self, ev: np.ndarray, prediction: TVPrediction, var: np.ndarray) -> OpponentGap | None:
+    def _heading(self, ev_expected: np.ndarray) -> np.ndarray | None:
+        """The EV's expected headings at steps ``1..N`` on a circuit (the rectangles' yaw widening)."""
+        if not self.road.circuit:
+            return None
+        return ev_expected[1:, 2]
+
+    def gap(
+        self, ev: np.ndarray, prediction: TVPrediction, var: np.ndarray, ev_expected: np.ndarray
+    ) -> OpponentGap | None:
         """What the gap choice needs of this opponent, or ``None`` if it does not matter now (far
         ahead or passed: case A)."""
         gen = self.constraints
         mean = prediction.mean
-        rect = safety_rectangle(float(ev[3]), mean[1:], var[1:], gen.tuning, gen.geometry)
+        rect = safety_rectangle(
+            float(ev[3]), mean[1:], var[1:], gen.tuning, gen.geometry, self._heading(ev_expected)
+        )
         x0, s0 = float(mean[0, 0]), float(ev[0])
         if x0 - s0 > gen.tuning.far_gap or s0 >= x0 + float(rect.front[0]):
             return None

@@ -37,6 +37,10 @@ from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
 from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPTuning, VehicleLimits
 from agents.smpc.sparsity import SparsityPattern
 
+MIN_VIOLATION_PENALTY = 1e4
+"""Linear slack cost [per m and step] of a ``min_violation`` solve: far above any multiplier the
+cost can produce, so the plan gives up everything else before a centimetre of clearance."""
+
 __all__ = ["MAX_HORIZON", "NU", "NX", "CostWeights", "OvertakeQP", "QPResult", "QPTuning", "VehicleLimits"]
 
 
@@ -122,13 +126,28 @@ class OvertakeQP:
         self._q_state = -2.0 * (q @ ref)
         self._s_matrix = s
 
-    def _linear_cost(self, u_prev: np.ndarray, stages: CircuitStages | None = None) -> np.ndarray:
+    def _linear_cost(
+        self,
+        u_prev: np.ndarray,
+        stages: CircuitStages | None = None,
+        min_violation: bool = False,
+        speed_cap: np.ndarray | None = None,
+    ) -> np.ndarray:
         n = self.tuning.horizon
         q = np.zeros(self.n_var)
         if stages is None:
             for k in range(1, n + 1):
                 q[self.ix(k) : self.ix(k) + NX] = self._q_state
-        else:  # per-stage references: the speed the corner allows, the steering it needs
+        if speed_cap is not None:  # the speed reference, capped (below the stages' own, if any)
+            v_ref = np.full(n, self.limits.reference[2]) if stages is None else stages.v_ref
+            stages = (
+                None if stages is None else dataclasses.replace(stages, v_ref=np.minimum(v_ref, speed_cap))
+            )
+            if stages is None:
+                w_v = float(self.weights.q[3])
+                for k in range(1, n + 1):
+                    q[self.ix(k) + 3] = -2.0 * w_v * min(float(v_ref[k - 1]), float(speed_cap[k - 1]))
+        if stages is not None:  # per-stage references: the speed the corner allows, the steering it needs
             w_q, w_r = np.asarray(self.weights.q), np.asarray(self.weights.r)
             d_ref, phi_ref, _ = self.limits.reference
             for k in range(1, n + 1):
@@ -137,7 +156,10 @@ class OvertakeQP:
             for k in range(n):
                 q[self.iu(k) : self.iu(k) + NU] = -2.0 * w_r * stages.u_ref[k]
         q[self.iu(0) : self.iu(0) + NU] += -2.0 * (self._s_matrix @ u_prev)
-        q[self.n_x + self.n_u :] = self.tuning.slack_linear if self.soft_collision else 0.0
+        if min_violation:
+            q[self.n_x + self.n_u :] = MIN_VIOLATION_PENALTY
+        else:
+            q[self.n_x + self.n_u :] = self.tuning.slack_linear if self.soft_collision else 0.0
         return q
 
     # --- constraints -----------------------------------------------------------------------
@@ -226,6 +248,7 @@ class OvertakeQP:
         rows: np.ndarray,
         road: np.ndarray | None = None,
         stages: CircuitStages | None = None,
+        min_violation: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         n = self.tuning.horizon
         lo, hi = np.empty(self.n_con), np.empty(self.n_con)
@@ -268,7 +291,7 @@ class OvertakeQP:
             lo[delta : b + self.n_x + self.n_u : NU] = np.maximum(u_lo, -boxed)
             hi[delta : b + self.n_x + self.n_u : NU] = np.minimum(u_hi, boxed)
         lo[b + self.n_x + self.n_u : b + self.n_var] = 0.0
-        hi[b + self.n_x + self.n_u : b + self.n_var] = inf if self.soft_collision else 0.0
+        hi[b + self.n_x + self.n_u : b + self.n_var] = inf if self.soft_collision or min_violation else 0.0
         du = np.asarray(self.limits.du_max)
         r = self._rate_rows
         lo[r : r + NU], hi[r : r + NU] = u_prev - du, u_prev + du
@@ -327,6 +350,8 @@ class OvertakeQP:
         collision_rows: np.ndarray,
         road_bounds: np.ndarray | None = None,
         stages: CircuitStages | None = None,
+        min_violation: bool = False,
+        speed_cap: np.ndarray | None = None,
     ) -> QPResult:
         """Solve about the current state ``xi0`` given the last applied input and ``(K N, 3)`` rows.
 
@@ -335,7 +360,11 @@ class OvertakeQP:
         ``road_bounds (N,)``: per-step bounds ``|d_k| <= road_bounds[k-1]``, each at most
         ``limits.d_max`` (default: ``limits.d_max`` at every step). ``stages``: a circuit's
         time-varying model, bounds and references (:class:`CircuitStages`); ``None``: the
-        paper's model linearised at ``xi0``.
+        paper's model linearised at ``xi0``. ``min_violation``: the rows soft whatever the mode, at
+        :data:`MIN_VIOLATION_PENALTY` per metre: the plan that violates them least (a recovery
+        when the hard problem has no solution). ``speed_cap (N,)``: the speed reference of
+        ``xi_1..xi_N`` capped there (following a car: its speed, so that braking to it costs
+        nothing; otherwise only slowing down in other ways would, e.g. swerving).
         """
         if self._solver is None:
             self.reset(xi0, u_prev)
@@ -370,11 +399,14 @@ class OvertakeQP:
                 raise ValueError(
                     f"road_bounds must be (N,) = ({self.tuning.horizon},) and >= 0, got {road!r}"
                 )
-        lo, hi = self._bounds(model, u_prev, rows, road, stages)
+        lo, hi = self._bounds(model, u_prev, rows, road, stages, min_violation)
         if self._solver is None:
             raise RuntimeError("OvertakeQP.solve before reset(): OSQP is set up in reset")
         self._solver.update(
-            q=self._linear_cost(u_prev, stages), Ax=self._constraint_values(model, rows, stages), l=lo, u=hi
+            q=self._linear_cost(u_prev, stages, min_violation, speed_cap),
+            Ax=self._constraint_values(model, rows, stages),
+            l=lo,
+            u=hi,
         )
         res = self._solver.solve(raise_error=False)
         self.solve_count += 1

@@ -44,7 +44,7 @@ def test_paper_scenario_overtakes_like_results_tex(paper_run):
     assert states[alongside, 1] < states[alongside, 6], "it passes on the right"
     assert np.all(np.abs(states[:, 3] - 60.0) < 1.0), "speed stays near 60 m/s"
     assert _clearance(states) > 0.45, "about eps_safe = 0.5 m between the bodies"
-    assert diags[-1].counters == {"qp_failures": 0, "fallback_shifted": 0, "fallback_safe": 0}
+    assert set(diags[-1].counters.values()) == {0} and "qp_failures" in diags[-1].counters
     first_left = next(k for k, d in enumerate(diags) if d.case != "A")
     assert np.max(states[first_left : switch + 1, 1]) > 0.5, "it really moved left before switching"
 

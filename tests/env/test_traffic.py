@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
 from gp_overtake_env import policies
+from gp_overtake_env.dynamics import ev_advance, tv_advance
 from gp_overtake_env.errors import ConfigError, UnknownScenarioError
 from gp_overtake_env.geometry import rectangles_overlap, tv_pose
 from gp_overtake_env.traffic import SPACING_MARGIN, keep_on_road, keep_order, spacing_margin
@@ -281,3 +282,21 @@ def test_keep_order_is_exact_and_keep_on_road_stops_in_time():
     y, vy = 3.0 + 0.2 + 0.02 * uy, 1.0 + 0.2 * uy
     assert y + vy * abs(vy) / 0.8 <= 5.0 + 1e-9
     assert keep_on_road((0.0, 50.0, 0.0, 0.0), 0.4, -0.4, 0.4, 5.0, 0.2) == 0.4  # far from it: untouched
+
+
+def test_an_opponent_behind_the_ev_in_its_lane_never_runs_into_it():
+    # Two passive TVs at 40 m/s (their reference is 30) behind the EV, one in its lane and one
+    # beside it; the EV brakes its hardest to a stop. The one in its lane keeps its distance (order
+    # keeping counts the EV as the car ahead); the one beside drives on, untouched by the rule.
+    env = _three_passive(tv_behavior="passive").unwrapped
+    env.reset(seed=0)
+    traffic, dt = env.traffic, env.config.dt
+    ev = (100.0, 0.0, 0.0, 30.0)
+    tvs = [(200.0, 40.0, 4.0, 0.0), (20.0, 40.0, 0.3, 0.0), (60.0, 40.0, -3.5, 0.0)]
+    for _ in range(40):
+        inputs = traffic.inputs(ev, tvs)
+        tvs = [tv_advance(*tv, ux, uy, dt) for tv, (ux, uy) in zip(tvs, inputs, strict=True)]
+        ev = ev_advance(*ev, -15.0, 0.0, dt, 4, 2.0, 2.0)
+        assert ev[0] - tvs[1][0] > env.config.veh_length, (ev, tvs[1])
+    assert ev[3] == 0.0 and tvs[1][1] == pytest.approx(0.0, abs=1e-6)  # stopped behind the EV
+    assert tvs[2][0] > ev[0] + 100.0  # the one beside it drove on past the EV

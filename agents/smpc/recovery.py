@@ -1,0 +1,268 @@
+"""What an MPC agent does when a plan or the QP fails: :class:`PlanRecovery`, a mixin of
+:class:`~agents.smpc.agent.SMPCAgent`.
+
+* :meth:`~PlanRecovery._kept_on_road` — a solved plan that the EV's own nonlinear model says
+  leaves the road is re-solved with the road bound tightened by the excess;
+* :meth:`~PlanRecovery._recover` — several opponents and the (hard) QP failed: follow the nearest
+  opponent the EV can still brake behind, else the plan of least violation, else brake;
+* :meth:`~PlanRecovery._fallback` — nothing solved: the paper's shifted plan, a relaxed re-solve,
+  or braking and holding the lane.
+
+Every recovery and fallback is counted in ``counters`` (``qp_failures`` and ``fallback_<how>``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agents.road import AgentRoad
+from agents.smpc.circuit_stages import CircuitStages, tightened_for
+from agents.smpc.constraints import FOLLOW, ConstraintSet
+from agents.smpc.fallback import (
+    ROAD_CHECK_BAND,
+    ROAD_TOLERANCE,
+    behind_within_reach,
+    brake_and_hold_lane,
+    braking_progress,
+    relax_rows,
+    rollout_ev,
+)
+from agents.smpc.gap_choice import OpponentGap, follow_instead
+from agents.smpc.opponent_model import OpponentModel
+from agents.smpc.options import SMPCOptions
+from agents.smpc.prediction_model import linearize_discretize
+from agents.smpc.qp import OvertakeQP, QPResult
+from agents.spec import ControllerSpec
+
+FALLBACKS = ("none", "shifted_plan", "safe", "follow", "brake", "least_violation")
+"""What a control step applied: the plan (``none``) or how it recovered (module doc)."""
+REACH_MARGIN = 10.0
+"""[m] Several opponents: an opponent's rows count once the plan comes this close to its rectangle's rear."""
+
+
+def reachable(ev_expected: np.ndarray, cons: ConstraintSet) -> bool:
+    """Can the EV's expected plan reach the rear of this opponent's safety rectangle within the
+    horizon? (Several opponents: one further up the road, out of reach, does not yet bend the
+    plan towards its corner; the gap choice has already made its side consistent.)"""
+    rect = cons.rectangles
+    return bool(np.any(ev_expected[1:, 0] >= rect.center_x - rect.rear - REACH_MARGIN))
+
+
+def follow_speed(rows: np.ndarray, speeds: list[np.ndarray]) -> np.ndarray | None:
+    """The speed reference's cap ``(N,)`` while following: per step the least predicted speed
+    (``speeds[i] (N,)``, steps ``1..N``) of the opponents whose block of ``rows (K N, 3)`` holds
+    follow rows (``q_y = 0``, ``q_x > 0``: stay behind it); ``None`` if none does.
+
+    Behind a slower car the cost's speed reference would price every m/s braked; the cheapest
+    way to lose distance is then anything else (swerving across the road shortens the progress
+    of the linearised model), measured: slaloms to the road edge while braking on circuits.
+    """
+    n = len(speeds[0])
+    cap: np.ndarray | None = None
+    for i, speed in enumerate(speeds):
+        block = rows[i * n : (i + 1) * n]
+        if np.any((block[:, 0] == 0.0) & (block[:, 1] > 0.0)):
+            cap = speed.copy() if cap is None else np.minimum(cap, speed)
+    return None if cap is None else np.maximum(cap, 0.0)
+
+
+class PlanRecovery:
+    """The failure handling of :class:`~agents.smpc.agent.SMPCAgent` (module doc); it uses the
+    agent's state declared here."""
+
+    options: SMPCOptions
+    spec: ControllerSpec
+    road: AgentRoad
+    qp: OvertakeQP
+    opponent_models: list[OpponentModel]
+    counters: dict[str, int]
+    _u_prev: np.ndarray
+    _stages: CircuitStages | None
+    _speed_cap: np.ndarray | None
+    _mattering: list[tuple[int, OpponentGap]]
+    _plan_states: np.ndarray | None
+    _plan_inputs: np.ndarray | None
+    _plan_age: int
+
+    @property
+    def horizon(self) -> int:
+        """The prediction horizon ``N``."""
+        return self.options.qp.horizon
+
+    def _recover(
+        self,
+        ev: np.ndarray,
+        ev_expected: np.ndarray,
+        tracked: list[tuple[np.ndarray, Any, np.ndarray]],
+        sets: list[ConstraintSet],
+        reach_cap: np.ndarray | None,
+        rows: np.ndarray,
+        failed: QPResult,
+    ) -> tuple[QPResult, np.ndarray, str]:
+        """Several opponents and the (hard) QP failed: no pass that meets every row exists now.
+
+        1. ``follow``: fall in behind the nearest opponent the EV can still brake behind
+           (:func:`~agents.smpc.gap_choice.follow_instead`), those it is already beside kept on
+           their sides, those beyond out of reach;
+        2. ``least violation``: the rows as chosen and those of 1 (if there was one to follow),
+           solved soft at :data:`~agents.smpc.qp.MIN_VIOLATION_PENALTY`, the plan of least total
+           slack kept: a plan made now, from the current prediction, that gives up speed and
+           comfort before clearance (the shifted plan of an older step knows nothing of what the
+           opponents did since);
+        3. ``brake``: if neither solves and there was one to follow, brake and hold the lane.
+
+        ``(result, rows, recovery)``; the failed solve itself when nothing solves (the fallback
+        chain takes over). Each recovery counts as a QP failure and as a fallback.
+        """
+        candidates = [rows]
+        followed = follow_instead(self._mattering)
+        if followed is not None:
+            follow_rows = self._behind(followed, ev, ev_expected, tracked, sets, reach_cap)
+            cap = self._follow_cap(follow_rows, tracked)
+            result = self.qp.solve(ev, self._u_prev, follow_rows, stages=self._stages, speed_cap=cap)
+            if result.solved:
+                self._speed_cap = cap
+                return self._recovered(result, follow_rows, "follow")
+            candidates.append(follow_rows)
+        best: tuple[QPResult, np.ndarray, np.ndarray | None] | None = None
+        for candidate in candidates:
+            cap = self._follow_cap(candidate, tracked)
+            result = self.qp.solve(
+                ev, self._u_prev, candidate, stages=self._stages, min_violation=True, speed_cap=cap
+            )
+            if result.solved and (best is None or result.slack.sum() < best[0].slack.sum()):
+                best = (result, candidate, cap)
+        if best is not None:
+            self._speed_cap = best[2]
+            return self._recovered(best[0], best[1], "least_violation")
+        if followed is not None:
+            inputs, states = brake_and_hold_lane(ev, self._u_prev, self.spec, self.horizon)
+            braking = QPResult(solved=True, status="brake and hold lane", inputs=inputs, states=states)
+            return self._recovered(braking, rows, "brake")
+        return failed, rows, "least violation failed"
+
+    def _behind(
+        self,
+        index: int,
+        ev: np.ndarray,
+        ev_expected: np.ndarray,
+        tracked: list[tuple[np.ndarray, Any, np.ndarray]],
+        sets: list[ConstraintSet],
+        reach_cap: np.ndarray | None,
+    ) -> np.ndarray:
+        """The rows with opponent ``index`` followed (case F, eased: :func:`behind_within_reach`),
+        those beyond it out of reach, the others as they are."""
+        x_followed = float(tracked[index][1].mean[0, 0])
+        blocks = []
+        for i, (model, (_, prediction, var), cons) in enumerate(
+            zip(self.opponent_models, tracked, sets, strict=True)
+        ):
+            if i == index:
+                blocks.append(model.constraints_for(ev, ev_expected, prediction, var, reach_cap, FOLLOW).rows)
+            elif float(prediction.mean[0, 0]) > x_followed or not reachable(ev_expected, cons):
+                blocks.append(np.zeros_like(cons.rows))  # beyond the one followed: out of reach
+            else:
+                blocks.append(cons.rows)
+        return behind_within_reach(
+            np.concatenate(blocks),
+            braking_progress(ev, self._u_prev, self.spec, self.horizon),
+            self._holding(ev, tracked),
+        )
+
+    @staticmethod
+    def _holding(ev: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]]) -> np.ndarray:
+        """``(K N,)`` per opponent the EV progress that holds today's gap to it (:func:`behind_within_reach`)."""
+        return np.concatenate(
+            [prediction.mean[1:, 0] - (prediction.mean[0, 0] - float(ev[0])) for _, prediction, _ in tracked]
+        )
+
+    @staticmethod
+    def _follow_cap(rows: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]]) -> np.ndarray | None:
+        """:func:`follow_speed` of ``rows`` with the opponents' predicted speeds."""
+        return follow_speed(rows, [prediction.mean[1:, 1] for _, prediction, _ in tracked])
+
+    def _recovered(self, result: QPResult, rows: np.ndarray, how: str) -> tuple[QPResult, np.ndarray, str]:
+        self.counters["qp_failures"] += 1
+        self.counters[f"fallback_{how}"] += 1
+        return result, rows, how
+
+    def _kept_on_road(self, ev: np.ndarray, rows: np.ndarray, result: QPResult) -> tuple[QPResult, str]:
+        """The solved plan, re-solved once if the EV's own model says it leaves the road.
+
+        The QP plans with the model linearised at the current state; a plan that swerves at the
+        road bound (heading and speed changing together) can leave the road by centimetres in
+        reality, and the next steps then start from a state with no way back. Plans that come
+        within ``ROAD_CHECK_BAND`` of the bound are rolled out with the nonlinear model; where the
+        rollout passes the bound, the bound is tightened by that excess and the QP re-solved.
+        If the re-solve fails the plan is kept (its first input is still the best there is) and
+        the status says so; no plan far from the edge pays for any of it.
+        """
+        if self._stages is not None:
+            rolled = rollout_ev(ev, result.inputs, self.spec)
+            tightened_stages = tightened_for(self._stages, rolled)
+            if tightened_stages is None:
+                return result, ""
+            tightened = self.qp.solve(
+                ev, self._u_prev, rows, stages=tightened_stages, speed_cap=self._speed_cap
+            )
+            return (
+                (tightened, tightened.status) if tightened.solved else (result, f"kept: {tightened.status}")
+            )
+        limit = self.spec.d_max - self.options.qp.road_margin  # the QP's own bound
+        if float(np.max(np.abs(result.states[1:, 1]))) < limit - ROAD_CHECK_BAND:
+            return result, ""
+        excess = np.abs(rollout_ev(ev, result.inputs, self.spec)[:, 1]) - limit
+        if float(np.max(excess)) <= ROAD_TOLERANCE:
+            return result, ""
+        bounds = np.maximum(limit - np.maximum(excess, 0.0), 0.0)
+        tightened = self.qp.solve(ev, self._u_prev, rows, road_bounds=bounds, speed_cap=self._speed_cap)
+        if tightened.solved:
+            return tightened, tightened.status
+        return result, f"kept: {tightened.status}"
+
+    # --- when the QP fails ---------------------------------------------------------------------
+    def _fallback(self, ev: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, str, str]:
+        """``(action, fallback, recovery_status)`` after a failed solve.
+
+        1. ``shifted_plan`` (the paper's rule): the previous optimal inputs shifted by one step,
+           if any are left and, rolled out from the *current* state with the EV's own (nonlinear)
+           model, they keep it on the road (a plan made at an older state can drift off it).
+        2. ``safe``: the QP re-solved once with each collision row relaxed just enough that the
+           brake-and-hold-lane trajectory satisfies it (so the problem is feasible whenever that
+           trajectory is: as safe as braking, better where the QP can do more), accepted if it
+           solves and its rollout stays on the road; ``recovery_status`` is its solver status.
+        3. ``safe``: else the brake-and-hold-lane input itself.
+
+        The failed solve is counted by the caller, each fallback here by its counter.
+        """
+        n = self.horizon
+        self._plan_age += 1
+        if self._plan_inputs is not None and self._plan_age < n:
+            shifted = self._plan_inputs[self._plan_age :]
+            if self._stays_on_road(rollout_ev(ev, shifted, self.spec)):
+                return shifted[0].copy(), "shifted_plan", ""
+        safe_inputs, safe_states = brake_and_hold_lane(ev, self._u_prev, self.spec, n)
+        if self._stages is None:
+            model = linearize_discretize(ev, self.spec.dt, self.spec.l_f, self.spec.l_r)
+            relaxed = relax_rows(rows, self._per_row(model.rollout(safe_inputs)[1:]))
+        else:  # on a circuit the linear model of one point is no guide: the true trajectory
+            relaxed = relax_rows(rows, self._per_row(safe_states[1:]))
+        result = self.qp.solve(ev, self._u_prev, relaxed, stages=self._stages, speed_cap=self._speed_cap)
+        if result.solved and self._stays_on_road(rollout_ev(ev, result.inputs, self.spec)):
+            self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
+            return result.inputs[0].copy(), "safe", result.status
+        # Not stored as a plan: recomputed at every failing step, the hold-lane input is feedback.
+        return safe_inputs[0].copy(), "safe", result.status
+
+    def _per_row(self, states: np.ndarray) -> np.ndarray:
+        """EV states ``(N, 4)`` repeated for every opponent's block of collision rows."""
+        count = len(self.opponent_models)
+        return states if count == 1 else np.tile(states, (count, 1))
+
+    def _stays_on_road(self, states: np.ndarray) -> bool:
+        """Do the EV states ``(k, 4)`` keep its centre within the road (the env's off-road limit)?"""
+        if not self.road.circuit:
+            return bool(np.all(np.abs(states[:, 1]) <= self.spec.d_max))
+        return bool(np.all(self.road.excess(states) <= 0.0))

@@ -1,0 +1,128 @@
+"""When the plan cannot meet every row: following, easing, least violation, the yaw widening."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import agents
+from agents.episode import run_episode
+from agents.smpc.constraints import ConstraintGeometry, ConstraintTuning, safety_rectangle, yaw_widening
+from agents.smpc.fallback import BRAKING_MARGIN, behind_within_reach, braking_progress
+from agents.smpc.gap_choice import OpponentGap, follow_instead
+from agents.smpc.qp import OvertakeQP, QPTuning, VehicleLimits
+from agents.smpc.recovery import FALLBACKS, follow_speed
+from agents.spec import ControllerSpec
+from experiments.benchmark.families import get_family
+
+
+def _gap(x: float, can_follow: bool) -> OpponentGap:
+    return OpponentGap(
+        x=x, vx=40.0, left_target=2.5, right_target=-2.5, rear=5.0, front=8.0, room=(-4.0, 4.0),
+        held=None, locked=False, can_follow=can_follow,
+    )  # fmt: skip
+
+
+def test_the_car_falls_in_behind_the_nearest_opponent_it_can_still_brake_behind():
+    # Opponent 2 is beside the EV already (too close to brake behind), opponent 0 the next one.
+    assert follow_instead([(2, _gap(8.0, False)), (0, _gap(30.0, True)), (1, _gap(50.0, True))]) == 0
+    assert follow_instead([(2, _gap(8.0, False))]) is None
+
+
+def test_braking_progress_is_the_hardest_braking_the_rate_bound_allows():
+    spec = ControllerSpec()
+    ev = np.array([100.0, 0.0, 0.0, 30.0])
+    s = braking_progress(ev, np.array([spec.ev_u_min[0], 0.0]), spec, 10)  # already braking fully
+    t = spec.dt * np.arange(1, 11)
+    b = -spec.ev_u_min[0]
+    expected = np.where(t < 30.0 / b, 30.0 * t - 0.5 * b * t**2, 30.0**2 / (2 * b))
+    assert np.allclose(s - 100.0, expected)
+    ramp = braking_progress(ev, np.zeros(2), spec, 10)  # from coasting: the rate limit ramps it in
+    assert np.all(ramp >= s) and ramp[0] > s[0]
+
+
+def test_a_follow_row_asks_no_more_than_holding_the_gap_or_braking():
+    s_brake = np.array([10.0, 20.0, 30.0])
+    s_hold = np.array([4.0, 25.0, 0.0])  # the car ahead brakes at first, then pulls away
+    rows = np.array(
+        [
+            [0.0, 1.0, -5.0],  # s_1 <= 5: braking cannot: eased to 10 + margin
+            [0.0, 1.0, -22.0],  # s_2 <= 22: braking could, but the gap holds at 25: eased to 25
+            [-1.0, 0.0, 2.0],  # d_3 >= 2: a lateral row, unchanged
+        ]
+    )
+    eased = behind_within_reach(rows, s_brake, s_hold)
+    assert eased[0, 2] == pytest.approx(-(10.0 + BRAKING_MARGIN))
+    assert eased[1, 2] == pytest.approx(-25.0)
+    assert np.array_equal(eased[2], rows[2])
+    loose = rows.copy()
+    loose[:2, 2] = -100.0  # rows braking and holding already meet: unchanged
+    assert np.array_equal(behind_within_reach(loose, s_brake, s_hold), loose)
+    two_blocks = behind_within_reach(np.vstack([rows, rows]), s_brake, np.r_[s_hold, s_hold])
+    assert np.array_equal(two_blocks[3:], eased)
+
+
+def test_the_speed_reference_follows_the_slowest_car_followed():
+    n = 3
+    follow = np.tile([0.0, 1.0, -40.0], (n, 1))
+    lateral = np.tile([-1.0, 0.0, 2.0], (n, 1))
+    speeds = [np.full(n, 30.0), np.array([25.0, 35.0, 20.0]), np.full(n, 10.0)]
+    rows = np.vstack([follow, follow, lateral])
+    assert np.array_equal(follow_speed(rows, speeds), [25.0, 30.0, 20.0])
+    assert follow_speed(np.vstack([lateral, np.zeros((n, 3)), lateral]), speeds) is None
+
+
+def test_a_hard_problem_without_solution_has_a_plan_of_least_violation():
+    n = 10
+    qp = OvertakeQP(QPTuning(horizon=n, soft_collision=False), VehicleLimits(), opponents=2)
+    xi0 = np.array([0.0, 0.0, 0.0, 60.0])
+    qp.reset(xi0)
+    rows = np.zeros((2 * n, 3))
+    rows[:n] = (-1.0, 0.0, 2.0)  # d >= 2 (opponent 0 on the right) ...
+    rows[n:] = (1.0, 0.0, 1.0)  # ... and d <= -1 (opponent 1 on the left): no plan meets both
+    assert not qp.solve(xi0, np.zeros(2), rows).solved
+    least = qp.solve(xi0, np.zeros(2), rows, min_violation=True)
+    assert least.solved and np.all(least.slack > 0.0)
+    # Each step's shared slack covers its worse row: d between -1 and 2 splits the 3 m evenly.
+    assert least.slack[-1] == pytest.approx(1.5, abs=0.05)
+    assert not qp.solve(xi0, np.zeros(2), rows).solved  # the mode itself is unchanged
+
+
+def test_a_speed_cap_slows_the_plan_without_any_row():
+    n = 10
+    qp = OvertakeQP(QPTuning(horizon=n, soft_collision=False), VehicleLimits(), opponents=1)
+    xi0 = np.array([0.0, 0.0, 0.0, 60.0])
+    qp.reset(xi0)
+    free = qp.solve(xi0, np.zeros(2), np.zeros((n, 3)))
+    capped = qp.solve(xi0, np.zeros(2), np.zeros((n, 3)), speed_cap=np.full(n, 45.0))
+    assert free.states[-1, 3] == pytest.approx(60.0, abs=0.1)
+    assert capped.states[-1, 3] < 50.0 and np.all(np.abs(capped.states[:, 1]) < 1e-3)
+
+
+def test_the_rectangle_covers_both_bodies_yaw_on_circuits_only():
+    geometry = ConstraintGeometry(veh_length=5.0, veh_width=2.0, d_max=5.0, brake_decel=15.0)
+    tuning = ConstraintTuning()
+    mean = np.array([[40.0, 20.0, 0.0, 2.0]] * 3)  # the TV drifting sideways at 2 m/s
+    var = np.zeros((3, 4))
+    heading = np.array([0.0, 0.1, -0.2])
+    widening = yaw_widening(heading, mean, geometry)
+    assert np.allclose(widening, 2.5 * (np.abs(np.sin(heading)) + np.sin(np.arctan2(2.0, 20.0))))
+    assert yaw_widening(None, mean, geometry) == 0.0
+    plain = safety_rectangle(50.0, mean, var, tuning, geometry)
+    wide = safety_rectangle(50.0, mean, var, tuning, geometry, heading)
+    assert np.allclose(wide.half_width - plain.half_width, widening)
+
+
+def test_a_blocker_closing_the_gap_ahead_is_followed_not_rammed_on_a_stale_plan():
+    # train, benchmark seed 0's episode 1878954853: the second blocker moves across the EV's lane
+    # while the EV closes at 18 m/s; the hard QP has no solution for 10 steps. Following the
+    # shifted plan of an older step (the fallback without recovery) hit it at step 26.
+    env = get_family("train").make_env()
+    agent = agents.make("gp_smpc", env)
+    episode = run_episode(env, agent, seed=1878954853, keep_diagnostics=True)
+    counters = episode.diagnostics[-1].counters
+    assert episode.outcome == "overtaken"
+    assert counters["fallback_follow"] > 0
+    assert counters["qp_failures"] == sum(v for k, v in counters.items() if k.startswith("fallback_"))
+    assert {d.fallback for d in episode.diagnostics} <= set(FALLBACKS)
+    env.close()

@@ -41,6 +41,10 @@ RESULT_REGIONS: dict[str, str] = {
     "gp-ablation": "python -m experiments.gp_ablation --corpus outputs/gp/heldout.npz --readme README.md",
     "circuit-bench": "python -m experiments.safety_table outputs/bench_circuits --region circuit-bench --readme README.md",
     "lap-times": "python -m experiments.lap_time --readme README.md",
+    "traffic-bench": "python -m experiments.safety_table outputs/bench_traffic --region traffic-bench --readme README.md",
+    "traffic-heldout": (
+        "python -m experiments.safety_table outputs/bench_traffic_seed2 --region traffic-heldout --readme README.md"
+    ),
 }
 """Regions written by a study's run (name -> the command that writes them), not by this module."""
 

@@ -298,7 +298,7 @@ class Traffic:
         kappa = None if self.road is None else self.road.kappa
         ahead: State | None = None
         front = -1
-        s, d, phi, v = ev_state
+        s, d, _, v = ev_state
         dv = self.ev_brake * self.dt  # the EV's hardest braking over the step: its worst next state
         ev_worst = (
             s + self.dt * (v - 0.5 * dv) if v > dv else s + 0.5 * v * v / self.ev_brake,
@@ -309,34 +309,16 @@ class Traffic:
         for i in self.order:
             ux, uy = inputs[i]
             x, vx, y, vy = tv_states[i]
-            if x < s and abs(y - d) < self.lane:  # behind the EV, in its lane
-                lo = self.configs[i].tv_u_min[0]
-                ux = keep_order(
-                    tv_states[i],
-                    ux,
-                    ev_worst,
-                    self.brakes[i],
-                    self.ev_brake,
-                    self.gap_min,
-                    lo,
-                    self.dt,
-                    kappa,
-                )
-                inputs[i] = (ux, uy)
+            in_ev_lane = x < s and abs(y - d) < self.lane  # behind the EV, in its lane
+            leaders = [(ev_worst, self.ev_brake)] if in_ev_lane else []
             if ahead is not None:
-                lo = self.configs[i].tv_u_min[0]
+                leaders.append((ahead, self.brakes[front]))
+            lo = self.configs[i].tv_u_min[0]
+            for leader, leader_brake in leaders:
                 ux = keep_order(
-                    tv_states[i],
-                    ux,
-                    ahead,
-                    self.brakes[i],
-                    self.brakes[front],
-                    self.gap_min,
-                    lo,
-                    self.dt,
-                    kappa,
+                    tv_states[i], ux, leader, self.brakes[i], leader_brake, self.gap_min, lo, self.dt, kappa
                 )
-                inputs[i] = (ux, uy)
+            inputs[i] = (ux, uy)
             ahead, front = tv_advance(x, vx, y, vy, ux, uy, self.dt), i
 
 

@@ -40,8 +40,12 @@ def test_readme_experiment_table_is_current(name):
 
 
 @pytest.mark.parametrize(
-    "name", ["calibration", "difficulty", "safety-rows", "gp-ablation", "circuit-bench", "lap-times"]
-)
+    "name",
+    [
+        "calibration", "difficulty", "safety-rows", "gp-ablation", "circuit-bench", "lap-times",
+        "traffic-bench", "traffic-heldout",
+    ],
+)  # fmt: skip
 def test_readme_marks_each_study_region_once(name):
     """The study tables come from runs too long for a test: only their place is checked (and who writes it)."""
     from experiments.readme import RESULT_REGIONS

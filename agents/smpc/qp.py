@@ -37,6 +37,10 @@ from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
 from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPTuning, VehicleLimits
 from agents.smpc.sparsity import SparsityPattern
 
+SEVERAL_HARD_MAX_ITER = 2500
+"""OSQP's iteration cap for hard rows against several opponents on the straight road (below
+``max_iter``): such a solve that converges takes at most ~700 iterations (measured, 504 solves of
+``train``), while an infeasible one OSQP does not certify runs to the cap (10 000: 75 ms)."""
 MIN_VIOLATION_PENALTY = 1e4
 """Linear slack cost [per m and step] of a ``min_violation`` solve: far above any multiplier the
 cost can produce, so the plan gives up everything else before a centimetre of clearance."""
@@ -326,6 +330,7 @@ class OvertakeQP:
             eps_abs=tuning.eps_abs, eps_rel=tuning.eps_rel, max_iter=tuning.max_iter,
             polishing=tuning.polish, warm_starting=True, verbose=False,
         )  # fmt: skip
+        self._max_iter = tuning.max_iter
         self._setup_point = (np.array(xi0, dtype=float), u_prev.copy())
         self.solve_count = 0
 
@@ -408,6 +413,11 @@ class OvertakeQP:
             l=lo,
             u=hi,
         )
+        several_hard = self.opponents > 1 and not self.soft_collision and not min_violation and stages is None
+        max_iter = min(self.tuning.max_iter, SEVERAL_HARD_MAX_ITER) if several_hard else self.tuning.max_iter
+        if max_iter != self._max_iter:
+            self._solver.update_settings(max_iter=max_iter)
+            self._max_iter = max_iter
         res = self._solver.solve(raise_error=False)
         self.solve_count += 1
         status = str(res.info.status)

@@ -21,8 +21,8 @@ class QPTuning:
     soft_collision: bool | None = None
     """Collision rows with an exact-penalty slack; False: the paper's hard rows; None (default):
     soft against one opponent, hard against several (measured on the three traffic families, 60
-    episodes: with soft rows GP-SMPC planned violations in 53 and collided in 32, with hard rows in
-    0 and 18; README, traffic)."""
+    episodes, 0.6.0: with soft rows GP-SMPC planned violations in 54 and collided in 28, with hard
+    rows and the recovery of :mod:`agents.smpc.recovery` in 25 and 2; README, traffic)."""
     slack_linear: float = 100.0
     """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
     hard problem seen on the benchmark was ~2, so the penalty is exact)."""

@@ -46,7 +46,7 @@ from agents.smpc.circuit_stages import CircuitStages, circuit_stages
 from agents.smpc.constraints import ConstraintGenerator
 from agents.smpc.diagnostics import SMPCDiagnostics
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter
-from agents.smpc.fallback import behind_within_reach, braking_progress
+from agents.smpc.fallback import behind_within_reach, braking_progress, follow_rows
 from agents.smpc.gap_choice import OpponentGap, choose_sides
 from agents.smpc.opponent_model import OpponentModel
 from agents.smpc.options import FixedSMPCOptions, GPSMPCOptions, MPCOptions, SMPCOptions
@@ -187,9 +187,10 @@ class SMPCAgent(PlanRecovery, Agent):
             rows = np.concatenate(
                 [c.rows if r else np.zeros_like(c.rows) for c, r in zip(sets, reached, strict=True)]
             )
-        rows = behind_within_reach(
-            rows, braking_progress(ev, self._u_prev, self.spec, n), self._holding(ev, tracked)
-        )
+        if np.any(follow_rows(rows)):  # most steps have none: no braking profile to compute
+            rows = behind_within_reach(
+                rows, braking_progress(ev, self._u_prev, self.spec, n), self._holding(ev, tracked)
+            )
         tv, prediction, var = tracked[0]
         t_cons = time.perf_counter()
 

@@ -162,6 +162,11 @@ def braking_progress(ev: np.ndarray, u_prev: np.ndarray, spec: ControllerSpec, h
     return out
 
 
+def follow_rows(rows: np.ndarray) -> np.ndarray:
+    """Which of ``rows (M, 3)`` are follow rows, ``s_k <= b_k`` (``q_y = 0``, ``q_x > 0``: stay behind)."""
+    return (rows[:, 0] == 0.0) & (rows[:, 1] > 0.0)
+
+
 def behind_within_reach(rows: np.ndarray, s_brake: np.ndarray, s_hold: np.ndarray) -> np.ndarray:
     """Follow rows (``s_k <= b_k``: ``q_y = 0``, ``q_x > 0``) of ``rows (K N, 3)`` eased to
     ``s_k <= max(b_k, s_hold_k, s_brake_k + BRAKING_MARGIN)``; every other row unchanged.
@@ -177,7 +182,7 @@ def behind_within_reach(rows: np.ndarray, s_brake: np.ndarray, s_hold: np.ndarra
     in on the car it follows, and at most to brake its hardest.
     """
     bound = np.maximum(np.tile(s_brake, len(rows) // len(s_brake)) + BRAKING_MARGIN, s_hold)
-    follow = (rows[:, 0] == 0.0) & (rows[:, 1] > 0.0)
+    follow = follow_rows(rows)
     eased = rows.copy()
     eased[follow, 2] = np.minimum(rows[follow, 2], -bound[follow] * rows[follow, 1])
     return eased

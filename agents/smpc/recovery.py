@@ -26,6 +26,7 @@ from agents.smpc.fallback import (
     behind_within_reach,
     brake_and_hold_lane,
     braking_progress,
+    follow_rows,
     relax_rows,
     rollout_ev,
 )
@@ -63,7 +64,7 @@ def follow_speed(rows: np.ndarray, speeds: list[np.ndarray]) -> np.ndarray | Non
     cap: np.ndarray | None = None
     for i, speed in enumerate(speeds):
         block = rows[i * n : (i + 1) * n]
-        if np.any((block[:, 0] == 0.0) & (block[:, 1] > 0.0)):
+        if np.any(follow_rows(block)):
             cap = speed.copy() if cap is None else np.minimum(cap, speed)
     return None if cap is None else np.maximum(cap, 0.0)
 

@@ -40,7 +40,7 @@ would lose every digit of the posterior variance.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
@@ -100,7 +100,7 @@ def sample_tv_trajectories(
     if ev_plan.shape != (N, 4):
         raise ValueError(f"ev_plan must be ({N}, 4) to match eps, got {ev_plan.shape}")
     if method == "batched":
-        return _sample_batched(gp.cache(), tv0, ev_plan, eps, prior, features)
+        return _sample_batched([gp.cache()], tv0[None], ev_plan, eps[None], prior, features)[0]
     if method == "naive":
         return _sample_naive(gp, tv0, ev_plan, eps, prior, features)
     if method == "pathwise":
@@ -119,15 +119,16 @@ def _rollout(
     features: Features,
     draw: Callable[[int, np.ndarray], np.ndarray],
 ) -> np.ndarray:
-    """Shared trajectory loop: ``draw(k, z (M, D)) -> f (M, 4)`` gives the residual at step k."""
+    """Shared trajectory loop from ``tv0 (..., 4)`` to ``(..., M, N + 1, 4)``: ``draw(k, z (..., M, D))
+    -> f (..., M, 4)`` gives the residual at step k (``...``: no axis, or the opponents)."""
     N = ev_plan.shape[0]
-    out = np.empty((M, N + 1, 4))
-    tv = np.tile(tv0, (M, 1))
-    out[:, 0] = tv
+    tv = np.broadcast_to(tv0[..., None, :], (*tv0.shape[:-1], M, 4)).copy()
+    out = np.empty((*tv.shape[:-1], N + 1, 4))
+    out[..., 0, :] = tv
     for k in range(N):
         z = features(ev_plan[k], tv)
         tv = tv + prior(ev_plan[k], tv) + draw(k, z)
-        out[:, k + 1] = tv
+        out[..., k + 1, :] = tv
     return out
 
 
@@ -174,10 +175,68 @@ def _sample_naive(
 
 
 # --------------------------------------------------------------------------- batched, incremental
-def _sample_batched(
-    c: GPCache, tv0: np.ndarray, ev_plan: np.ndarray, eps: np.ndarray, prior: PriorMean, features: Features
+def sample_many_tv_trajectories(
+    gps: Sequence[OnlineGP],
+    tv0: np.ndarray,
+    ev_plan: np.ndarray,
+    eps: np.ndarray,
+    prior: PriorMean,
+    features: Features = gp_features,
 ) -> np.ndarray:
-    """All samples at once, in the GP's unit space (see :mod:`agents.gp.online_gp`).
+    """:func:`sample_tv_trajectories` (``"batched"``) for ``K`` opponents in one pass.
+
+    Each opponent has its own GP and its own draws, so sample ``m`` of opponent ``o`` is exactly
+    ``sample_tv_trajectories(gps[o], tv0[o], ev_plan, eps[o], prior)[m]`` up to rounding (about
+    1e-12); with one opponent it *is* that call, bit for bit. The opponents' groups are stacked
+    along the group axis, so the per-step work is one batched triangular solve and one set of
+    small stacked products for all of them: the per-call overhead, about half the cost of one
+    opponent's sampling, is paid once (the reason this exists: K opponents per control step).
+
+    Args:
+        gps: the opponents' GPs; they must hold the same number of points and share the group
+            layout (:attr:`OnlineGP.groups`).
+        tv0: ``(K, 4)`` current TV states.
+        ev_plan: ``(N, 4)``, the EV states used in every opponent's GP input.
+        eps: ``(K, N, M, 4)`` standard normals, one block per opponent.
+        prior: the prior mean ``(ev, tv) -> deltas``.
+        features: ``(ev (4,), tv (..., 4)) -> (..., D)``.
+
+    Returns:
+        ``(K, M, N + 1, 4)`` trajectories.
+    """
+    caches = [gp.cache() for gp in gps]
+    tv0 = np.asarray(tv0, dtype=np.float64)
+    eps = np.asarray(eps, dtype=np.float64)
+    n_opp = len(caches)
+    if tv0.shape != (n_opp, 4) or eps.ndim != 4 or eps.shape[0] != n_opp or eps.shape[3] != OUTPUT_DIM:
+        raise ValueError(
+            f"tv0 must be ({n_opp}, 4) and eps ({n_opp}, N, M, 4), got {tv0.shape} and {eps.shape}"
+        )
+    if len({(c.n, c.groups) for c in caches}) != 1:
+        raise ValueError("the GPs must hold the same number of points and output groups")
+    return _sample_batched(caches, tv0, np.asarray(ev_plan, dtype=np.float64), eps, prior, features)
+
+
+def _stacked(caches: Sequence[GPCache], name: str) -> np.ndarray:
+    """One cache field stacked along the group axis (no copy for one opponent)."""
+    if len(caches) == 1:
+        return getattr(caches[0], name)
+    return np.concatenate([getattr(c, name) for c in caches])
+
+
+def _sample_batched(
+    caches: Sequence[GPCache],
+    tv0: np.ndarray,
+    ev_plan: np.ndarray,
+    eps: np.ndarray,
+    prior: PriorMean,
+    features: Features,
+) -> np.ndarray:
+    """All samples of all opponents at once, in the GPs' unit space (see :mod:`agents.gp.online_gp`).
+
+    ``tv0 (K, 4)``, ``eps (K, N, M, 4)`` -> ``(K, M, N + 1, 4)``. Opponent o's groups are rows
+    ``o G .. (o + 1) G - 1`` of the stacked group axis ``GO = K G``; every sample's points live
+    in its own opponent's groups.
 
     For group g (outputs sharing a unit kernel R, factor L, ratio r) and the M current
     points Z, with Zp the sample's earlier points:
@@ -193,39 +252,48 @@ def _sample_batched(
       * kernels are one matmul each: with ``a = [x, -|x|^2/2, -1/2]`` (stored points) and
         ``b = [z, 1, |z|^2]`` (current points; inputs centred and scaled by 1/ell),
         ``a.b = -|x - z|^2 / 2``;
-      * per-sample quantities are stacked ``(G, M, ...)`` so that every small product is one
+      * per-sample quantities are stacked ``(GO, M, ...)`` so that every small product is one
         stacked numpy matmul (measured 2-4x faster than torch.bmm at these sizes: per-op
         overhead dominates); ``Ls^{-1}`` and ``w`` share one buffer so that
         ``c^T [Ls^{-1} | w]`` is a single matmul. Torch (MKL) is used for the kernel matmul
         and the triangular solve, ~3x faster than OpenBLAS' trsm, through zero-copy views;
-      * ``R(X, Z)`` is produced as ``(G, M, n)``, i.e. column-major ``(G, n, M)``, which is
+      * ``R(X, Z)`` is produced as ``(GO, M, n)``, i.e. column-major ``(GO, n, M)``, which is
         the layout MKL's ``trsm`` works in (no copy).
     """
-    G, P = c.outputs.shape
-    n = c.n
-    N, M = eps.shape[:2]
-    D = c.inv_ell.shape[1]
+    c0 = caches[0]
+    G, P = c0.outputs.shape
+    n_opp, n = len(caches), c0.n
+    GO = n_opp * G
+    N, M = eps.shape[1:3]
+    D = c0.inv_ell.shape[1]
     T = torch.from_numpy
-    XaT = T(np.concatenate([c.Xs, -0.5 * c.xsq[..., None], np.full((G, n, 1), -0.5)], axis=2)).mT
-    L = T(c.L)  # (G, n, n)
-    alphaT = c.alpha.transpose(0, 2, 1)  # (G, n, P)
-    inv_ell, centre = c.inv_ell[:, None, :], c.centre  # (G, 1, D), (D,)
-    jitter = c.ratio - (c.noise_var / c.signal_var)[c.outputs[:, 0]]  # (G,) the GP's own jitter
-    r_own = (OWN_POINT_NUGGET + jitter)[:, None]  # (G, 1)
-    sf = np.sqrt(c.signal_var_gp)[:, None, :]  # (G, 1, P)
-    # eps[k] is (M, 4) and outputs flatten (G, P) -> 0..3: arrange as (N, G, M, P)
-    eps_a = np.ascontiguousarray(eps.reshape(N, M, G, P).transpose(0, 2, 1, 3))
-    Ah = np.empty((G, M, N, D + 2))  # a-vectors of the sample's earlier points
+    Xs, xsq = _stacked(caches, "Xs"), _stacked(caches, "xsq")
+    XaT = T(np.concatenate([Xs, -0.5 * xsq[..., None], np.full((GO, n, 1), -0.5)], axis=2)).mT
+    L = T(_stacked(caches, "L"))  # (GO, n, n)
+    alphaT = _stacked(caches, "alpha").transpose(0, 2, 1)  # (GO, n, P)
+    inv_ell = _stacked(caches, "inv_ell")[:, None, :]  # (GO, 1, D)
+    # each group's centre (its opponent's): (D,) for one opponent, (GO, 1, D) for several
+    centre = (
+        c0.centre if n_opp == 1 else np.repeat(np.stack([c.centre for c in caches]), G, axis=0)[:, None, :]
+    )
+    own_jitter = np.concatenate([c.ratio - (c.noise_var / c.signal_var)[c.outputs[:, 0]] for c in caches])
+    r_own = (OWN_POINT_NUGGET + own_jitter)[:, None]  # (GO, 1); the GPs' own jitter plus the nugget
+    sf = np.sqrt(_stacked(caches, "signal_var_gp"))[:, None, :]  # (GO, 1, P)
+    # eps[o, k] is (M, 4) and outputs flatten (G, P) -> 0..3: arrange as (N, GO, M, P)
+    eps_a = np.ascontiguousarray(eps.reshape(n_opp, N, M, G, P).transpose(1, 0, 3, 2, 4).reshape(N, GO, M, P))
+    Ah = np.empty((GO, M, N, D + 2))  # a-vectors of the sample's earlier points
     Ah[..., D + 1] = -0.5
-    Wh_np = np.empty((G, M, N, n))  # W rows: Wh[:, :, j] = (L^{-1} R(X, z_j))^T
+    Wh_np = np.empty((GO, M, N, n))  # W rows: Wh[:, :, j] = (L^{-1} R(X, z_j))^T
     # Cw[..., j, :N] = row j of Ls^{-1}; Cw[..., j, N:] = w_j (whitened residual of draw j)
-    Cw = np.zeros((G, M, N, N + P))
-    b = torch.ones(G, M, D + 2, dtype=torch.float64)  # b-vectors of the current points
+    Cw = np.zeros((GO, M, N, N + P))
+    b = torch.ones(GO, M, D + 2, dtype=torch.float64)  # b-vectors of the current points
     b_np = b.numpy()
-    fbuf = np.empty((G, M, P))
+    fbuf = np.empty((GO, M, P))
 
     def draw(k: int, z: np.ndarray) -> np.ndarray:
-        Zs = (np.asarray(z, dtype=np.float64) - centre) * inv_ell  # (G, M, D)
+        # z (K, M, D): opponent o's points serve its G groups
+        z = np.asarray(z, dtype=np.float64)
+        Zs = ((z[0] if n_opp == 1 else np.repeat(z, G, axis=0)) - centre) * inv_ell  # (GO, M, D)
         zz = np.vecdot(Zs, Zs)
         b_np[..., :D] = Zs
         b_np[..., D + 1] = zz
@@ -233,38 +301,39 @@ def _sample_batched(
         Ah[:, :, k, D] = -0.5 * zz
         if n:
             # At k = 0 every sample starts from tv0: one column serves all (saves 1/N of the work)
-            bk = b[:, :1] if k == 0 and (z == z[:1]).all() else b
+            bk = b[:, :1] if k == 0 and (z == z[:, :1]).all() else b
             # a.b <= 0 up to rounding; exp(+1e-16) is harmless, so only the lower clamp
-            Rt = torch.bmm(bk, XaT).clamp_min_(-HALF_SQDIST_MAX).exp_()  # (G, M, n) = R(X, Z)^T
+            Rt = torch.bmm(bk, XaT).clamp_min_(-HALF_SQDIST_MAX).exp_()  # (GO, M, n) = R(X, Z)^T
             W = torch.linalg.solve_triangular(L, Rt.mT, upper=False)  # the O(M n^2) part
-            Wk = Wh_np[:, :, k]  # (G, M, n)
+            Wk = Wh_np[:, :, k]  # (GO, M, n)
             Wk[...] = W.mT.numpy()  # broadcasts the single column at k = 0
-            mean = np.broadcast_to(Rt.numpy() @ alphaT, (G, M, P))
+            mean = np.broadcast_to(Rt.numpy() @ alphaT, (GO, M, P))
             v = 1.0 - np.vecdot(Wk, Wk)
         else:
-            mean = np.zeros((G, M, P))
-            v = np.ones((G, M))
+            mean = np.zeros((GO, M, P))
+            v = np.ones((GO, M))
         if k:
-            S = np.exp(np.clip(Ah[:, :, :k] @ b_np[..., None], -HALF_SQDIST_MAX, 0.0))  # (G, M, k, 1)
+            S = np.exp(np.clip(Ah[:, :, :k] @ b_np[..., None], -HALF_SQDIST_MAX, 0.0))  # (GO, M, k, 1)
             if n:
                 S -= Wh_np[:, :, :k] @ Wk[..., None]  # S(Zp, z) = R(Zp, z) - W_p . W_z
-            Ck = Cw[:, :, :k]  # (G, M, k, N + P)
-            cv = Ck[..., :k] @ S  # (G, M, k, 1)
+            Ck = Cw[:, :, :k]  # (GO, M, k, N + P)
+            cv = Ck[..., :k] @ S  # (GO, M, k, 1)
             cvT = cv.swapaxes(-1, -2)
-            proj = (cvT @ Ck)[:, :, 0]  # (G, M, N + P): [c^T Ls^{-1} | c^T w]
+            proj = (cvT @ Ck)[:, :, 0]  # (GO, M, N + P): [c^T Ls^{-1} | c^T w]
             v = v - (cvT @ cv)[:, :, 0, 0]
             mean = mean + sf * proj[..., N:]
         v = np.maximum(v, 0.0)
         sv = np.sqrt(v)
-        e = eps_a[k]  # (G, M, P)
+        e = eps_a[k]  # (GO, M, P)
         np.multiply(sf * sv[..., None], e, out=fbuf)
         np.add(fbuf, mean, out=fbuf)
-        inv_delta = 1.0 / np.sqrt(v + r_own)  # (G, M)
+        inv_delta = 1.0 / np.sqrt(v + r_own)  # (GO, M)
         Cw[:, :, k, N:] = (sv * inv_delta)[..., None] * e
         if k:
             Cw[:, :, k, :k] = proj[..., :k] * (-inv_delta)[..., None]
         Cw[:, :, k, k] = inv_delta
-        return fbuf.transpose(1, 0, 2).reshape(M, OUTPUT_DIM)
+        # (GO, M, P) -> (K, G, M, P) -> (K, M, G P): each opponent's 4 outputs in order
+        return fbuf.reshape(n_opp, G, M, P).transpose(0, 2, 1, 3).reshape(n_opp, M, OUTPUT_DIM)
 
     return _rollout(tv0, ev_plan, M, prior, features, draw)
 

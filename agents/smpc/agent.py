@@ -11,7 +11,11 @@ Each control step (:meth:`SMPCAgent.act`):
    above 0, see ``state_estimator``; on noise-free data the estimate is exactly 0 and there is
    no filter);
 2. the predictor observes the step (the GP adds one data point) and predicts the TV over the
-   horizon, its EV inputs taken from the previous plan shifted by one step;
+   horizon, its EV inputs taken from the previous plan shifted by one step. With several
+   opponents the GPs sample in one pass (:func:`~agents.smpc.predictors.predict_together`, the
+   same numbers as one call each), and an opponent that cannot constrain this step's plan
+   (beyond ``far_gap``, or passed by a clear margin: :meth:`~agents.smpc.opponent_model.OpponentModel.may_constrain`)
+   gets the warm-up model's rough prediction instead of samples;
 3. the constraint generator turns the TV mean and variance into one half-plane per step
    (cases A-F, tightened by ``beta``), :mod:`agents.smpc.constraints`; with several opponents the
    pass sides are chosen together (:mod:`agents.smpc.gap_choice`). Follow rows (case F: stay
@@ -29,6 +33,8 @@ Each control step (:meth:`SMPCAgent.act`):
    collision rows relaxed to what braking and holding the lane achieves; else that
    brake-and-hold-lane input itself (:meth:`~agents.smpc.recovery.PlanRecovery._fallback`).
    Every recovery and fallback is counted (``fallback_<how>``, :data:`~agents.smpc.recovery.FALLBACKS`).
+   On the straight road the first solve after such a step gets at most
+   :data:`~agents.smpc.recovery.RETRY_MAX_ITER` OSQP iterations: it usually fails again.
 """
 
 from __future__ import annotations
@@ -55,6 +61,7 @@ from agents.smpc.predictors import (
     FixedGaussianPredictor,
     GPPredictor,
     TVPredictor,
+    predict_together,
 )
 from agents.smpc.qp import OvertakeQP, VehicleLimits
 from agents.smpc.recovery import FALLBACKS, PlanRecovery, reachable
@@ -142,6 +149,7 @@ class SMPCAgent(PlanRecovery, Agent):
         self._plan_age = 0
         self._stages: CircuitStages | None = None
         self._step = 0
+        self._last_fallback = "none"
         # OSQP is set up here, once per episode, so that no control step pays for it; the
         # linearisation point is only a nominal one (the first solve updates it to the real state).
         nominal = np.array([0.0, spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref])
@@ -167,12 +175,19 @@ class SMPCAgent(PlanRecovery, Agent):
         n = self.horizon
         ev_expected = self._expected_ev_states(ev)
         reach_cap = self.road.lateral_reach(ev_expected, self.spec.dt) if self.road.circuit else None
-        tracked = []
-        for i, model in enumerate(self.opponent_models):
-            estimate, prediction, var = model.track(
-                obs[4 + 4 * i : 8 + 4 * i], ev, lambda: self._predictor_ev_plan(ev, ev_expected), n
-            )
-            tracked.append((estimate, prediction, var))
+        models = self.opponent_models
+        estimates = [model.estimate(obs[4 + 4 * i : 8 + 4 * i], ev) for i, model in enumerate(models)]
+        # With several opponents, one far ahead or well passed gets a rough prediction (no sampling)
+        needed = [
+            len(models) == 1 or m.may_constrain(tv, ev) for m, tv in zip(models, estimates, strict=True)
+        ]
+        predictions = predict_together(
+            [m.predictor for m in models], estimates, self._predictor_ev_plan(ev, ev_expected), needed
+        )
+        tracked = [
+            (tv, *model.expected(tv, prediction, n))
+            for model, tv, prediction in zip(models, estimates, predictions, strict=True)
+        ]
         t_pred = time.perf_counter()
         sides = self._gap_choice(ev, ev_expected, tracked)
         sets = [
@@ -202,7 +217,14 @@ class SMPCAgent(PlanRecovery, Agent):
             else None
         )
         self._speed_cap = self._follow_cap(rows, tracked)
-        result = self.qp.solve(ev, self._u_prev, rows, stages=self._stages, speed_cap=self._speed_cap)
+        result = self.qp.solve(
+            ev,
+            self._u_prev,
+            rows,
+            stages=self._stages,
+            speed_cap=self._speed_cap,
+            iteration_cap=self._retry_cap(),
+        )
         recovery, road_check = "", ""
         if not result.solved and len(sets) > 1:
             result, rows, recovery = self._recover(ev, ev_expected, tracked, sets, reach_cap, rows, result)
@@ -216,9 +238,13 @@ class SMPCAgent(PlanRecovery, Agent):
             self.counters["fallback_shifted" if fallback == "shifted_plan" else "fallback_safe"] += 1
         t_qp = time.perf_counter()
         self._u_prev = action
+        self._last_fallback = fallback
         self._step += 1
 
-        timings = dict(self.predictor.timings)
+        timings: dict[str, float] = {}  # summed over the opponents (one: the predictor's own)
+        for model in models:
+            for key, ms in model.predictor.timings.items():
+                timings[key] = timings.get(key, 0.0) + ms
         timings.update(
             constraints=(t_cons - t_pred) * 1e3,
             qp=(t_qp - t_cons) * 1e3,
@@ -229,7 +255,7 @@ class SMPCAgent(PlanRecovery, Agent):
             step=self._step, action=action.copy(), counters=dict(self.counters), timings_ms=timings,
             plan_states=self._plan_states if self._plan_states is not None else ev_expected,
             plan_inputs=self._plan_inputs if self._plan_inputs is not None else np.zeros((n, 2)),
-            tv_estimate=tv, tv_mean=prediction.mean, tv_var=var, tv_samples=prediction.samples,
+            tv_estimate=tv, tv_mean=prediction.mean, tv_var=var, tv_samples=prediction.samples, tv_rough=prediction.rough,
             constraint_rows=rows, case=cons.case, side=cons.side, rectangles=cons.rectangles,
             levelled=cons.levelled, beta=self.options.constraints.beta, eta=self.options.constraints.eta,
             solver_status=result.status, solved=result.solved, fallback=fallback, recovery_status=recovery,

@@ -31,6 +31,9 @@ class SMPCDiagnostics(Diagnostics):
     """``(N+1, 4)`` predicted TV variance used for tightening (incl. the filter's)."""
     tv_samples: np.ndarray | None = None
     """``(M, N+1, 4)`` sampled TV trajectories (GP only)."""
+    tv_rough: bool = False
+    """``tv_mean``/``tv_var`` are a rough stand-in, not the predictor's model: the opponent could
+    not constrain the plan (far ahead or passed, several opponents); calibration leaves the step out."""
     constraint_rows: np.ndarray
     """``(K N, 3)`` collision rows ``(q_y, q_x, q_t)`` for steps 1..N, one block per opponent."""
     case: str

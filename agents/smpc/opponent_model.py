@@ -2,14 +2,13 @@
 constraint generator (with its own pass-side memory).
 
 The agent holds one :class:`OpponentModel` per opponent (``config["opponents"]``); with one opponent
-this is the agent of the paper, exactly. Each control step :meth:`OpponentModel.track` turns the
-opponent's measurement into its state estimate and prediction over the horizon, and
-:meth:`OpponentModel.constraints_for` that prediction into collision rows (one per step).
+this is the agent of the paper, exactly. Each control step :meth:`OpponentModel.estimate` turns the
+opponent's measurement into its state estimate, the agent predicts every opponent at once
+(:func:`~agents.smpc.predictors.predict_together`), :meth:`OpponentModel.expected` adds what the
+predictor does not know, and :meth:`OpponentModel.constraints_for` turns it into collision rows.
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
 
 import numpy as np
 
@@ -20,6 +19,9 @@ from agents.smpc.gap_choice import OpponentGap
 from agents.smpc.options import SMPCOptions
 from agents.smpc.predictors import TVPrediction, TVPredictor, shift_longitudinally
 from agents.spec import ControllerSpec
+
+PASSED_MARGIN = 5.0
+"""[m] beyond the safety rectangle's front (at its uncertainty's least) an opponent counts as passed."""
 
 
 class OpponentModel:
@@ -115,29 +117,43 @@ class OpponentModel:
         self.told_noise_std = self.noise_std.copy()
         self.predictor.set_estimate_error(self.estimate_error_var())
 
-    def track(
-        self, measurement: np.ndarray, ev: np.ndarray, ev_plan: Callable[[], np.ndarray], horizon: int
-    ) -> tuple[np.ndarray, TVPrediction, np.ndarray]:
-        """``(estimate, prediction, variance)`` of the opponent from its measured ``[x, vx, y, vy]``.
-
-        The predictor observes the step (a GP adds a data point) and predicts over the horizon with
-        the EV inputs of ``ev_plan()``; on a circuit the TV is expected to brake for the corners
-        ahead; the variance adds the filter's propagated estimate error.
-        """
+    def estimate(self, measurement: np.ndarray, ev: np.ndarray) -> np.ndarray:
+        """The opponent's state estimate from its measured ``[x, vx, y, vy]``; the predictor observes
+        the step (a GP adds a data point)."""
         self._observe_noise(measurement)
         if self.tv_filter is not None:
             tv, _ = self.tv_filter.update(measurement)
         else:
             tv = measurement.copy()
         self.predictor.observe(ev, tv)
-        prediction = self.predictor.predict(tv, ev_plan())
-        if self.road.circuit:  # the TV brakes for the corners ahead: no prediction knows the track
+        return tv
+
+    def expected(
+        self, tv: np.ndarray, prediction: TVPrediction, horizon: int
+    ) -> tuple[TVPrediction, np.ndarray]:
+        """``(prediction, variance)`` the constraints use, from the estimate ``tv`` and the predictor's
+        prediction: on a circuit the TV is expected to brake for
+        the corners ahead (no predictor knows the track); the variance adds the filter's propagated
+        estimate error."""
+        if self.road.circuit:
             dx, dvx = self.road.brake_for_corners(tv, horizon, self.spec.dt)
             prediction = shift_longitudinally(prediction, dx, dvx)
         var = prediction.var
         if self.tv_filter is not None:
             var = var + self.tv_filter.propagate_variance(horizon)
-        return tv, prediction, var
+        return prediction, var
+
+    def may_constrain(self, tv: np.ndarray, ev: np.ndarray) -> bool:
+        """Can this opponent constrain this step's plan? No if it is beyond ``far_gap`` (case A) or
+        passed by more than a car length plus ``PASSED_MARGIN`` with the EV at least as fast: then
+        its collision rows are all zero and the gap choice leaves it out whatever the prediction,
+        which may be a rough one (:func:`~agents.smpc.predictors.predict_together`)."""
+        gen = self.constraints
+        gap = float(tv[0]) - float(ev[0])
+        if gap > gen.tuning.far_gap:
+            return False
+        ahead = -gap - gen.geometry.veh_length - gen.tuning.front_margin
+        return not (ahead > PASSED_MARGIN and float(ev[3]) >= float(tv[1]))
 
     def constraints_for(
         self,

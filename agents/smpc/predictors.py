@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -35,6 +36,9 @@ class TVPrediction:
     var: np.ndarray
     samples: np.ndarray | None = None
     """``(M, N+1, 4)`` sampled trajectories, for predictors that sample."""
+    rough: bool = False
+    """A stand-in for an opponent that could not constrain the plan (:meth:`TVPredictor.rough_prediction`),
+    not the predictor's own model: calibration leaves it out."""
 
 
 class TVPredictor(ABC):
@@ -64,6 +68,11 @@ class TVPredictor(ABC):
     def predict(self, tv_state: np.ndarray, ev_plan: np.ndarray) -> TVPrediction:
         """Prediction from ``tv_state``; ``ev_plan (N, 4)``: the EV's expected states at steps 0..N-1."""
 
+    def rough_prediction(self, tv_state: np.ndarray, ev_plan: np.ndarray) -> TVPrediction:
+        """A cheap prediction for an opponent that cannot constrain this step's plan (far ahead or
+        passed); the fixed predictors are cheap already and give their own."""
+        return self.predict(tv_state, ev_plan)
+
     def _cv_mean(self, tv_state: np.ndarray) -> np.ndarray:
         a, _ = tv_matrices(self.dt)
         out = [np.asarray(tv_state, dtype=float)]
@@ -83,7 +92,7 @@ def shift_longitudinally(prediction: TVPrediction, dx: np.ndarray, dvx: np.ndarr
         samples = samples.copy()
         samples[:, :, 0] += dx
         samples[:, :, 1] += dvx
-    return TVPrediction(mean=mean, var=prediction.var, samples=samples)
+    return TVPrediction(mean=mean, var=prediction.var, samples=samples, rough=prediction.rough)
 
 
 class ConstantVelocityPredictor(TVPredictor):
@@ -147,7 +156,7 @@ class GPPredictor(TVPredictor):
         require_torch()
 
         self.options = options
-        self._features = gp_features
+        self.features = gp_features
         self.prior = make_prior_mean(options.prior_mean, dt)
         self.initial_hyperparameters = hyperparameters or options.hyperparameters or shipped_hyperparameters()
         self.hyperparameters = self.initial_hyperparameters
@@ -188,7 +197,7 @@ class GPPredictor(TVPredictor):
         if self._previous is not None:
             ev_prev, tv_prev = self._previous
             residual = tv_state - tv_prev - self.prior(ev_prev, tv_prev)
-            self.gp.add(self._features(ev_prev, tv_prev), residual)
+            self.gp.add(self.features(ev_prev, tv_prev), residual)
         self._previous = (np.array(ev_state, dtype=float), np.array(tv_state, dtype=float))
         self._steps += 1
         if self.fit_every > 0 and self._steps % self.fit_every == 0 and self.gp.n >= 10:
@@ -205,24 +214,94 @@ class GPPredictor(TVPredictor):
         self.timings = {"gp_update": (time.perf_counter() - t0) * 1e3}
 
     def predict(self, tv_state: np.ndarray, ev_plan: np.ndarray) -> TVPrediction:
-        from agents.gp import sample_tv_trajectories, trajectory_statistics
+        from agents.gp import sample_tv_trajectories
 
         t0 = time.perf_counter()
-        if self.gp.n < self.options.warmup_points:
+        if self.warming_up:
             prediction = self.warmup.predict(tv_state, ev_plan)
             self.timings["sampling"] = (time.perf_counter() - t0) * 1e3
             return prediction
+        samples = sample_tv_trajectories(
+            self.gp, np.asarray(tv_state, float), ev_plan, self.draws(), self.prior, dt=self.dt,
+            method=self.sampler, rng=self.rng, features=self.features,
+        )  # fmt: skip
+        self.timings["sampling"] = (time.perf_counter() - t0) * 1e3
+        return sampled_prediction(samples)
+
+    @property
+    def samples_in_batch(self) -> bool:
+        """Past its warm-up, sampling with ``"batched"`` and predicting as this class does: its
+        sampling can share a pass with other opponents' (:func:`predict_together`)."""
+        return type(self).predict is GPPredictor.predict and self.sampler == "batched" and not self.warming_up
+
+    @property
+    def warming_up(self) -> bool:
+        """Too few points yet: the prediction is the warm-up model's (class doc)."""
+        return self.gp.n < self.options.warmup_points
+
+    def draws(self) -> np.ndarray:
+        """The standard normals ``(N, M, 4)`` of one prediction, from this predictor's generator."""
         eps = self.rng.standard_normal((self.horizon, self.n_samples, 4))
         if self.options.paired_draws:
             eps[..., 0] = eps[..., 1]  # dx with dvx, dy with dvy: one input u per axis (class doc)
             eps[..., 2] = eps[..., 3]
-        samples = sample_tv_trajectories(
-            self.gp, np.asarray(tv_state, float), ev_plan, eps, self.prior, dt=self.dt,
-            method=self.sampler, rng=self.rng, features=self._features,
+        return eps
+
+    def rough_prediction(self, tv_state: np.ndarray, ev_plan: np.ndarray) -> TVPrediction:
+        # The draws are still taken (about 20 µs): the generator is shared by the opponents, so
+        # whether this one is predicted roughly must not change the samples of the others.
+        if not self.warming_up:
+            self.draws()
+        self.timings["sampling"] = 0.0
+        return replace(self.warmup.predict(tv_state, ev_plan), rough=True)
+
+
+def sampled_prediction(samples: np.ndarray) -> TVPrediction:
+    """The prediction of sampled trajectories ``(M, N+1, 4)``: their mean and variance."""
+    from agents.gp import trajectory_statistics
+
+    mean, var, _ = trajectory_statistics(samples)
+    return TVPrediction(mean=mean, var=var, samples=samples)
+
+
+def predict_together(
+    predictors: Sequence[TVPredictor],
+    tv_states: Sequence[np.ndarray],
+    ev_plan: np.ndarray,
+    needed: Sequence[bool],
+) -> list[TVPrediction]:
+    """Every opponent's prediction; the ``needed`` ones in full, the others rough.
+
+    The GP predictors that sample with ``"batched"`` and hold the same number of points share one
+    sampling pass (:func:`~agents.gp.sampling.sample_many_tv_trajectories`: the same numbers as
+    one call each, at a fraction of the cost); every opponent takes its draws in opponent order,
+    as one call each would (a rough prediction too). Anything else predicts on its own.
+    A rough prediction (:meth:`TVPredictor.rough_prediction`) is for an opponent that cannot
+    constrain this step's plan (the caller's decision): a GP's warm-up model, no sampling.
+    """
+    out: list[TVPrediction | None] = [None] * len(predictors)
+    batch: dict[int, list[tuple[int, GPPredictor, np.ndarray]]] = {}  # by GP size: what is stacked
+    for i, (predictor, tv) in enumerate(zip(predictors, tv_states, strict=True)):
+        if not needed[i]:
+            out[i] = predictor.rough_prediction(tv, ev_plan)
+        elif isinstance(predictor, GPPredictor) and predictor.samples_in_batch:
+            batch.setdefault(predictor.gp.n, []).append((i, predictor, predictor.draws()))
+        else:
+            out[i] = predictor.predict(tv, ev_plan)
+    for group in batch.values():
+        from agents.gp.sampling import sample_many_tv_trajectories
+
+        t0 = time.perf_counter()
+        first = group[0][1]
+        samples = sample_many_tv_trajectories(
+            [p.gp for _, p, _ in group], np.array([tv_states[i] for i, _, _ in group], dtype=float), ev_plan,
+            np.stack([eps for _, _, eps in group]), first.prior, first.features,
         )  # fmt: skip
-        mean, var, _ = trajectory_statistics(samples)
-        self.timings["sampling"] = (time.perf_counter() - t0) * 1e3
-        return TVPrediction(mean=mean, var=var, samples=samples)
+        share = (time.perf_counter() - t0) * 1e3 / len(group)
+        for (i, p, _), opponent_samples in zip(group, samples, strict=True):
+            out[i] = sampled_prediction(opponent_samples)
+            p.timings["sampling"] = share
+    return [p for p in out if p is not None]
 
 
 def with_estimate_error(h: GPHyperparameters, var: np.ndarray) -> GPHyperparameters:

@@ -357,6 +357,7 @@ class OvertakeQP:
         stages: CircuitStages | None = None,
         min_violation: bool = False,
         speed_cap: np.ndarray | None = None,
+        iteration_cap: int | None = None,
     ) -> QPResult:
         """Solve about the current state ``xi0`` given the last applied input and ``(K N, 3)`` rows.
 
@@ -370,6 +371,8 @@ class OvertakeQP:
         when the hard problem has no solution). ``speed_cap (N,)``: the speed reference of
         ``xi_1..xi_N`` capped there (following a car: its speed, so that braking to it costs
         nothing; otherwise only slowing down in other ways would, e.g. swerving).
+        ``iteration_cap``: at most this many OSQP iterations (below the mode's own cap), for a solve
+        the caller expects to fail (:data:`~agents.smpc.recovery.RETRY_MAX_ITER`).
         """
         if self._solver is None:
             self.reset(xi0, u_prev)
@@ -415,6 +418,8 @@ class OvertakeQP:
         )
         several_hard = self.opponents > 1 and not self.soft_collision and not min_violation and stages is None
         max_iter = min(self.tuning.max_iter, SEVERAL_HARD_MAX_ITER) if several_hard else self.tuning.max_iter
+        if iteration_cap is not None:
+            max_iter = min(max_iter, int(iteration_cap))
         if max_iter != self._max_iter:
             self._solver.update_settings(max_iter=max_iter)
             self._max_iter = max_iter

@@ -182,9 +182,10 @@ def _field(diag: Diagnostics | Mapping[str, Any] | None, name: str) -> Any:
 
 
 def _prediction(diag: Diagnostics | Mapping[str, Any] | None) -> Prediction | None:
-    """``(mean (N+1, 2), std (N+1, 2), eta)`` of the TV position, if the agent predicts one."""
+    """``(mean (N+1, 2), std (N+1, 2), eta)`` of the TV position, if the agent predicts one (not for a
+    rough stand-in, ``tv_rough``: the opponent could not constrain the plan)."""
     mean, var, eta = _field(diag, "tv_mean"), _field(diag, "tv_var"), _field(diag, "eta")
-    if mean is None or var is None or eta is None:
+    if mean is None or var is None or eta is None or _field(diag, "tv_rough"):
         return None
     mean, var = np.asarray(mean, dtype=float), np.asarray(var, dtype=float)
     if mean.ndim != 2 or mean.shape[1] != 4 or var.shape != mean.shape or len(mean) < 2:

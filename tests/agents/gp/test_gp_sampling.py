@@ -9,6 +9,7 @@ from agents.gp import (
     sample_tv_trajectories,
     trajectory_statistics,
 )
+from agents.gp.sampling import sample_many_tv_trajectories
 
 A_CV = np.array([[1.0, 0.2, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.2], [0, 0, 0, 1]])
 
@@ -151,3 +152,45 @@ def test_argument_validation(trained_gp):
         sample_tv_trajectories(gp, tv, plan[:2], eps)
     with pytest.raises(ValueError):
         sample_tv_trajectories(gp, tv[:3], plan, eps)
+
+
+def test_several_opponents_sample_in_one_pass_exactly_as_one_by_one(hyper, helpers):
+    # Three GPs on different data (other TV paths, so other centres and factors): the stacked
+    # pass must give each opponent's own samples, not a mix of the others' data.
+    gps, tvs = [], []
+    for seed in range(3):
+        X, Y, ev, tv = helpers.make_transitions(50, seed=seed)
+        gp = OnlineGP(hyper, capacity=40)
+        for x, y in zip(X + 5.0 * seed, Y * (1 + seed), strict=True):
+            gp.add(x, y)
+        gps.append(gp)
+        tvs.append(tv + np.array([10.0 * seed, 0.0, seed - 1.0, 0.0]))
+    N, M = 6, 5
+    eps = np.random.default_rng(4).standard_normal((3, N, M, 4))
+    plan = helpers.ev_plan_from(ev, N)
+    prior = prior_mean("constant_velocity", helpers.DT)
+    together = sample_many_tv_trajectories(gps, np.array(tvs), plan, eps, prior)
+    one_by_one = np.stack(
+        [sample_tv_trajectories(g, t, plan, e, prior) for g, t, e in zip(gps, tvs, eps, strict=True)]
+    )
+    assert together.shape == (3, M, N + 1, 4)
+    np.testing.assert_allclose(together, one_by_one, rtol=0, atol=1e-12)
+    assert np.abs(together[0] - together[1]).max() > 1.0  # the opponents really differ
+    # one opponent: the very same call, bit for bit
+    np.testing.assert_array_equal(
+        sample_many_tv_trajectories(gps[:1], np.array(tvs[:1]), plan, eps[:1], prior)[0], one_by_one[0]
+    )
+
+
+def test_several_opponents_need_gps_of_one_size(trained_gp, helpers):
+    gp, ev, tv = trained_gp
+    small = OnlineGP(gp.hyperparameters, capacity=40)
+    small.add(gp.X[0], gp.Y[0])
+    eps = np.zeros((2, 3, 4, 4))
+    plan = helpers.ev_plan_from(ev, 3)
+    with pytest.raises(ValueError, match="same number of points"):
+        sample_many_tv_trajectories(
+            [gp, small], np.stack([tv, tv]), plan, eps, prior_mean("zero", helpers.DT)
+        )
+    with pytest.raises(ValueError, match=r"tv0 must be \(2, 4\)"):
+        sample_many_tv_trajectories([gp, gp], tv, plan, eps, prior_mean("zero", helpers.DT))

@@ -109,12 +109,12 @@ def test_crashing_agent_is_an_error_record(monkeypatch):
     assert ok.outcome != "error"
 
 
-def _pred(mean_xy, std_xy, eta):
+def _pred(mean_xy, std_xy, eta, rough=False):
     mean = np.zeros((len(mean_xy), 4))
     var = np.zeros((len(mean_xy), 4))
     mean[:, [0, 2]] = mean_xy
     var[:, [0, 2]] = np.square(std_xy)
-    return _prediction({"tv_mean": mean, "tv_var": var, "eta": eta})
+    return _prediction({"tv_mean": mean, "tv_var": var, "eta": eta, "tv_rough": rough})
 
 
 def test_coverage_counts_inside_outside_skip_and_censoring():
@@ -133,6 +133,8 @@ def test_coverage_counts_inside_outside_skip_and_censoring():
     assert coverage_counts(preds, truth) == [[2, 2], [0, 1]]
     assert coverage_counts([_pred(mean, deterministic, eta)], truth) is None
     assert coverage_counts([None, None], truth) is None
+    # a rough stand-in (an opponent that could not constrain the plan) is not the model: left out
+    assert _pred(mean, std, eta, rough=True) is None
 
 
 def test_coverage_uses_the_beta_ellipse():

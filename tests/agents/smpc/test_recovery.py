@@ -11,7 +11,7 @@ from agents.smpc.constraints import ConstraintGeometry, ConstraintTuning, safety
 from agents.smpc.fallback import BRAKING_MARGIN, behind_within_reach, braking_progress
 from agents.smpc.gap_choice import OpponentGap, follow_instead
 from agents.smpc.qp import OvertakeQP, QPTuning, VehicleLimits
-from agents.smpc.recovery import FALLBACKS, follow_speed
+from agents.smpc.recovery import FALLBACKS, RETRY_MAX_ITER, follow_speed
 from agents.spec import ControllerSpec
 from experiments.benchmark.families import get_family
 
@@ -126,3 +126,26 @@ def test_a_blocker_closing_the_gap_ahead_is_followed_not_rammed_on_a_stale_plan(
     assert counters["qp_failures"] == sum(v for k, v in counters.items() if k.startswith("fallback_"))
     assert {d.fallback for d in episode.diagnostics} <= set(FALLBACKS)
     env.close()
+
+
+def test_the_solve_after_a_recovery_gets_few_iterations_on_the_straight_road_only():
+    qp = OvertakeQP(QPTuning(horizon=10, soft_collision=False), VehicleLimits(), opponents=3)
+    xi0 = np.array([0.0, 0.0, 0.0, 60.0])
+    qp.reset(xi0)
+    rows = np.zeros((30, 3))
+    rows[:10] = (-1.0, 0.0, 1.5)  # d_k >= 1.5: needs more than a handful of iterations
+    assert qp.solve(xi0, np.zeros(2), rows).solved
+    capped = qp.solve(xi0 + [0.0, 0.0, 0.0, 1.0], np.zeros(2), rows, iteration_cap=2)
+    assert not capped.solved and capped.iterations <= 2
+    made = []
+    for family in ("train", "circuit_train"):
+        env = get_family(family).make_env()
+        env.reset(seed=0)
+        made.append(agents.make("gp_smpc", env))
+    straight, circuit = made
+    for agent in made:
+        agent.reset(seed=0)
+        assert agent._retry_cap() is None  # the previous step applied its plan
+        agent._last_fallback = "follow"
+    assert straight._retry_cap() == RETRY_MAX_ITER
+    assert circuit._retry_cap() is None  # there a solve after a recovery needs up to 9800 iterations

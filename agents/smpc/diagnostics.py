@@ -31,6 +31,12 @@ class SMPCDiagnostics(Diagnostics):
     """``(N+1, 4)`` predicted TV variance used for tightening (incl. the filter's)."""
     tv_samples: np.ndarray | None = None
     """``(M, N+1, 4)`` sampled TV trajectories (GP only)."""
+    opponent_means: np.ndarray | None = None
+    """Several opponents: ``(K, N+1, 4)`` every opponent's predicted mean (``tv_mean`` is the first's)."""
+    opponent_vars: np.ndarray | None = None
+    """Several opponents: ``(K, N+1, 4)`` every opponent's variance used for tightening."""
+    opponent_rough: tuple[bool, ...] = ()
+    """Several opponents: per opponent, whether its prediction is a rough stand-in (``tv_rough``)."""
     tv_rough: bool = False
     """``tv_mean``/``tv_var`` are a rough stand-in, not the predictor's model: the opponent could
     not constrain the plan (far ahead or passed, several opponents); calibration leaves the step out."""

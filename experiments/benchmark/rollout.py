@@ -27,12 +27,16 @@ loop) and measures, on the *true* states of ``info``:
   ``beta`` under the Gaussian prediction). Entries with ``σx_k = 0`` or ``σy_k = 0`` are skipped
   (a deterministic prediction has no region). ``coverage[k-1] = [covered, total]``; None for
   agents without such predictions. Predictions whose horizon runs past the episode's end are
-  censored (only the steps within it count). All steps count, at the agent's own ``beta``;
+  censored (only the steps within it count). All steps count, at the agent's own ``beta``.
+  Several opponents: every opponent's prediction (``opponent_means`` / ``opponent_vars``) against
+  its own true path, the counts summed; a rough stand-in (``opponent_rough``: an opponent that
+  could not constrain the plan) is left out;
 * ``calibration``: the SPEC §8 calibration table (:mod:`experiments.benchmark.calibration`):
   per ``k = 1..N`` ``[n, out_0.9, out_0.95, out_0.99, sum z_x², sum z_y²]`` over the steps whose
   GP holds >= 20 points (an agent whose ``gp_size`` is 0 at every step has no GP: all its steps
   count) — the share outside the ``β``-ellipse for ``β`` in 0.9, 0.95, 0.99 and the per-axis
-  RMS of ``z = (true - μ) / σ``. None exactly when ``coverage`` is None;
+  RMS of ``z = (true - μ) / σ``; several opponents pooled as for ``coverage``. None exactly when
+  ``coverage`` is None;
 * ``collision_rows``: ``soft`` or ``hard``, the agent's ``soft_collision`` option (MPC agents);
   None for agents without collision rows.
 
@@ -54,7 +58,7 @@ import numpy as np
 
 from agents.base import Agent, Diagnostics
 from agents.episode import Episode, Step, run_episode
-from experiments.benchmark.calibration import CALIBRATION_BETAS, calibration_counts, squared_z
+from experiments.benchmark.calibration import CALIBRATION_BETAS, calibration_counts, pool_tables, squared_z
 from experiments.benchmark.families import Family, get_family
 from gp_overtake_env.geometry import ev_pose, rectangle_clearance, tv_pose
 
@@ -193,6 +197,20 @@ def _prediction(diag: Diagnostics | Mapping[str, Any] | None) -> Prediction | No
     return mean[:, [0, 2]].copy(), np.sqrt(np.maximum(var[:, [0, 2]], 0.0)), float(eta)
 
 
+def _opponent_predictions(diag: Diagnostics | Mapping[str, Any] | None) -> list[Prediction | None]:
+    """Every opponent's :func:`_prediction`, in opponent order (several opponents: the agent's
+    ``opponent_means`` / ``opponent_vars``); otherwise the one of ``tv_mean``."""
+    means, variances = _field(diag, "opponent_means"), _field(diag, "opponent_vars")
+    if means is None or variances is None:
+        return [_prediction(diag)]
+    rough = tuple(_field(diag, "opponent_rough") or ())
+    eta = _field(diag, "eta")
+    return [
+        _prediction({"tv_mean": mean, "tv_var": var, "eta": eta, "tv_rough": i < len(rough) and rough[i]})
+        for i, (mean, var) in enumerate(zip(means, variances, strict=True))
+    ]
+
+
 def stack_predictions(
     predictions: list[Prediction | None],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -281,7 +299,8 @@ class StepLog:
         self.max_slack: float | None = None
         self.gp_ms: list[float] = []
         self.qp_ms: list[float] = []
-        self.predictions: list[Prediction | None] = []
+        self.predictions: list[list[Prediction | None]] = []
+        """Per step, every opponent's prediction (:func:`_opponent_predictions`)."""
         self.gp_sizes: list[int | None] = []
         self.beta: float | None = None
         self.last: Diagnostics | None = None
@@ -293,7 +312,7 @@ class StepLog:
             self.gp_ms.append(float(timings.get("gp_update", 0.0)) + float(timings.get("sampling", 0.0)))
         if "qp" in timings:
             self.qp_ms.append(float(timings["qp"]))
-        self.predictions.append(_prediction(diag))
+        self.predictions.append(_opponent_predictions(diag))
         self.gp_sizes.append(_gp_size(diag))
         slack = _field(diag, "slack")
         if slack is not None and np.any(np.isfinite(slack)):  # NaN: the QP was not solved
@@ -340,9 +359,23 @@ def fill_record(record: EpisodeRecord, episode: Episode, log: StepLog, length: f
     record.qp_ms_median = _median(log.qp_ms)
     record.total_reward = episode.total_reward
     record.beta = log.beta
-    record.coverage = coverage_counts(log.predictions, episode.tv_states)
+    # Every opponent the agent predicts, each against its own true path, pooled (one opponent: it)
+    opponents = (
+        episode.opponent_states if episode.opponent_states is not None else episode.tv_states[:, None, :]
+    )
+    predicted = min((len(p) for p in log.predictions), default=0)
+    per_opponent = [
+        ([p[i] for p in log.predictions], opponents[:, i]) for i in range(min(predicted, opponents.shape[1]))
+    ]
+    coverage = pool_tables(coverage_counts(preds, truth) for preds, truth in per_opponent)
+    record.coverage = None if coverage is None else coverage.astype(np.int64).tolist()
     if record.coverage is not None:
-        record.calibration = calibration_record(log.predictions, log.gp_sizes, episode.tv_states)
+        tables = [calibration_record(preds, log.gp_sizes, truth) for preds, truth in per_opponent]
+        pooled = pool_tables(tables)
+        n_counts = 1 + len(CALIBRATION_BETAS)
+        record.calibration = None if pooled is None else [
+            [*(int(v) for v in row[:n_counts]), *(float(v) for v in row[n_counts:])] for row in pooled
+        ]  # fmt: skip
     record.max_slack = log.max_slack
     record.near_miss = episode.outcome != "collision" and record.min_clearance < NEAR_MISS_CLEARANCE
     record.planned_violation = log.max_slack is not None and log.max_slack > PLANNED_VIOLATION_SLACK

@@ -268,3 +268,29 @@ def test_traffic_families_measure_every_opponent():
     assert record.min_clearance == pytest.approx(min_clearance(episode, 5.0, 2.0))
     error = record_episode("ppo", None, "train", 3)
     assert error.outcome == "error" and "races at most 1 opponent" in error.error
+
+
+def test_with_several_opponents_every_opponent_is_calibrated_against_its_own_path():
+    # smpc_fixed predicts every opponent from the first step (no GP warm-up), so every opponent
+    # not predicted roughly has entries; the record pools them, each against its own true path.
+    family = get_family("train")
+    env = family.make_env()
+    agent = agents.make("smpc_fixed", env)
+    per_step = []
+    episode = run_episode(env, agent, 5, callback=lambda step: per_step.append(step.diagnostics))
+    truth = episode.opponent_states
+    assert truth is not None and truth.shape[1] == 3
+    expected = np.zeros((10, 2), dtype=np.int64)
+    for i in range(3):
+        preds = [
+            _prediction({"tv_mean": d.opponent_means[i], "tv_var": d.opponent_vars[i], "eta": d.eta,
+                         "tv_rough": d.opponent_rough[i]})
+            for d in per_step
+        ]  # fmt: skip
+        counts = coverage_counts(preds, truth[:, i])
+        assert counts is not None, f"opponent {i} has no calibration entries"
+        expected += np.array(counts)
+    first_only = np.array(coverage_counts([_prediction(d) for d in per_step], episode.tv_states))
+    rec = record_episode("smpc_fixed", {}, family, 5)
+    assert rec.coverage == expected.tolist()
+    assert np.array(rec.coverage)[:, 1].sum() > first_only[:, 1].sum()  # more than the first opponent

@@ -34,7 +34,7 @@ Each control step (:meth:`SMPCAgent.act`):
    brake-and-hold-lane input itself (:meth:`~agents.smpc.recovery.PlanRecovery._fallback`).
    Every recovery and fallback is counted (``fallback_<how>``, :data:`~agents.smpc.recovery.FALLBACKS`).
    On the straight road the first solve after such a step gets at most
-   :data:`~agents.smpc.recovery.RETRY_MAX_ITER` OSQP iterations: it usually fails again.
+   ``retry_max_iter`` OSQP iterations (:class:`~agents.smpc.qp_settings.QPTuning`): it usually fails again.
 """
 
 from __future__ import annotations

@@ -37,10 +37,6 @@ from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
 from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPTuning, VehicleLimits
 from agents.smpc.sparsity import SparsityPattern
 
-SEVERAL_HARD_MAX_ITER = 2500
-"""OSQP's iteration cap for hard rows against several opponents on the straight road (below
-``max_iter``): such a solve that converges takes at most ~700 iterations (measured, 504 solves of
-``train``), while an infeasible one OSQP does not certify runs to the cap (10 000: 75 ms)."""
 MIN_VIOLATION_PENALTY = 1e4
 """Linear slack cost [per m and step] of a ``min_violation`` solve: far above any multiplier the
 cost can produce, so the plan gives up everything else before a centimetre of clearance."""
@@ -372,7 +368,7 @@ class OvertakeQP:
         ``xi_1..xi_N`` capped there (following a car: its speed, so that braking to it costs
         nothing; otherwise only slowing down in other ways would, e.g. swerving).
         ``iteration_cap``: at most this many OSQP iterations (below the mode's own cap), for a solve
-        the caller expects to fail (:data:`~agents.smpc.recovery.RETRY_MAX_ITER`).
+        the caller expects to fail (``QPTuning.retry_max_iter``).
         """
         if self._solver is None:
             self.reset(xi0, u_prev)
@@ -417,7 +413,11 @@ class OvertakeQP:
             u=hi,
         )
         several_hard = self.opponents > 1 and not self.soft_collision and not min_violation and stages is None
-        max_iter = min(self.tuning.max_iter, SEVERAL_HARD_MAX_ITER) if several_hard else self.tuning.max_iter
+        max_iter = (
+            min(self.tuning.max_iter, self.tuning.several_hard_max_iter)
+            if several_hard
+            else self.tuning.max_iter
+        )
         if iteration_cap is not None:
             max_iter = min(max_iter, int(iteration_cap))
         if max_iter != self._max_iter:

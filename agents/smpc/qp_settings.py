@@ -31,6 +31,19 @@ class QPTuning:
     eps_abs: float = 1e-6
     eps_rel: float = 1e-6
     max_iter: int = 10000
+    several_hard_max_iter: int = 2500
+    """OSQP's iteration cap (at most ``max_iter``) for hard rows against several opponents on the
+    straight road: such a solve that converges takes at most ~700 iterations (measured, 504 solves
+    of ``train``), while an infeasible one OSQP does not certify ran to ``max_iter`` (75 ms). Not on
+    circuits, where converging solves need up to 8800."""
+    retry_max_iter: int = 600
+    """OSQP's iteration cap for the first solve after a step that recovered (several opponents,
+    hard rows, the straight road; :meth:`~agents.smpc.recovery.PlanRecovery._retry_cap`): most such
+    solves fail again (measured on 40 ``train`` and ``mixed_traffic`` episodes: 1188 of them, 280
+    solved) and ran to ``several_hard_max_iter`` (20 ms each), while those that solve take 100
+    iterations at the median, 350 at p90. One that would need more is tried again on the next
+    step, after one more step of recovery. Not on circuits: there a solve after a recovery needs
+    600 iterations at the median, up to 9800."""
     polish: bool = True
     road_margin: float = 0.01
     """The QP keeps the EV's centre ``road_margin`` [m] inside the env's off-road limit: the
@@ -45,6 +58,8 @@ class QPTuning:
         check_real("eps_abs", self.eps_abs, low=0.0, low_open=True, high=1.0)
         check_real("eps_rel", self.eps_rel, low=0.0, low_open=True, high=1.0)
         check_int("max_iter", self.max_iter, low=1)
+        check_int("several_hard_max_iter", self.several_hard_max_iter, low=1)
+        check_int("retry_max_iter", self.retry_max_iter, low=1)
         check_bool("polish", self.polish)
         check_real("road_margin", self.road_margin, low=0.0, high=1.0)
 

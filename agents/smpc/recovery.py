@@ -8,7 +8,7 @@
 * :meth:`~PlanRecovery._fallback` — nothing solved: the paper's shifted plan, a relaxed re-solve,
   or braking and holding the lane;
 * :meth:`~PlanRecovery._retry_cap` — the step after a recovery gives the plan's QP
-  :data:`RETRY_MAX_ITER` iterations (it fails again more often than not).
+  ``QPTuning.retry_max_iter`` iterations (it fails again more often than not).
 
 Every recovery and fallback is counted in ``counters`` (``qp_failures`` and ``fallback_<how>``).
 """
@@ -41,13 +41,6 @@ from agents.spec import ControllerSpec
 
 FALLBACKS = ("none", "shifted_plan", "safe", "follow", "brake", "least_violation")
 """What a control step applied: the plan (``none``) or how it recovered (module doc)."""
-RETRY_MAX_ITER = 600
-"""OSQP's iteration cap for the first solve after a step that recovered (several opponents, hard
-rows, the straight road): most such solves fail again (measured on 40 ``train`` and
-``mixed_traffic`` episodes: 1188 of them, 280 solved) and ran to :data:`~agents.smpc.qp.SEVERAL_HARD_MAX_ITER`
-(20 ms each), while those that solve take 100 iterations at the median, 350 at p90. One that
-would need more is tried again on the next step, after one more step of recovery. Not on
-circuits: there a solve after a recovery needs 600 iterations at the median, up to 9800."""
 REACH_MARGIN = 10.0
 """[m] Several opponents: an opponent's rows count once the plan comes this close to its rectangle's rear."""
 
@@ -104,10 +97,10 @@ class PlanRecovery:
         return self.options.qp.horizon
 
     def _retry_cap(self) -> int | None:
-        """:data:`RETRY_MAX_ITER` for the plan's QP when the previous step did not apply its own plan
+        """``QPTuning.retry_max_iter`` for the plan's QP when the previous step did not apply its own plan
         (several opponents, the straight road); else ``None`` (the mode's cap)."""
         if len(self.opponent_models) > 1 and not self.road.circuit and self._last_fallback != "none":
-            return RETRY_MAX_ITER
+            return self.options.qp.retry_max_iter
         return None
 
     def _recover(

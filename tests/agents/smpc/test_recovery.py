@@ -11,7 +11,7 @@ from agents.smpc.constraints import ConstraintGeometry, ConstraintTuning, safety
 from agents.smpc.fallback import BRAKING_MARGIN, behind_within_reach, braking_progress
 from agents.smpc.gap_choice import OpponentGap, follow_instead
 from agents.smpc.qp import OvertakeQP, QPTuning, VehicleLimits
-from agents.smpc.recovery import FALLBACKS, RETRY_MAX_ITER, follow_speed
+from agents.smpc.recovery import FALLBACKS, follow_speed
 from agents.spec import ControllerSpec
 from experiments.benchmark.families import get_family
 
@@ -147,5 +147,13 @@ def test_the_solve_after_a_recovery_gets_few_iterations_on_the_straight_road_onl
         agent.reset(seed=0)
         assert agent._retry_cap() is None  # the previous step applied its plan
         agent._last_fallback = "follow"
-    assert straight._retry_cap() == RETRY_MAX_ITER
+    assert straight._retry_cap() == QPTuning().retry_max_iter == 600
     assert circuit._retry_cap() is None  # there a solve after a recovery needs up to 9800 iterations
+
+
+def test_the_iteration_caps_are_validated_options():
+    env = get_family("train").make_env()
+    agent = agents.make("gp_smpc", env, retry_max_iter=10_000, several_hard_max_iter=3000)
+    assert agent.options.qp.retry_max_iter == 10_000 and agent.options.qp.several_hard_max_iter == 3000
+    with pytest.raises(ValueError, match="retry_max_iter"):
+        agents.make("gp_smpc", env, retry_max_iter=0)

@@ -1,7 +1,8 @@
 """A corpus of recorded closed-loop episodes for fitting and replaying the GP opponent model.
 
 :func:`record_corpus` runs an agent (default ``gp_smpc``) on families and seeds and keeps, per
-control step, what the TV predictor was given (the EV state and TV estimate it observed, the EV
+control step and per opponent (one :class:`RecordedEpisode` each, :func:`record_opponents`), what
+its TV predictor was given (the EV state and TV estimate it observed, the EV
 plan it predicted along, the extra variance of the state estimate that the agent added) and the
 TRUE TV states. From a corpus:
 
@@ -46,6 +47,8 @@ class RecordedEpisode:
     tv_true: np.ndarray
     """``(T+1, 4)`` true TV states after 0..T steps."""
     gp_hyperparameters: Any = None
+    opponent: int = 0
+    """Which opponent of the episode (several opponents: one recorded episode each)."""
 
 
 class _RecordingPredictor(TVPredictor):
@@ -82,7 +85,15 @@ class _RecordingPredictor(TVPredictor):
 
 
 def record_episode(family: str, seed: int, agent_name: str = "gp_smpc", **options: Any) -> RecordedEpisode:
-    """Run one closed-loop episode and record the predictor's stream (see the module doc)."""
+    """Run one closed-loop episode and record the (first) predictor's stream (see the module doc)."""
+    return record_opponents(family, seed, agent_name, **options)[0]
+
+
+def record_opponents(
+    family: str, seed: int, agent_name: str = "gp_smpc", **options: Any
+) -> list[RecordedEpisode]:
+    """Run one closed-loop episode and record every opponent's predictor stream, in opponent order
+    (one :class:`RecordedEpisode` each, ``opponent`` its index; one opponent: one entry)."""
     import agents
     from agents.episode import run_episode
     from experiments.benchmark.families import get_family
@@ -92,25 +103,45 @@ def record_episode(family: str, seed: int, agent_name: str = "gp_smpc", **option
         agent = agents.make(agent_name, env, **options)
         if not isinstance(agent, SMPCAgent):
             raise TypeError(f"{agent_name!r} has no TV predictor to record (an MPC agent is needed)")
-        diag_var: list[np.ndarray] = []
-        # The agent builds its predictor once per env spec (a circuit family draws the track per
-        # episode): reset to the episode first, so the recorder put in its place stays for it.
+        # The agent builds its predictors once per env spec (a circuit family draws the track per
+        # episode): reset to the episode first, so the recorders put in their place stay for it.
         env.reset(seed=seed)
         agent.reset(seed)
-        rec = _RecordingPredictor(agent.predictor)
-        agent.predictor = rec
+        models = agent.opponent_models
+        recorders = [_RecordingPredictor(model.predictor) for model in models]
+        for model, rec in zip(models, recorders, strict=True):
+            model.predictor = rec
+        diag_var: list[np.ndarray] = []
         episode = run_episode(
-            env, agent, seed, callback=lambda step: diag_var.append(_tv_var(step.diagnostics))
+            env, agent, seed, callback=lambda step: diag_var.append(_tv_vars(step.diagnostics))
         )
-        if agent.predictor is not rec:
-            raise RuntimeError("the agent rebuilt its predictor during the episode; nothing was recorded")
-        return RecordedEpisode(
-            family=family, seed=int(seed), ev=np.array(rec.ev), tv_estimate=np.array(rec.tv),
-            ev_plan=np.array(rec.plans), extra_var=np.array(diag_var) - np.array(rec.pred_var),
-            tv_true=np.asarray(episode.tv_states, dtype=float),
-        )  # fmt: skip
+        if any(model.predictor is not rec for model, rec in zip(models, recorders, strict=True)):
+            raise RuntimeError("the agent rebuilt its predictors during the episode; nothing was recorded")
+        truth = episode.opponent_states if episode.opponent_states is not None else episode.tv_states[:, None]
+        variances = np.array(diag_var)  # (T, K, N+1, 4)
+        return [
+            RecordedEpisode(
+                family=family,
+                seed=int(seed),
+                ev=np.array(rec.ev),
+                tv_estimate=np.array(rec.tv),
+                ev_plan=np.array(rec.plans),
+                extra_var=variances[:, i] - np.array(rec.pred_var),
+                tv_true=np.asarray(truth[:, i], dtype=float),
+                opponent=i,
+            )  # fmt: skip
+            for i, rec in enumerate(recorders)
+        ]
     finally:
         env.close()
+
+
+def _tv_vars(diagnostics: Any) -> np.ndarray:
+    """``(K, N+1, 4)`` every opponent's variance the agent used (one opponent: ``tv_var``)."""
+    several = getattr(diagnostics, "opponent_vars", None)
+    if several is not None:
+        return np.asarray(several, dtype=float)
+    return _tv_var(diagnostics)[None]
 
 
 def _tv_var(diagnostics: Any) -> np.ndarray:
@@ -121,11 +152,11 @@ def record_corpus(
     families: Sequence[str], seeds: Iterable[int] | Callable[[str], Iterable[int]], agent_name: str = "gp_smpc",
     **options: Any,
 ) -> list[RecordedEpisode]:  # fmt: skip
-    """Record every ``(family, seed)``; ``seeds`` may depend on the family."""
+    """Record every ``(family, seed)``, every opponent of it; ``seeds`` may depend on the family."""
     out = []
     for family in families:
         for seed in seeds(family) if callable(seeds) else seeds:
-            out.append(record_episode(family, int(seed), agent_name, **options))
+            out.extend(record_opponents(family, int(seed), agent_name, **options))
     return out
 
 
@@ -134,6 +165,7 @@ def save_corpus(path: Path, corpus: Sequence[RecordedEpisode]) -> None:
     arrays: dict[str, np.ndarray] = {
         "families": np.array([e.family for e in corpus]),
         "seeds": np.array([e.seed for e in corpus]),
+        "opponents": np.array([e.opponent for e in corpus]),
     }
     for i, e in enumerate(corpus):
         for name in ("ev", "tv_estimate", "ev_plan", "extra_var", "tv_true"):
@@ -143,10 +175,12 @@ def save_corpus(path: Path, corpus: Sequence[RecordedEpisode]) -> None:
 
 def load_corpus(path: Path) -> list[RecordedEpisode]:
     with np.load(path) as data:
+        opponents = data["opponents"] if "opponents" in data else np.zeros(len(data["seeds"]), dtype=int)
         return [
             RecordedEpisode(
                 family=str(f),
                 seed=int(s),
+                opponent=int(opponents[i]),
                 **{
                     name: data[f"e{i}_{name}"]
                     for name in ("ev", "tv_estimate", "ev_plan", "extra_var", "tv_true")

@@ -55,3 +55,23 @@ def test_fit_writes_a_loadable_card_with_its_training_record(recorded, tmp_path)
     # The B u structure: position variances are (dt/2)^2 the velocity ones.
     np.testing.assert_allclose(h.signal_var[[0, 2]], 0.01 * h.signal_var[[1, 3]])
     np.testing.assert_allclose(h.noise_var / h.signal_var, (h.noise_var / h.signal_var)[0])
+
+
+def test_every_opponent_of_a_traffic_episode_is_recorded_against_its_own_path(tmp_path):
+    """Several opponents: one recorded stream each (what its predictor observed), with its own true
+    path. (The opponents share the agent's generator, so a stream alone does not replay its samples.)"""
+    from experiments.gp_corpus import record_opponents
+
+    streams = record_opponents("train", 21)
+    assert [e.opponent for e in streams] == [0, 1, 2]
+    path = tmp_path / "corpus.npz"
+    save_corpus(path, streams)
+    loaded = load_corpus(path)
+    for i, stream in enumerate(loaded):
+        assert stream.opponent == i and len(stream.tv_true) == len(stream.ev) + 1
+        # noise-free: the estimate each predictor observed is that opponent's true state
+        np.testing.assert_array_equal(stream.tv_estimate, stream.tv_true[:-1])
+        np.testing.assert_array_equal(stream.ev, loaded[0].ev)
+    assert np.abs(loaded[0].tv_true[:, 0] - loaded[1].tv_true[:, 0]).min() > 5.0  # other cars
+    first = record_episode("train", 21)
+    np.testing.assert_array_equal(first.tv_true, streams[0].tv_true)

@@ -288,9 +288,9 @@ def predict_together(
             batch.setdefault(predictor.gp.n, []).append((i, predictor, predictor.draws()))
         else:
             out[i] = predictor.predict(tv, ev_plan)
-    for group in batch.values():
+    if batch:  # torch only when some GP samples (mpc and smpc_fixed run without it)
         from agents.gp.sampling import sample_many_tv_trajectories
-
+    for group in batch.values():
         t0 = time.perf_counter()
         first = group[0][1]
         samples = sample_many_tv_trajectories(

@@ -262,6 +262,11 @@ def calibration_record(
     table = calibration_counts(
         means, stds, np.asarray(tv_true, dtype=float)[:, [0, 2]], sizes if sizes.any() else None
     )
+    return _as_record_table(table)
+
+
+def _as_record_table(table: np.ndarray) -> list[list[float]]:
+    """A calibration table as the record stores it: the counts as integers, the z sums as floats."""
     n_counts = 1 + len(CALIBRATION_BETAS)
     return [[*(int(v) for v in row[:n_counts]), *(float(v) for v in row[n_counts:])] for row in table]
 
@@ -370,12 +375,8 @@ def fill_record(record: EpisodeRecord, episode: Episode, log: StepLog, length: f
     coverage = pool_tables(coverage_counts(preds, truth) for preds, truth in per_opponent)
     record.coverage = None if coverage is None else coverage.astype(np.int64).tolist()
     if record.coverage is not None:
-        tables = [calibration_record(preds, log.gp_sizes, truth) for preds, truth in per_opponent]
-        pooled = pool_tables(tables)
-        n_counts = 1 + len(CALIBRATION_BETAS)
-        record.calibration = None if pooled is None else [
-            [*(int(v) for v in row[:n_counts]), *(float(v) for v in row[n_counts:])] for row in pooled
-        ]  # fmt: skip
+        pooled = pool_tables(calibration_record(preds, log.gp_sizes, truth) for preds, truth in per_opponent)
+        record.calibration = None if pooled is None else _as_record_table(pooled)
     record.max_slack = log.max_slack
     record.near_miss = episode.outcome != "collision" and record.min_clearance < NEAR_MISS_CLEARANCE
     record.planned_violation = log.max_slack is not None and log.max_slack > PLANNED_VIOLATION_SLACK

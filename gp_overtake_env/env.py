@@ -330,7 +330,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
             s, d, phi, v = ev_advance(*ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
         else:
             s, d, phi, v = ev_advance_frenet(
-                *ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r, road.kappa
+                *ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r, road.track.kappa_at
             )
         ev = self._ev = (s, d, wrap_angle(phi), v)
         tvs = self._tvs = tuple(

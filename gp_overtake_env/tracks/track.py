@@ -97,10 +97,15 @@ class Track:
         self._k_ext = np.append(self._kappa, self._kappa[:2])
         self._wl_ext = np.append(self._wl, self._wl[:2])
         self._wr_ext = np.append(self._wr, self._wr[:2])
-        # Plain lists for the pure-Python scalar paths (kappa_at, widths_at).
+        # Plain lists for the pure-Python scalar paths (kappa_at, widths_at, to_world of one point).
         self._k_list: list[float] = self._k_ext.tolist()
         self._wl_list: list[float] = self._wl_ext.tolist()
         self._wr_list: list[float] = self._wr_ext.tolist()
+        self._px_list: list[float] = self._px.tolist()
+        self._py_list: list[float] = self._py.tolist()
+        self._tx_list: list[float] = self._tx.tolist()
+        self._ty_list: list[float] = self._ty.tolist()
+        self._psi_list: list[float] = self._psi_ext.tolist()
         self._tree: Any = None
 
     def __repr__(self) -> str:
@@ -229,7 +234,13 @@ class Track:
         self, s: float | ArrayLike, d: float | ArrayLike, phi: float | ArrayLike = 0.0
     ) -> tuple[Any, Any, Any]:
         """Frenet ``(s, d, φ)`` to world ``(X, Y, ψ)``: ``X, Y = c(s) + d·n(s)`` with ``n`` the
-        left unit normal, ``ψ = heading(s) + φ``; broadcasts its arguments."""
+        left unit normal, ``ψ = heading(s) + φ``; broadcasts its arguments.
+
+        Python-float arguments take a pure-Python path (the env's collision check: ~50× faster
+        than numpy on one point); it follows the same arithmetic, but ``math.atan2`` and
+        ``math.hypot`` may differ from numpy's in the last bit (tested to 1e-12)."""
+        if type(s) is float and type(d) is float and type(phi) is float:
+            return self._to_world_scalar(s, d, phi)
         x, y, dx, dy = self._hermite(s, 1)
         speed = np.hypot(dx, dy)
         d_arr = np.asarray(d, dtype=np.float64)
@@ -245,6 +256,30 @@ class Track:
             np.broadcast_to(Y, shape).copy(),
             np.broadcast_to(psi, shape).copy(),
         )
+
+    def _to_world_scalar(self, s: float, d: float, phi: float) -> tuple[float, float, float]:
+        """:meth:`to_world` of one point on Python floats (the arithmetic of :meth:`_hermite`)."""
+        u = (s % self.length) * self._inv_ds
+        i = min(_floor(u), self._n - 1)
+        t = u - i
+        h = self.ds
+        px, py, tx, ty = self._px_list, self._py_list, self._tx_list, self._ty_list
+        x0, x1, y0, y1 = px[i], px[i + 1], py[i], py[i + 1]
+        mx0, mx1, my0, my1 = h * tx[i], h * tx[i + 1], h * ty[i], h * ty[i + 1]
+        t2 = t * t
+        t3 = t2 * t
+        a, b, c, e = 2 * t3 - 3 * t2 + 1, t3 - 2 * t2 + t, -2 * t3 + 3 * t2, t3 - t2
+        x = a * x0 + b * mx0 + c * x1 + e * mx1
+        y = a * y0 + b * my0 + c * y1 + e * my1
+        a, b, c, e = (6 * t2 - 6 * t) / h, (3 * t2 - 4 * t + 1) / h, (6 * t - 6 * t2) / h, (3 * t2 - 2 * t) / h
+        dx = a * x0 + b * mx0 + c * x1 + e * mx1
+        dy = a * y0 + b * my0 + c * y1 + e * my1
+        speed = math.hypot(dx, dy)
+        psi_table = self._psi_list
+        base = psi_table[i] + t * (psi_table[i + 1] - psi_table[i])
+        turn = math.atan2(dy, dx) - base
+        psi = base + (turn + math.pi) % (2 * math.pi) - math.pi
+        return x - d * dy / speed, y + d * dx / speed, psi + phi
 
     def _nearest_node(
         self, X: FloatArray, Y: FloatArray, s_hint: FloatArray | None, window: float

@@ -199,3 +199,16 @@ def test_scalar_inputs_give_floats():
     assert all(isinstance(v, float) for v in (X, Y, psi))
     X, Y, psi = track.to_world(np.array([5.0, 6.0]), 1.0)
     assert X.shape == Y.shape == psi.shape == (2,)
+
+
+@pytest.mark.parametrize("name", ["Monza", "Spa", "Suzuka"])
+def test_one_point_to_world_matches_the_vectorised_one(name):
+    """The env's collision check converts single points on a pure-Python path; it must agree with
+    the numpy one (including before the start line and after a lap, and at the nodes)."""
+    track = tracks.load(name)
+    rng = np.random.default_rng(3)
+    s = np.concatenate([rng.uniform(-20.0, 2.5 * track.length, 300), track.s_grid[:50], [track.length]])
+    d, phi = rng.uniform(-8.0, 8.0, s.size), rng.uniform(-3.0, 3.0, s.size)
+    X, Y, psi = track.to_world(s, d, phi)
+    one = np.array([track.to_world(a, b, c) for a, b, c in zip(s.tolist(), d.tolist(), phi.tolist(), strict=True)])
+    np.testing.assert_allclose(one, np.column_stack([X, Y, psi]), rtol=0, atol=1e-10)

@@ -8,7 +8,9 @@ group              class                                 names
 =================  ====================================  =======================================
 ``qp``             :class:`~agents.smpc.qp.QPTuning`      horizon, soft_collision, slack_*, eps_*,
                                                          max_iter, several_hard_max_iter,
-                                                         retry_max_iter, polish, road_margin
+                                                         retry_max_iter, exact_rescue,
+                                                         rescue_after, rescue_max_iter, polish,
+                                                         road_margin
 ``constraints``    :class:`~agents.smpc.constraints.      beta, tighten, eps_safe, c_a, far_gap,
                    ConstraintTuning`                     front_margin, c_sd, slope_margin, …
 ``estimator``      :class:`EstimatorOptions`             state_estimator, filter_accel_std,

@@ -33,9 +33,13 @@ import osqp
 import scipy.sparse as sp
 
 from agents.smpc.circuit_stages import CircuitStages
+from agents.smpc.exact_qp import EXACT_SOLVER, solve_exactly
 from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
 from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPTuning, VehicleLimits
 from agents.smpc.sparsity import SparsityPattern
+
+_UNFINISHED = (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+"""OSQP stopped at its iteration cap (not a certificate of anything): the exact solver may take over."""
 
 MIN_VIOLATION_PENALTY = 1e4
 """Linear slack cost [per m and step] of a ``min_violation`` solve: far above any multiplier the
@@ -89,6 +93,7 @@ class OvertakeQP:
         self._solver: osqp.OSQP | None = None
         self._setup_point: tuple[np.ndarray, np.ndarray] | None = None
         self.solve_count = 0
+        self.rescue_count = 0
 
     # --- indices ---------------------------------------------------------------------------
     def ix(self, k: int) -> int:
@@ -122,6 +127,7 @@ class OvertakeQP:
         for k in range(1, n + 1):
             p[self.ie(k), self.ie(k)] = max(self.tuning.slack_quadratic, 1e-6) * 2.0
         self.p_matrix = sp.triu(sp.csc_matrix(p), format="csc")
+        self._hessian = p  # dense and full, for the exact second solve (agents.smpc.exact_qp)
         ref = np.array([0.0, *self.limits.reference])
         self._q_state = -2.0 * (q @ ref)
         self._s_matrix = s
@@ -406,18 +412,17 @@ class OvertakeQP:
         lo, hi = self._bounds(model, u_prev, rows, road, stages, min_violation)
         if self._solver is None:
             raise RuntimeError("OvertakeQP.solve before reset(): OSQP is set up in reset")
-        self._solver.update(
-            q=self._linear_cost(u_prev, stages, min_violation, speed_cap),
-            Ax=self._constraint_values(model, rows, stages),
-            l=lo,
-            u=hi,
+        q, a_values = (
+            self._linear_cost(u_prev, stages, min_violation, speed_cap),
+            self._constraint_values(model, rows, stages),
         )
+        self._solver.update(q=q, Ax=a_values, l=lo, u=hi)
+        tuning = self.tuning
         several_hard = self.opponents > 1 and not self.soft_collision and not min_violation and stages is None
-        max_iter = (
-            min(self.tuning.max_iter, self.tuning.several_hard_max_iter)
-            if several_hard
-            else self.tuning.max_iter
-        )
+        max_iter = min(tuning.max_iter, tuning.several_hard_max_iter) if several_hard else tuning.max_iter
+        rescue = tuning.exact_rescue if tuning.exact_rescue is not None else stages is not None
+        if rescue:
+            max_iter = min(max_iter, tuning.rescue_after)
         if iteration_cap is not None:
             max_iter = min(max_iter, int(iteration_cap))
         if max_iter != self._max_iter:
@@ -425,13 +430,20 @@ class OvertakeQP:
             self._max_iter = max_iter
         res = self._solver.solve(raise_error=False)
         self.solve_count += 1
-        status = str(res.info.status)
-        solved = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED and res.x is not None
-        if solved and not np.all(np.isfinite(res.x)):
+        status, iterations, z = str(res.info.status), int(res.info.iter), res.x
+        solved = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED and z is not None
+        if solved and not np.all(np.isfinite(z)):
             solved, status = False, "non-finite solution"
+        if not solved and rescue and res.info.status_val in _UNFINISHED:
+            a = self.a_matrix.copy()
+            a.data = a_values
+            exact = solve_exactly(self._hessian, q, a, lo, hi, tuning.rescue_max_iter)
+            solved, status, z = exact.solved, f"{exact.status} ({EXACT_SOLVER}, after {status})", exact.x
+            iterations += exact.iterations
+            self.rescue_count += 1
         if not solved:
-            return QPResult(solved=False, status=status, iterations=int(res.info.iter))
-        z = res.x
+            return QPResult(solved=False, status=status, iterations=iterations)
+        objective = float(res.info.obj_val) if z is res.x else float(0.5 * z @ self._hessian @ z + q @ z)
         n = self.tuning.horizon
         inputs = z[self.n_x : self.n_x + self.n_u].reshape(n, NU)
         # The box rows hold the inputs only to OSQP's tolerance: clip the tiny violations.
@@ -443,5 +455,5 @@ class OvertakeQP:
         slack = np.maximum(z[self.n_x + self.n_u :], 0.0)
         return QPResult(
             solved=True, status=status, inputs=inputs, states=states, slack=slack,
-            iterations=int(res.info.iter), objective=float(res.info.obj_val),
+            iterations=iterations, objective=objective,
         )  # fmt: skip

@@ -44,6 +44,20 @@ class QPTuning:
     iterations at the median, 350 at p90. One that would need more is tried again on the next
     step, after one more step of recovery. Not on circuits: there a solve after a recovery needs
     600 iterations at the median, up to 9800."""
+    exact_rescue: bool | None = None
+    """Hand a solve OSQP leaves unfinished after ``rescue_after`` iterations (its cap reached, or
+    "solved inaccurate") to DAQP's exact active-set method (:mod:`agents.smpc.exact_qp`); a
+    certificate of infeasibility from OSQP stands. None (default): on circuits only. There such
+    solves come in runs: measured on 15 ``circuit`` episodes (seeds 500–514, GP-SMPC), 26 of 713
+    solves ran to 10 000 iterations (70–80 ms each) and 11 of them still failed; DAQP solves each
+    in under 80 active-set iterations (~1 ms). With the rescue after 400 iterations every solve
+    of those episodes was solved and the step's p99 fell from 83 to 35 ms (same VM). The straight
+    road keeps the paper's OSQP alone, bit for bit."""
+    rescue_after: int = 400
+    """OSQP's iteration cap where ``exact_rescue`` applies: a circuit solve that converges takes
+    100 iterations at the median and ~400 at p90 (same episodes; 1000 gave a p99 of 39 ms)."""
+    rescue_max_iter: int = 2000
+    """DAQP's iteration limit (active-set changes) for the exact solve."""
     polish: bool = True
     road_margin: float = 0.01
     """The QP keeps the EV's centre ``road_margin`` [m] inside the env's off-road limit: the
@@ -60,6 +74,10 @@ class QPTuning:
         check_int("max_iter", self.max_iter, low=1)
         check_int("several_hard_max_iter", self.several_hard_max_iter, low=1)
         check_int("retry_max_iter", self.retry_max_iter, low=1)
+        if self.exact_rescue is not None:
+            check_bool("exact_rescue", self.exact_rescue)
+        check_int("rescue_after", self.rescue_after, low=1)
+        check_int("rescue_max_iter", self.rescue_max_iter, low=1)
         check_bool("polish", self.polish)
         check_real("road_margin", self.road_margin, low=0.0, high=1.0)
 

@@ -271,7 +271,12 @@ class Track:
         a, b, c, e = 2 * t3 - 3 * t2 + 1, t3 - 2 * t2 + t, -2 * t3 + 3 * t2, t3 - t2
         x = a * x0 + b * mx0 + c * x1 + e * mx1
         y = a * y0 + b * my0 + c * y1 + e * my1
-        a, b, c, e = (6 * t2 - 6 * t) / h, (3 * t2 - 4 * t + 1) / h, (6 * t - 6 * t2) / h, (3 * t2 - 2 * t) / h
+        a, b, c, e = (
+            (6 * t2 - 6 * t) / h,
+            (3 * t2 - 4 * t + 1) / h,
+            (6 * t - 6 * t2) / h,
+            (3 * t2 - 2 * t) / h,
+        )
         dx = a * x0 + b * mx0 + c * x1 + e * mx1
         dy = a * y0 + b * my0 + c * y1 + e * my1
         speed = math.hypot(dx, dy)

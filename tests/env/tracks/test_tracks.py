@@ -210,5 +210,7 @@ def test_one_point_to_world_matches_the_vectorised_one(name):
     s = np.concatenate([rng.uniform(-20.0, 2.5 * track.length, 300), track.s_grid[:50], [track.length]])
     d, phi = rng.uniform(-8.0, 8.0, s.size), rng.uniform(-3.0, 3.0, s.size)
     X, Y, psi = track.to_world(s, d, phi)
-    one = np.array([track.to_world(a, b, c) for a, b, c in zip(s.tolist(), d.tolist(), phi.tolist(), strict=True)])
+    one = np.array(
+        [track.to_world(a, b, c) for a, b, c in zip(s.tolist(), d.tolist(), phi.tolist(), strict=True)]
+    )
     np.testing.assert_allclose(one, np.column_stack([X, Y, psi]), rtol=0, atol=1e-10)

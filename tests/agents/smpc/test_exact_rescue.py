@@ -104,3 +104,11 @@ def test_bad_rescue_options_are_refused(name, value):
     env = gym.make("Overtake-v0", scenario="paper")
     with pytest.raises(agents.AgentOptionError, match=name):
         agents.make("gp_smpc", env, **{name: value})
+
+
+def test_several_opponents_on_the_straight_road_are_rescued():
+    qp = OvertakeQP(QPTuning(rescue_after=1), opponents=3)
+    xi0 = np.array([0.0, 1.5, 0.0, 50.0])
+    qp.reset(xi0)
+    result = qp.solve(xi0, np.zeros(2), np.zeros((3 * N, 3)))
+    assert result.solved and "daqp" in result.status and qp.rescue_count == 1

@@ -129,7 +129,10 @@ def test_a_blocker_closing_the_gap_ahead_is_followed_not_rammed_on_a_stale_plan(
 
 
 def test_the_solve_after_a_recovery_gets_few_iterations_on_the_straight_road_only():
-    qp = OvertakeQP(QPTuning(horizon=10, soft_collision=False), VehicleLimits(), opponents=3)
+    # Without the exact rescue (which would finish the capped solve: test_exact_rescue.py).
+    qp = OvertakeQP(
+        QPTuning(horizon=10, soft_collision=False, exact_rescue=False), VehicleLimits(), opponents=3
+    )
     xi0 = np.array([0.0, 0.0, 0.0, 60.0])
     qp.reset(xi0)
     rows = np.zeros((30, 3))

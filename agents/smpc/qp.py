@@ -420,11 +420,7 @@ class OvertakeQP:
         tuning = self.tuning
         several_hard = self.opponents > 1 and not self.soft_collision and not min_violation and stages is None
         max_iter = min(tuning.max_iter, tuning.several_hard_max_iter) if several_hard else tuning.max_iter
-        rescue = (
-            tuning.exact_rescue
-            if tuning.exact_rescue is not None
-            else stages is not None or self.opponents > 1
-        )
+        rescue = tuning.exact_rescue if tuning.exact_rescue is not None else stages is not None
         if rescue:
             max_iter = min(max_iter, tuning.rescue_after)
         if iteration_cap is not None:

@@ -43,20 +43,21 @@ class QPTuning:
     solved) and ran to ``several_hard_max_iter`` (20 ms each), while those that solve take 100
     iterations at the median, 350 at p90. One that would need more is tried again on the next
     step, after one more step of recovery. Not on circuits: there a solve after a recovery needs
-    600 iterations at the median, up to 9800. Where ``exact_rescue`` applies (by default with
-    several opponents) its ``rescue_after`` comes first."""
+    600 iterations at the median, up to 9800. Where ``exact_rescue`` applies its ``rescue_after``
+    comes first."""
     exact_rescue: bool | None = None
     """Hand a solve OSQP leaves unfinished after ``rescue_after`` iterations (its cap reached, or
     "solved inaccurate") to DAQP's exact active-set method (:mod:`agents.smpc.exact_qp`); a
-    certificate of infeasibility from OSQP stands. None (default): on circuits and against several
-    opponents; one opponent on the straight road (the paper's scenario) keeps OSQP alone, bit for
-    bit. Measured on 15 ``circuit`` episodes (seeds 500–514, GP-SMPC): 26 of 713 solves ran to
-    10 000 iterations (70–80 ms each) and 11 of them still failed; DAQP solves each in under 80
-    active-set iterations (~1 ms). With the rescue after 400 iterations every solve of those
-    episodes was solved and the step's p99 fell from 83 to 35 ms (same VM). Against three
-    opponents (``train``/``mixed_traffic``, 80 episodes of benchmark seed 1): step median / p95
-    17.1 / 31.6 → 13.7 / 22.2 ms, 71 → 73 overtaken, 6 → 5 collisions (OSQP's uncertified
-    infeasible solves are certified by DAQP instead of running to ``several_hard_max_iter``)."""
+    certificate of infeasibility from OSQP stands. None (default): on circuits only; the straight
+    road keeps the paper's OSQP alone, bit for bit. Measured on 15 ``circuit`` episodes (seeds
+    500–514, GP-SMPC): 26 of 713 solves ran to 10 000 iterations (70–80 ms each) and 11 of them
+    still failed; DAQP solves each in under 80 active-set iterations (~1 ms). With the rescue
+    after 400 iterations every solve of those episodes was solved and the step's p99 fell from 83
+    to 35 ms (same VM). Not by default against several opponents on the straight road: there it
+    is faster (80 ``train``/``mixed_traffic`` episodes of benchmark seed 1: step median / p95 17.1
+    / 31.6 → 13.7 / 22.2 ms) but it solves hard problems OSQP gave up on, whose tight plans the
+    recovery would have replaced: GP-SMPC's collisions 6 → 5 there, 2 → 2 on seed 0, but 3 → 8 on
+    seed 2 (120 episodes; README, traffic)."""
     rescue_after: int = 400
     """OSQP's iteration cap where ``exact_rescue`` applies: a circuit solve that converges takes
     100 iterations at the median and ~400 at p90 (same episodes; 1000 gave a p99 of 39 ms)."""

@@ -106,9 +106,10 @@ def test_bad_rescue_options_are_refused(name, value):
         agents.make("gp_smpc", env, **{name: value})
 
 
-def test_several_opponents_on_the_straight_road_are_rescued():
-    qp = OvertakeQP(QPTuning(rescue_after=1), opponents=3)
+def test_several_opponents_on_the_straight_road_are_rescued_only_when_asked():
     xi0 = np.array([0.0, 1.5, 0.0, 50.0])
-    qp.reset(xi0)
-    result = qp.solve(xi0, np.zeros(2), np.zeros((3 * N, 3)))
-    assert result.solved and "daqp" in result.status and qp.rescue_count == 1
+    for asked in (None, True):
+        qp = OvertakeQP(QPTuning(max_iter=1, exact_rescue=asked), opponents=3)
+        qp.reset(xi0)
+        result = qp.solve(xi0, np.zeros(2), np.zeros((3 * N, 3)))
+        assert result.solved == bool(asked) and qp.rescue_count == int(bool(asked))

@@ -21,10 +21,15 @@ from dataclasses import dataclass
 
 import daqp
 import numpy as np
+import osqp
 import scipy.sparse as sp
 
 EXACT_SOLVER = "daqp"
 """Named in the status of a solve it finished (``"solved (daqp, after maximum iterations reached)"``)."""
+
+UNFINISHED = (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+"""OSQP statuses of a solve stopped at its iteration cap (not a certificate of anything): the
+exact solver may take over."""
 
 _EQUALITY = 5
 """DAQP's ``sense`` flag of an equality row."""
@@ -55,9 +60,21 @@ def dense_hessian(p_upper: sp.spmatrix) -> np.ndarray:
 
 
 def solve_exactly(
-    hessian: np.ndarray, q: np.ndarray, a: sp.csc_matrix, lo: np.ndarray, hi: np.ndarray, iteration_limit: int
+    hessian: np.ndarray,
+    q: np.ndarray,
+    a: sp.csc_matrix | tuple[sp.csc_matrix, np.ndarray],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    iteration_limit: int,
 ) -> ExactSolution:
-    """Solve the QP with DAQP; ``status`` is ``"solved"``, ``"primal infeasible"`` or DAQP's flag."""
+    """Solve the QP with DAQP; ``status`` is ``"solved"``, ``"primal infeasible"`` or DAQP's flag.
+
+    ``a``: the constraint matrix, or ``(pattern, values)`` as OSQP holds it (``values`` in the
+    order of ``pattern.data``, as for ``OSQP.update(Ax=...)``)."""
+    if isinstance(a, tuple):
+        pattern, values = a
+        a = pattern.copy()
+        a.data = np.asarray(values, dtype=float)
     a_dense = np.ascontiguousarray(a.toarray())
     lower = np.clip(lo, -_INFINITY, _INFINITY)
     upper = np.clip(hi, -_INFINITY, _INFINITY)

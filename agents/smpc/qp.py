@@ -20,7 +20,9 @@ is fixed, with every entry that can ever be non-zero stored explicitly (an entry
 at one linearisation, e.g. ``-v sin(phi)`` at ``phi = 0``, must not vanish from the pattern,
 or ``update(Ax=...)`` would write into the wrong slots). Every solve is warm-started and its
 status checked: only ``solved`` returns an input; anything else is reported as a failure and
-the caller decides the fallback.
+the caller decides the fallback. On circuits (``QPTuning.exact_rescue``) a solve OSQP leaves
+unfinished at ``rescue_after`` iterations is solved again exactly by DAQP
+(:mod:`agents.smpc.exact_qp`); OSQP's warm start is then its own last iterate, not DAQP's answer.
 """
 
 from __future__ import annotations
@@ -33,13 +35,10 @@ import osqp
 import scipy.sparse as sp
 
 from agents.smpc.circuit_stages import CircuitStages
-from agents.smpc.exact_qp import EXACT_SOLVER, solve_exactly
+from agents.smpc.exact_qp import EXACT_SOLVER, UNFINISHED, solve_exactly
 from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
 from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPTuning, VehicleLimits
 from agents.smpc.sparsity import SparsityPattern
-
-_UNFINISHED = (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-"""OSQP stopped at its iteration cap (not a certificate of anything): the exact solver may take over."""
 
 MIN_VIOLATION_PENALTY = 1e4
 """Linear slack cost [per m and step] of a ``min_violation`` solve: far above any multiplier the
@@ -434,10 +433,8 @@ class OvertakeQP:
         solved = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED and z is not None
         if solved and not np.all(np.isfinite(z)):
             solved, status = False, "non-finite solution"
-        if not solved and rescue and res.info.status_val in _UNFINISHED:
-            a = self.a_matrix.copy()
-            a.data = a_values
-            exact = solve_exactly(self._hessian, q, a, lo, hi, tuning.rescue_max_iter)
+        if not solved and rescue and res.info.status_val in UNFINISHED:
+            exact = solve_exactly(self._hessian, q, (self.a_matrix, a_values), lo, hi, tuning.rescue_max_iter)
             solved, status, z = exact.solved, f"{exact.status} ({EXACT_SOLVER}, after {status})", exact.x
             iterations += exact.iterations
             self.rescue_count += 1

@@ -20,9 +20,8 @@ is fixed, with every entry that can ever be non-zero stored explicitly (an entry
 at one linearisation, e.g. ``-v sin(phi)`` at ``phi = 0``, must not vanish from the pattern,
 or ``update(Ax=...)`` would write into the wrong slots). Every solve is warm-started and its
 status checked: only ``solved`` returns an input; anything else is reported as a failure and
-the caller decides the fallback. On circuits (``QPTuning.exact_rescue``) a solve OSQP leaves
-unfinished at ``rescue_after`` iterations is solved again exactly by DAQP
-(:mod:`agents.smpc.exact_qp`); OSQP's warm start is then its own last iterate, not DAQP's answer.
+the caller decides the fallback. On circuits a solve OSQP leaves unfinished is solved again exactly
+by DAQP (``QPTuning.exact_rescue``, :mod:`agents.smpc.exact_qp`; OSQP keeps its own warm start).
 """
 
 from __future__ import annotations
@@ -418,12 +417,7 @@ class OvertakeQP:
         self._solver.update(q=q, Ax=a_values, l=lo, u=hi)
         tuning = self.tuning
         several_hard = self.opponents > 1 and not self.soft_collision and not min_violation and stages is None
-        max_iter = min(tuning.max_iter, tuning.several_hard_max_iter) if several_hard else tuning.max_iter
-        rescue = tuning.exact_rescue if tuning.exact_rescue is not None else stages is not None
-        if rescue:
-            max_iter = min(max_iter, tuning.rescue_after)
-        if iteration_cap is not None:
-            max_iter = min(max_iter, int(iteration_cap))
+        max_iter, rescue = tuning.solve_limits(several_hard, stages is not None, iteration_cap)
         if max_iter != self._max_iter:
             self._solver.update_settings(max_iter=max_iter)
             self._max_iter = max_iter

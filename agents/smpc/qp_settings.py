@@ -68,6 +68,18 @@ class QPTuning:
     """The QP keeps the EV's centre ``road_margin`` [m] inside the env's off-road limit: the
     solver's tolerance and the linearisation error would otherwise put it micrometres outside."""
 
+    def solve_limits(self, several_hard: bool, on_circuit: bool, cap: int | None) -> tuple[int, bool]:
+        """``(OSQP's iteration cap, whether the exact rescue applies)`` for one solve: hard rows
+        against several opponents on the straight road (``several_hard``), on a circuit or not,
+        and the caller's own ``cap`` (``retry_max_iter`` after a recovery) if any."""
+        max_iter = min(self.max_iter, self.several_hard_max_iter) if several_hard else self.max_iter
+        rescue = self.exact_rescue if self.exact_rescue is not None else on_circuit
+        if rescue:
+            max_iter = min(max_iter, self.rescue_after)
+        if cap is not None:
+            max_iter = min(max_iter, int(cap))
+        return max_iter, rescue
+
     def __post_init__(self) -> None:
         check_int("horizon", self.horizon, low=1, high=MAX_HORIZON)
         if self.soft_collision is not None:

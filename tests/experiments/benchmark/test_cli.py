@@ -280,6 +280,10 @@ def test_retry_errors_reruns_only_the_error_episodes(tmp_path, capsys, monkeypat
     assert [json.loads(line)["outcome"] for line in _lines(out / "episodes.jsonl")].count("error") == 0
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _sigint_run(tmp_path, backend):
     """Start a 2-worker sweep in a subprocess, Ctrl-C it (its process group) after 3 episodes."""
     psutil = pytest.importorskip("psutil")
@@ -297,6 +301,9 @@ def _sigint_run(tmp_path, backend):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        # As in a terminal: Ctrl-C's SIGINT at its default. A test run started in the background of
+        # a non-interactive shell (`make test &`) has SIGINT ignored, and a child inherits that.
+        preexec_fn=_default_sigint,
     )
     journal = out / "episodes.jsonl"
     deadline = time.monotonic() + 120

@@ -272,20 +272,23 @@ def predict_together(
 ) -> list[TVPrediction]:
     """Every opponent's prediction; the ``needed`` ones in full, the others rough.
 
-    The GP predictors that sample with ``"batched"`` and hold the same number of points share one
-    sampling pass (:func:`~agents.gp.sampling.sample_many_tv_trajectories`: the same numbers as
+    The GP predictors that sample with ``"batched"`` and hold the same number of points in the same
+    output groups share one sampling pass (:func:`~agents.gp.sampling.sample_many_tv_trajectories`: the same numbers as
     one call each, at a fraction of the cost); every opponent takes its draws in opponent order,
     as one call each would (a rough prediction too). Anything else predicts on its own.
     A rough prediction (:meth:`TVPredictor.rough_prediction`) is for an opponent that cannot
     constrain this step's plan (the caller's decision): a GP's warm-up model, no sampling.
     """
     out: list[TVPrediction | None] = [None] * len(predictors)
-    batch: dict[int, list[tuple[int, GPPredictor, np.ndarray]]] = {}  # by GP size: what is stacked
+    # Stacked together: GPs of one size and one output grouping (a fit can split the groups).
+    batch: dict[tuple[int, int], list[tuple[int, GPPredictor, np.ndarray]]] = {}
     for i, (predictor, tv) in enumerate(zip(predictors, tv_states, strict=True)):
         if not needed[i]:
             out[i] = predictor.rough_prediction(tv, ev_plan)
         elif isinstance(predictor, GPPredictor) and predictor.samples_in_batch:
-            batch.setdefault(predictor.gp.n, []).append((i, predictor, predictor.draws()))
+            batch.setdefault((predictor.gp.n, predictor.gp.groups), []).append(
+                (i, predictor, predictor.draws())
+            )
         else:
             out[i] = predictor.predict(tv, ev_plan)
     if batch:  # torch only when some GP samples (mpc and smpc_fixed run without it)

@@ -7,6 +7,7 @@ import numpy as np
 
 import agents
 import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
+from agents.gp.kernels import GPHyperparameters
 from agents.smpc.options import GPOptions
 from agents.smpc.predictors import GPPredictor, predict_together
 
@@ -66,3 +67,22 @@ def test_only_opponents_far_ahead_or_well_passed_are_predicted_roughly():
     assert model.may_constrain(np.array([98.0, 45.0, 3.0, 0.0]), ev)  # alongside
     assert not model.may_constrain(np.array([80.0, 45.0, 0.0, 0.0]), ev)  # 20 m behind, slower
     assert model.may_constrain(np.array([80.0, 65.0, 0.0, 0.0]), ev)  # behind but faster: it may come back
+
+
+def test_opponents_whose_gps_group_their_outputs_differently_are_sampled_apart():
+    # Output-specific lengthscales (e.g. after a fit) split one GP into 4 groups of one output:
+    # it cannot share the stacked pass with GPs of one group, and must still predict as on its own.
+    def split(predictors: list[GPPredictor]) -> list[GPPredictor]:
+        h = predictors[1].gp.hyperparameters
+        lengthscales = np.array(h.lengthscales, dtype=float)
+        lengthscales[0] *= 1.5
+        predictors[1].gp.set_hyperparameters(GPHyperparameters(lengthscales, h.signal_var, h.noise_var))
+        return predictors
+
+    one_by_one = split(_predictors(seed=11))
+    assert [p.gp.groups for p in one_by_one] == [1, 4, 1]
+    tvs, plan = _inputs(one_by_one)
+    expected = [p.predict(tv, plan) for p, tv in zip(one_by_one, tvs, strict=True)]
+    together = predict_together(split(_predictors(seed=11)), tvs, plan, [True, True, True])
+    for got, want in zip(together, expected, strict=True):
+        np.testing.assert_allclose(got.samples, want.samples, rtol=0, atol=1e-12)

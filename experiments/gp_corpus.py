@@ -141,11 +141,7 @@ def _tv_vars(diagnostics: Any) -> np.ndarray:
     several = getattr(diagnostics, "opponent_vars", None)
     if several is not None:
         return np.asarray(several, dtype=float)
-    return _tv_var(diagnostics)[None]
-
-
-def _tv_var(diagnostics: Any) -> np.ndarray:
-    return np.asarray(diagnostics.tv_var, dtype=float)
+    return np.asarray(diagnostics.tv_var, dtype=float)[None]
 
 
 def record_corpus(

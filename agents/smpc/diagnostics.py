@@ -36,7 +36,7 @@ class SMPCDiagnostics(Diagnostics):
     opponent_vars: np.ndarray | None = None
     """Several opponents: ``(K, N+1, 4)`` every opponent's variance used for tightening."""
     opponent_rough: tuple[bool, ...] = ()
-    """Several opponents: per opponent, whether its prediction is a rough stand-in (``tv_rough``)."""
+    """Per opponent, whether its prediction is a rough stand-in (``tv_rough``; only with several)."""
     tv_rough: bool = False
     """``tv_mean``/``tv_var`` are a rough stand-in, not the predictor's model: the opponent could
     not constrain the plan (far ahead or passed, several opponents); calibration leaves the step out."""

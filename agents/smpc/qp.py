@@ -34,7 +34,7 @@ import osqp
 import scipy.sparse as sp
 
 from agents.smpc.circuit_stages import CircuitStages
-from agents.smpc.exact_qp import EXACT_SOLVER, UNFINISHED, solve_exactly
+from agents.smpc.exact_qp import EXACT_SOLVER, UNFINISHED, dense_hessian, solve_exactly
 from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
 from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPTuning, VehicleLimits
 from agents.smpc.sparsity import SparsityPattern
@@ -125,7 +125,7 @@ class OvertakeQP:
         for k in range(1, n + 1):
             p[self.ie(k), self.ie(k)] = max(self.tuning.slack_quadratic, 1e-6) * 2.0
         self.p_matrix = sp.triu(sp.csc_matrix(p), format="csc")
-        self._hessian = p  # dense and full, for the exact second solve (agents.smpc.exact_qp)
+        self._hessian = dense_hessian(self.p_matrix)  # what OSQP solves, dense, for the exact second solve
         ref = np.array([0.0, *self.limits.reference])
         self._q_state = -2.0 * (q @ ref)
         self._s_matrix = s

@@ -238,7 +238,7 @@ class Track:
 
         Python-float arguments take a pure-Python path (the env's collision check: ~50× faster
         than numpy on one point); it follows the same arithmetic, but ``math.atan2`` and
-        ``math.hypot`` may differ from numpy's in the last bit (tested to 1e-12)."""
+        ``math.hypot`` may differ from numpy's in the last bit (tested to 1e-10)."""
         if type(s) is float and type(d) is float and type(phi) is float:
             return self._to_world_scalar(s, d, phi)
         x, y, dx, dy = self._hermite(s, 1)

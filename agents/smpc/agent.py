@@ -18,7 +18,7 @@ Each control step (:meth:`SMPCAgent.act`):
    gets the warm-up model's rough prediction instead of samples;
 3. the constraint generator turns the TV mean and variance into one half-plane per step
    (cases A-F, tightened by ``beta``), :mod:`agents.smpc.constraints`; with several opponents the
-   pass sides are chosen together (:mod:`agents.smpc.gap_choice`). Follow rows (case F: stay
+   pass sides are chosen together (:mod:`agents.smpc.gap_choice`), as is the one opponent's on a circuit. Follow rows (case F: stay
    behind it) ask no more than holding today's gap or the hardest braking, and while there are
    any the speed reference is the followed car's predicted speed
    (:func:`~agents.smpc.recovery.follow_speed`);
@@ -101,6 +101,8 @@ class SMPCAgent(PlanRecovery, Agent):
             ),
             opponents=spec.opponent_count,
         )  # fmt: skip
+        chosen = opt.constraints.gap_choice
+        self._uses_gap_choice = (spec.opponent_count > 1 or self.road.circuit) if chosen is None else chosen
         # One estimator, predictor and constraint generator per opponent (one: the paper's agent).
         self.opponent_models = [
             OpponentModel(opt, spec, self._make_predictor(spec), self.road)
@@ -272,11 +274,11 @@ class SMPCAgent(PlanRecovery, Agent):
     def _gap_choice(
         self, ev: np.ndarray, ev_expected: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]]
     ) -> list[str | None]:
-        """Each opponent's pass side, chosen together (:mod:`agents.smpc.gap_choice`); with one
-        opponent ``[None]``: its generator decides, as in the paper."""
+        """Each opponent's pass side, chosen together (:mod:`agents.smpc.gap_choice`), or ``[None, ...]``
+        where the option ``gap_choice`` resolves to off: each generator decides, as in the paper."""
         self._mattering: list[tuple[int, OpponentGap]] = []
-        if len(tracked) == 1:
-            return [None]
+        if not self._uses_gap_choice:
+            return [None] * len(tracked)
         models = self.opponent_models
         found = [
             (i, model.gap(ev, p, var, ev_expected))

@@ -100,11 +100,18 @@ class ConstraintTuning:
     """Steps after a side switch during which the side is kept (no flip-flopping on a noisy prediction)."""
     side_memory: bool = True
     """Keep the chosen pass side until it is blocked (False: re-decide every step)."""
+    gap_choice: bool | None = None
+    """Choose the pass sides with :mod:`agents.smpc.gap_choice` (the opponents' predicted drift, the
+    road's room, a fall-back behind the first). ``None``: with several opponents, and with one on a
+    circuit; one opponent on the straight road keeps the paper's rule (its generator decides, bit
+    for bit). ``False``: the generators decide whatever the race."""
 
     def __post_init__(self) -> None:
         check_real("beta", self.beta, low=0.0, high=1.0, low_open=True, high_open=True)
         check_bool("tighten", self.tighten)
         check_bool("side_memory", self.side_memory)
+        if self.gap_choice is not None:
+            check_bool("gap_choice", self.gap_choice)
         for name in ("eps_safe", "c_a", "front_margin", "slope_margin", "block_margin", "lock_gap"):
             check_real(name, getattr(self, name), low=0.0)
         check_real("far_gap", self.far_gap, low=0.0, low_open=True)

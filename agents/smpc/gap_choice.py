@@ -18,8 +18,14 @@ each one along the pack, front of the EV to the back of the pack:
 ``cost = travel + 100 (missing room + missing time)`` [m], plus ``switch_cost`` for every
 opponent whose side changes from the one its generator holds (no flip-flopping on a noisy
 prediction). A locked side (the generator's own lock: close behind or inside the rectangle's
-rear) is kept. The cheapest combination is imposed on the generators (``side=``). With one
-opponent nothing here runs: the paper's agent, exactly.
+rear) is kept. The cheapest combination is imposed on the generators (``side=``).
+
+With one opponent on the straight road nothing here runs: the paper's agent, exactly. On a
+circuit the one opponent gets the choice too (``gap_choice``, :class:`~agents.smpc.constraints.ConstraintTuning`):
+there a blocker defends the inside into the corners, and the generator's rule (the side the EV is
+on) kept the EV on the side the blocker was closing, braking beside it at the road edge. Measured
+(9 circuit families x 20 episodes, GP-SMPC, soft rows): collisions 9 -> 7 on the tuning seed 1,
+8 -> 6 on seed 0, 5 -> 2 on seed 3.
 """
 
 from __future__ import annotations

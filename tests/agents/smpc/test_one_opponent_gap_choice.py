@@ -12,7 +12,7 @@ from experiments.benchmark.families import get_family
 
 # Norisring, a blocker 67 m ahead braking for the hairpin and drifting right (into the side the
 # EV is on): the generator's own rule holds the right and the EV ends up braking beside it at the
-# road edge (a collision at step 23 in 0.8.0).
+# road edge (a collision at step 23 before 0.9.0).
 FAMILY, SEED = "circuit_norisring", 3812880013
 
 

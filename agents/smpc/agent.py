@@ -25,7 +25,7 @@ Each control step (:meth:`SMPCAgent.act`):
 4. the QP (:mod:`agents.smpc.qp`) is updated about the current state and solved; a plan that
    comes near the road edge is rolled out with the EV's own nonlinear model and, if it would
    leave the road in reality, re-solved with the road bound tightened by the excess;
-5. solved: apply ``u_0``. Not solved with several opponents (hard rows): fall in behind the
+5. solved: apply ``u_0``. Not solved with several opponents or hard rows on a circuit: fall in behind the
    nearest opponent the EV can still brake behind, else the plan of least violation, else brake
    and hold the lane (:meth:`~agents.smpc.recovery.PlanRecovery._recover`). Still not solved
    (counted in ``qp_failures``): the previous optimal sequence shifted by one step (the paper's
@@ -39,6 +39,7 @@ Each control step (:meth:`SMPCAgent.act`):
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -91,8 +92,10 @@ class SMPCAgent(PlanRecovery, Agent):
         opt = self.options
         self._built_for = spec
         self.road: AgentRoad = agent_road(spec)
+        # On a circuit the rows are hard by default, one opponent too (QPTuning.soft_collision).
+        circuit_hard = self.road.circuit and opt.qp.soft_collision is None
         self.qp = OvertakeQP(
-            opt.qp,
+            dataclasses.replace(opt.qp, soft_collision=False) if circuit_hard else opt.qp,
             VehicleLimits(
                 dt=spec.dt, u_min=spec.ev_u_min, u_max=spec.ev_u_max, du_max=spec.ev_du_max,
                 d_max=self.road.d_max - opt.qp.road_margin,
@@ -218,7 +221,7 @@ class SMPCAgent(PlanRecovery, Agent):
             if self.road.circuit
             else None
         )
-        self._speed_cap = self._follow_cap(rows, tracked)
+        self._speed_cap = self._follow_cap(rows, tracked, ev)
         result = self.qp.solve(
             ev,
             self._u_prev,
@@ -228,10 +231,12 @@ class SMPCAgent(PlanRecovery, Agent):
             iteration_cap=self._retry_cap(),
         )
         recovery, road_check = "", ""
-        if not result.solved and len(sets) > 1:
+        if not result.solved and (len(sets) > 1 or (self.road.circuit and not self.qp.soft_collision)):
             result, rows, recovery = self._recover(ev, ev_expected, tracked, sets, reach_cap, rows, result)
         if result.solved:
-            result, road_check = self._kept_on_road(ev, rows, result)
+            result, road_check = self._kept_on_road(
+                ev, rows, result, min_violation=recovery == "least_violation"
+            )
             self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
             action, fallback = result.inputs[0].copy(), (recovery if recovery in FALLBACKS else "none")
         else:

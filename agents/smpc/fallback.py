@@ -148,18 +148,26 @@ def relax_rows(rows: np.ndarray, states: np.ndarray) -> np.ndarray:
     return relaxed
 
 
-def braking_progress(ev: np.ndarray, u_prev: np.ndarray, spec: ControllerSpec, horizon: int) -> np.ndarray:
-    """``(N,)`` the EV's ``s`` at steps ``1..N`` braking as hard as the rate bound allows (speed
-    held at 0 once stopped; along the road, heading ignored: the least progress braking gives)."""
+def braking_profile(
+    ev: np.ndarray, u_prev: np.ndarray, spec: ControllerSpec, horizon: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(s, v)``, each ``(N,)``: the EV's progress and speed at steps ``1..N`` braking as hard as
+    the rate bound allows (speed held at 0 once stopped; along the road, heading ignored: the
+    least progress braking gives)."""
     s, v, a = float(ev[0]), float(ev[3]), float(u_prev[0])
-    out = np.empty(horizon)
+    out, speeds = np.empty(horizon), np.empty(horizon)
     for k in range(horizon):
         a = max(spec.ev_u_min[0], a - spec.ev_du_max[0])
         v_next = max(v + a * spec.dt, 0.0)
         s += 0.5 * spec.dt * (v + v_next)
         v = v_next
-        out[k] = s
-    return out
+        out[k], speeds[k] = s, v
+    return out, speeds
+
+
+def braking_progress(ev: np.ndarray, u_prev: np.ndarray, spec: ControllerSpec, horizon: int) -> np.ndarray:
+    """``(N,)`` the progress of :func:`braking_profile`."""
+    return braking_profile(ev, u_prev, spec, horizon)[0]
 
 
 def follow_rows(rows: np.ndarray) -> np.ndarray:

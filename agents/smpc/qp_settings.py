@@ -20,9 +20,11 @@ class QPTuning:
     """Prediction horizon ``N``."""
     soft_collision: bool | None = None
     """Collision rows with an exact-penalty slack; False: the paper's hard rows; None (default):
-    soft against one opponent, hard against several (measured on the three traffic families, 60
-    episodes, 0.6.0: with soft rows GP-SMPC planned violations in 54 and collided in 28, with hard
-    rows and the recovery of :mod:`agents.smpc.recovery` in 25 and 2; README, traffic)."""
+    soft against one opponent on the straight road, hard against several (measured on the three
+    traffic families, 60 episodes, 0.6.0: with soft rows GP-SMPC planned violations in 54 and
+    collided in 28, with hard rows and the recovery of :mod:`agents.smpc.recovery` in 25 and 2;
+    README, traffic) and on a circuit (the MPC agents resolve it there, 0.9.0: GP-SMPC on three
+    benchmark seeds x 180 episodes 10 collisions and 0 off-road against soft rows' 15 and 1)."""
     slack_linear: float = 100.0
     """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
     hard problem seen on the benchmark was ~2, so the penalty is exact)."""

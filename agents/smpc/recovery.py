@@ -3,8 +3,9 @@
 
 * :meth:`~PlanRecovery._kept_on_road` — a solved plan that the EV's own nonlinear model says
   leaves the road is re-solved with the road bound tightened by the excess;
-* :meth:`~PlanRecovery._recover` — several opponents and the (hard) QP failed: follow the nearest
-  opponent the EV can still brake behind, else the plan of least violation, else brake;
+* :meth:`~PlanRecovery._recover` — several opponents, or hard rows on a circuit, and the QP
+  failed: follow the nearest opponent the EV can still brake behind, else the plan of least
+  violation, else brake;
 * :meth:`~PlanRecovery._fallback` — nothing solved: the paper's shifted plan, a relaxed re-solve,
   or braking and holding the lane;
 * :meth:`~PlanRecovery._retry_cap` — the step after a recovery gives the plan's QP
@@ -23,10 +24,12 @@ from agents.road import AgentRoad
 from agents.smpc.circuit_stages import CircuitStages, tightened_for
 from agents.smpc.constraints import FOLLOW, ConstraintSet
 from agents.smpc.fallback import (
+    BRAKING_MARGIN,
     ROAD_CHECK_BAND,
     ROAD_TOLERANCE,
     behind_within_reach,
     brake_and_hold_lane,
+    braking_profile,
     braking_progress,
     follow_rows,
     relax_rows,
@@ -53,7 +56,9 @@ def reachable(ev_expected: np.ndarray, cons: ConstraintSet) -> bool:
     return bool(np.any(ev_expected[1:, 0] >= rect.center_x - rect.rear - REACH_MARGIN))
 
 
-def follow_speed(rows: np.ndarray, speeds: list[np.ndarray]) -> np.ndarray | None:
+def follow_speed(
+    rows: np.ndarray, speeds: list[np.ndarray], braking: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray | None:
     """The speed reference's cap ``(N,)`` while following: per step the least predicted speed
     (``speeds[i] (N,)``, steps ``1..N``) of the opponents whose block of ``rows (K N, 3)`` holds
     follow rows (``q_y = 0``, ``q_x > 0``: stay behind it); ``None`` if none does.
@@ -61,6 +66,10 @@ def follow_speed(rows: np.ndarray, speeds: list[np.ndarray]) -> np.ndarray | Non
     Behind a slower car the cost's speed reference would price every m/s braked; the cheapest
     way to lose distance is then anything else (swerving across the road shortens the progress
     of the linearised model), measured: slaloms to the road edge while braking on circuits.
+    ``braking = (s, v)`` (:func:`~agents.smpc.fallback.braking_profile`): at a step where a follow
+    row asks for the hardest braking (eased to it, :func:`~agents.smpc.fallback.behind_within_reach`),
+    the cap is that braking's speed — behind a car that brakes for a corner the followed car's
+    speed is not enough (measured: ``circuit_spa`` 101011354 slalomed off the road at 56 m/s).
     """
     n = len(speeds[0])
     cap: np.ndarray | None = None
@@ -68,7 +77,16 @@ def follow_speed(rows: np.ndarray, speeds: list[np.ndarray]) -> np.ndarray | Non
         block = rows[i * n : (i + 1) * n]
         if np.any(follow_rows(block)):
             cap = speed.copy() if cap is None else np.minimum(cap, speed)
-    return None if cap is None else np.maximum(cap, 0.0)
+    if cap is None:
+        return None
+    if braking is not None:
+        s_brake, v_brake = braking
+        follow = follow_rows(rows)
+        bound = np.full(len(rows), np.inf)
+        bound[follow] = -rows[follow, 2] / rows[follow, 1]
+        hardest = np.any(bound.reshape(-1, n) <= s_brake + BRAKING_MARGIN + 1e-6, axis=0)
+        cap = np.where(hardest, np.minimum(cap, v_brake), cap)
+    return np.maximum(cap, 0.0)
 
 
 class PlanRecovery:
@@ -113,7 +131,8 @@ class PlanRecovery:
         rows: np.ndarray,
         failed: QPResult,
     ) -> tuple[QPResult, np.ndarray, str]:
-        """Several opponents and the (hard) QP failed: no pass that meets every row exists now.
+        """Several opponents, or hard rows on a circuit, and the QP failed: no pass that meets every
+        row exists now.
 
         1. ``follow``: fall in behind the nearest opponent the EV can still brake behind
            (:func:`~agents.smpc.gap_choice.follow_instead`), those it is already beside kept on
@@ -132,7 +151,7 @@ class PlanRecovery:
         followed = follow_instead(self._mattering)
         if followed is not None:
             follow_rows = self._behind(followed, ev, ev_expected, tracked, sets, reach_cap)
-            cap = self._follow_cap(follow_rows, tracked)
+            cap = self._follow_cap(follow_rows, tracked, ev)
             result = self.qp.solve(ev, self._u_prev, follow_rows, stages=self._stages, speed_cap=cap)
             if result.solved:
                 self._speed_cap = cap
@@ -140,7 +159,7 @@ class PlanRecovery:
             candidates.append(follow_rows)
         best: tuple[QPResult, np.ndarray, np.ndarray | None] | None = None
         for candidate in candidates:
-            cap = self._follow_cap(candidate, tracked)
+            cap = self._follow_cap(candidate, tracked, ev)
             result = self.qp.solve(
                 ev, self._u_prev, candidate, stages=self._stages, min_violation=True, speed_cap=cap
             )
@@ -190,17 +209,26 @@ class PlanRecovery:
             [prediction.mean[1:, 0] - (prediction.mean[0, 0] - float(ev[0])) for _, prediction, _ in tracked]
         )
 
-    @staticmethod
-    def _follow_cap(rows: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]]) -> np.ndarray | None:
-        """:func:`follow_speed` of ``rows`` with the opponents' predicted speeds."""
-        return follow_speed(rows, [prediction.mean[1:, 1] for _, prediction, _ in tracked])
+    def _follow_cap(
+        self, rows: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]], ev: np.ndarray
+    ) -> np.ndarray | None:
+        """:func:`follow_speed` of ``rows`` with the opponents' predicted speeds, and on a circuit the
+        EV's hardest braking (on the straight road it changed two ``mpc`` traffic episodes of the
+        tuning seed, one into a collision: not kept there)."""
+        speeds = [prediction.mean[1:, 1] for _, prediction, _ in tracked]
+        braking = (
+            braking_profile(ev, self._u_prev, self.spec, self.horizon) if self._stages is not None else None
+        )
+        return follow_speed(rows, speeds, braking)
 
     def _recovered(self, result: QPResult, rows: np.ndarray, how: str) -> tuple[QPResult, np.ndarray, str]:
         self.counters["qp_failures"] += 1
         self.counters[f"fallback_{how}"] += 1
         return result, rows, how
 
-    def _kept_on_road(self, ev: np.ndarray, rows: np.ndarray, result: QPResult) -> tuple[QPResult, str]:
+    def _kept_on_road(
+        self, ev: np.ndarray, rows: np.ndarray, result: QPResult, min_violation: bool = False
+    ) -> tuple[QPResult, str]:
         """The solved plan, re-solved once if the EV's own model says it leaves the road.
 
         The QP plans with the model linearised at the current state; a plan that swerves at the
@@ -209,7 +237,10 @@ class PlanRecovery:
         within ``ROAD_CHECK_BAND`` of the bound are rolled out with the nonlinear model; where the
         rollout passes the bound, the bound is tightened by that excess and the QP re-solved.
         If the re-solve fails the plan is kept (its first input is still the best there is) and
-        the status says so; no plan far from the edge pays for any of it.
+        the status says so; no plan far from the edge pays for any of it. A least-violation plan
+        (``min_violation``) is re-solved as one: with hard rows the problem it relaxed is still
+        infeasible (measured: the re-solve failed at every step and the kept plans left the road,
+        ``circuit_shanghai`` 3975520962).
         """
         if self._stages is not None:
             rolled = rollout_ev(ev, result.inputs, self.spec)
@@ -217,7 +248,12 @@ class PlanRecovery:
             if tightened_stages is None:
                 return result, ""
             tightened = self.qp.solve(
-                ev, self._u_prev, rows, stages=tightened_stages, speed_cap=self._speed_cap
+                ev,
+                self._u_prev,
+                rows,
+                stages=tightened_stages,
+                speed_cap=self._speed_cap,
+                min_violation=min_violation,
             )
             return (
                 (tightened, tightened.status) if tightened.solved else (result, f"kept: {tightened.status}")
@@ -229,7 +265,9 @@ class PlanRecovery:
         if float(np.max(excess)) <= ROAD_TOLERANCE:
             return result, ""
         bounds = np.maximum(limit - np.maximum(excess, 0.0), 0.0)
-        tightened = self.qp.solve(ev, self._u_prev, rows, road_bounds=bounds, speed_cap=self._speed_cap)
+        tightened = self.qp.solve(
+            ev, self._u_prev, rows, road_bounds=bounds, speed_cap=self._speed_cap, min_violation=min_violation
+        )
         if tightened.solved:
             return tightened, tightened.status
         return result, f"kept: {tightened.status}"

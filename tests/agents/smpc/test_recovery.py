@@ -72,6 +72,34 @@ def test_the_speed_reference_follows_the_slowest_car_followed():
     assert follow_speed(np.vstack([lateral, np.zeros((n, 3)), lateral]), speeds) is None
 
 
+def test_where_a_follow_row_asks_for_the_hardest_braking_the_reference_is_that_braking():
+    n = 3
+    s_brake, v_brake = np.array([10.0, 19.0, 27.0]), np.array([48.0, 42.0, 36.0])
+    # Steps 1 and 2 eased to the hardest braking (s_k <= s_brake + margin), step 0 a looser row.
+    bounds = np.array([30.0, 19.0 + BRAKING_MARGIN, 27.0 + BRAKING_MARGIN])
+    follow = np.column_stack([np.zeros(n), np.ones(n), -bounds])
+    speeds = [np.full(n, 40.0)]
+    cap = follow_speed(follow, speeds, (s_brake, v_brake))
+    assert np.array_equal(cap, [40.0, 40.0, 36.0])  # the followed car's speed, else the braking's
+    assert np.array_equal(follow_speed(follow, speeds), [40.0, 40.0, 40.0])
+    lateral = np.tile([-1.0, 0.0, 2.0], (n, 1))
+    assert follow_speed(lateral, speeds, (s_brake, v_brake)) is None
+
+
+def test_on_a_circuit_the_rows_are_hard_and_the_recovery_keeps_the_car_on_the_road():
+    # A blocker braking for the hairpin closes the EV's side: the hard problem has no solution for
+    # several steps, the plans of least violation run along the narrowing road edge, and their
+    # road check must stay a least-violation solve (re-solved with hard rows it failed every step,
+    # the kept plans left the road at step 17 in 0.8.0 with hard rows).
+    env = get_family("circuit_shanghai").make_env()
+    agent = agents.make("gp_smpc", env)
+    assert agent.qp.soft_collision is False and agents.make("gp_smpc", env, soft_collision=True).qp.soft_collision
+    episode = run_episode(env, agent, seed=3975520962, keep_diagnostics=True)
+    recoveries = [d.fallback for d in episode.diagnostics if d.fallback != "none"]
+    assert "least_violation" in recoveries
+    assert episode.outcome == "overtaken"
+
+
 def test_a_hard_problem_without_solution_has_a_plan_of_least_violation():
     n = 10
     qp = OvertakeQP(QPTuning(horizon=n, soft_collision=False), VehicleLimits(), opponents=2)

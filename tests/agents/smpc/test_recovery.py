@@ -93,7 +93,10 @@ def test_on_a_circuit_the_rows_are_hard_and_the_recovery_keeps_the_car_on_the_ro
     # the kept plans left the road at step 17 in 0.8.0 with hard rows).
     env = get_family("circuit_shanghai").make_env()
     agent = agents.make("gp_smpc", env)
-    assert agent.qp.soft_collision is False and agents.make("gp_smpc", env, soft_collision=True).qp.soft_collision
+    assert (
+        agent.qp.soft_collision is False
+        and agents.make("gp_smpc", env, soft_collision=True).qp.soft_collision
+    )
     episode = run_episode(env, agent, seed=3975520962, keep_diagnostics=True)
     recoveries = [d.fallback for d in episode.diagnostics if d.fallback != "none"]
     assert "least_violation" in recoveries

@@ -39,7 +39,6 @@ Each control step (:meth:`SMPCAgent.act`):
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -92,17 +91,15 @@ class SMPCAgent(PlanRecovery, Agent):
         opt = self.options
         self._built_for = spec
         self.road: AgentRoad = agent_road(spec)
-        # On a circuit the rows are hard by default, one opponent too (QPTuning.soft_collision).
-        circuit_hard = self.road.circuit and opt.qp.soft_collision is None
         self.qp = OvertakeQP(
-            dataclasses.replace(opt.qp, soft_collision=False) if circuit_hard else opt.qp,
+            opt.qp,
             VehicleLimits(
                 dt=spec.dt, u_min=spec.ev_u_min, u_max=spec.ev_u_max, du_max=spec.ev_du_max,
                 d_max=self.road.d_max - opt.qp.road_margin,
                 reference=(spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref),
                 l_f=spec.l_f, l_r=spec.l_r, grip_rows=self.road.circuit and spec.ev_a_lat_max is not None,
             ),
-            opponents=spec.opponent_count,
+            opponents=spec.opponent_count, on_circuit=self.road.circuit,
         )  # fmt: skip
         chosen = opt.constraints.gap_choice
         self._uses_gap_choice = (spec.opponent_count > 1 or self.road.circuit) if chosen is None else chosen

@@ -62,19 +62,17 @@ def dense_hessian(p_upper: sp.spmatrix) -> np.ndarray:
 def solve_exactly(
     hessian: np.ndarray,
     q: np.ndarray,
-    a: sp.csc_matrix | tuple[sp.csc_matrix, np.ndarray],
+    a_pattern: sp.csc_matrix,
+    a_values: np.ndarray,
     lo: np.ndarray,
     hi: np.ndarray,
     iteration_limit: int,
 ) -> ExactSolution:
     """Solve the QP with DAQP; ``status`` is ``"solved"``, ``"primal infeasible"`` or DAQP's flag.
 
-    ``a``: the constraint matrix, or ``(pattern, values)`` as OSQP holds it (``values`` in the
-    order of ``pattern.data``, as for ``OSQP.update(Ax=...)``)."""
-    if isinstance(a, tuple):
-        pattern, values = a
-        a = pattern.copy()
-        a.data = np.asarray(values, dtype=float)
+    The constraint matrix as OSQP holds it: its sparsity ``a_pattern`` and the values in the order
+    of ``a_pattern.data`` (as for ``OSQP.update(Ax=...)``)."""
+    a = sp.csc_matrix((a_values, a_pattern.indices, a_pattern.indptr), shape=a_pattern.shape)
     a_dense = np.ascontiguousarray(a.toarray())
     lower = np.clip(lo, -_INFINITY, _INFINITY)
     upper = np.clip(hi, -_INFINITY, _INFINITY)

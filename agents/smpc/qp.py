@@ -71,16 +71,16 @@ class OvertakeQP:
         limits: VehicleLimits | None = None,
         weights: CostWeights | None = None,
         opponents: int = 1,
+        on_circuit: bool = False,
     ) -> None:
         if opponents < 1:
             raise ValueError(f"opponents must be >= 1, got {opponents}")
         self.opponents = opponents
         """Collision rows per step: one per opponent, all sharing that step's slack."""
         self.tuning = tuning or QPTuning()
-        soft = self.tuning.soft_collision
-        self.soft_collision = opponents == 1 if soft is None else soft
-        """The collision rows' mode as resolved: ``tuning.soft_collision``, or for ``None`` soft
-        against one opponent and hard against several."""
+        self.soft_collision = self.tuning.soft_rows(opponents, on_circuit)
+        """The collision rows' mode as resolved (:meth:`QPTuning.soft_rows`: for ``None`` soft only
+        against one opponent on the straight road)."""
         self.limits = limits or VehicleLimits()
         self.weights = weights or CostWeights()
         n = self.tuning.horizon
@@ -428,7 +428,7 @@ class OvertakeQP:
         if solved and not np.all(np.isfinite(z)):
             solved, status = False, "non-finite solution"
         if not solved and rescue and res.info.status_val in UNFINISHED:
-            exact = solve_exactly(self._hessian, q, (self.a_matrix, a_values), lo, hi, tuning.rescue_max_iter)
+            exact = solve_exactly(self._hessian, q, self.a_matrix, a_values, lo, hi, tuning.rescue_max_iter)
             solved, status, z = exact.solved, f"{exact.status} ({EXACT_SOLVER}, after {status})", exact.x
             iterations += exact.iterations
             self.rescue_count += 1

@@ -23,7 +23,7 @@ class QPTuning:
     soft against one opponent on the straight road, hard against several (measured on the three
     traffic families, 60 episodes, 0.6.0: with soft rows GP-SMPC planned violations in 54 and
     collided in 28, with hard rows and the recovery of :mod:`agents.smpc.recovery` in 25 and 2;
-    README, traffic) and on a circuit (the MPC agents resolve it there, 0.9.0: GP-SMPC on three
+    README, traffic) and on a circuit (:meth:`soft_rows`; 0.9.0: GP-SMPC on three
     benchmark seeds x 180 episodes 10 collisions and 0 off-road against soft rows' 15 and 1)."""
     slack_linear: float = 100.0
     """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
@@ -69,6 +69,13 @@ class QPTuning:
     road_margin: float = 0.01
     """The QP keeps the EV's centre ``road_margin`` [m] inside the env's off-road limit: the
     solver's tolerance and the linearisation error would otherwise put it micrometres outside."""
+
+    def soft_rows(self, opponents: int, on_circuit: bool) -> bool:
+        """Are the collision rows soft? ``soft_collision``, or for ``None`` soft only against one
+        opponent on the straight road (the paper's benchmark)."""
+        if self.soft_collision is not None:
+            return self.soft_collision
+        return opponents == 1 and not on_circuit
 
     def solve_limits(self, several_hard: bool, on_circuit: bool, cap: int | None) -> tuple[int, bool]:
         """``(OSQP's iteration cap, whether the exact rescue applies)`` for one solve: hard rows

@@ -215,6 +215,8 @@ class PlanRecovery:
         """:func:`follow_speed` of ``rows`` with the opponents' predicted speeds, and on a circuit the
         EV's hardest braking (on the straight road it changed two ``mpc`` traffic episodes of the
         tuning seed, one into a collision: not kept there)."""
+        if not np.any(follow_rows(rows)):  # most steps: nothing followed, no braking profile to compute
+            return None
         speeds = [prediction.mean[1:, 1] for _, prediction, _ in tracked]
         braking = (
             braking_profile(ev, self._u_prev, self.spec, self.horizon) if self._stages is not None else None

@@ -86,7 +86,7 @@ def test_solve_exactly_matches_a_known_optimum():
     hessian = dense_hessian(sp.csc_matrix(np.diag([2.0, 2.0])))
     a = sp.csc_matrix(np.array([[1.0, 1.0], [1.0, 0.0]]))
     result = solve_exactly(
-        hessian, np.array([-2.0, -4.0]), a, np.array([1.0, 0.2]), np.array([1.0, np.inf]), 100
+        hessian, np.array([-2.0, -4.0]), a, a.data, np.array([1.0, 0.2]), np.array([1.0, np.inf]), 100
     )
     assert result.solved and result.status == "solved"
     np.testing.assert_allclose(result.x, [0.2, 0.8], atol=1e-9)

@@ -105,6 +105,11 @@ class ConstraintTuning:
     road's room, a fall-back behind the first). ``None``: with several opponents, and with one on a
     circuit; one opponent on the straight road keeps the paper's rule (its generator decides, bit
     for bit). ``False``: the generators decide whatever the race."""
+    lateral_trend: bool | None = None
+    """In the gap choice, a side is judged also against the opponent keeping its current lateral
+    acceleration (until its lateral speed is spent, within the road): the predictors' lateral
+    mean underestimated a blocker that accelerates sideways for seconds into a corner. Only ever
+    narrows a side (:func:`~agents.smpc.gap_choice.lateral_trend`). ``None``: on circuits."""
 
     def __post_init__(self) -> None:
         check_real("beta", self.beta, low=0.0, high=1.0, low_open=True, high_open=True)
@@ -112,6 +117,8 @@ class ConstraintTuning:
         check_bool("side_memory", self.side_memory)
         if self.gap_choice is not None:
             check_bool("gap_choice", self.gap_choice)
+        if self.lateral_trend is not None:
+            check_bool("lateral_trend", self.lateral_trend)
         for name in ("eps_safe", "c_a", "front_margin", "slope_margin", "block_margin", "lock_gap"):
             check_real(name, getattr(self, name), low=0.0)
         check_real("far_gap", self.far_gap, low=0.0, low_open=True)

@@ -18,7 +18,8 @@ each one along the pack, front of the EV to the back of the pack:
 ``cost = travel + 100 (missing room + missing time)`` [m], plus ``switch_cost`` for every
 opponent whose side changes from the one its generator holds (no flip-flopping on a noisy
 prediction). A locked side (the generator's own lock: close behind or inside the rectangle's
-rear) is kept. The cheapest combination is imposed on the generators (``side=``).
+rear) is kept while it can still be passed (:func:`choose_sides`). The cheapest combination is
+imposed on the generators (``side=``).
 
 With one opponent on the straight road nothing here runs: the paper's agent, exactly. On a
 circuit the one opponent gets the choice too (``gap_choice``, :class:`~agents.smpc.constraints.ConstraintTuning`):
@@ -26,6 +27,15 @@ there a blocker defends the inside into the corners, and the generator's rule (t
 on) kept the EV on the side the blocker was closing, braking beside it at the road edge. Measured
 (9 circuit families x 20 episodes, GP-SMPC, soft rows): collisions 9 -> 7 on the tuning seed 1,
 8 -> 6 on seed 0, 5 -> 2 on seed 3.
+
+On a circuit a side must also hold against the opponent keeping its lateral acceleration
+(:func:`lateral_trend`, option ``lateral_trend``), and until the EV is past it, not only over the
+QP's horizon: the blocker accelerates sideways into a corner's inside for seconds, the predictors'
+lateral means fell 0.5-0.8 m short of it at k = 10, and a pass that takes 3 s at 15 m/s closing
+ends beyond the 2 s horizon, where the road may narrow. And a
+locked side that can no longer be passed yields to one that misses nothing (:func:`choose_sides`).
+Both together (GP-SMPC, 9 circuit families x 20, hard rows): collisions 2 -> 0 on the tuning seed 1,
+5 -> 0 on seed 0.
 """
 
 from __future__ import annotations
@@ -78,7 +88,14 @@ def combination_cost(
     sides: Sequence[str], gaps: Sequence[OpponentGap], s0: float, d0: float, v0: float, lateral_speed: float
 ) -> float:
     """The cost of passing ``gaps`` (sorted by ``x``) on ``sides`` (module doc)."""
-    cost, d, t_free = 0.0, d0, 0.0
+    return _scored(sides, gaps, s0, d0, v0, lateral_speed)[0]
+
+
+def _scored(
+    sides: Sequence[str], gaps: Sequence[OpponentGap], s0: float, d0: float, v0: float, lateral_speed: float
+) -> tuple[float, float]:
+    """``(cost, missing)``: :func:`combination_cost` and the room plus lateral time it misses [m]."""
+    cost, missing, d, t_free = 0.0, 0.0, d0, 0.0
     for side, gap in zip(sides, gaps, strict=True):
         closing = max(v0 - gap.vx, 0.5)
         lo, hi = gap.room
@@ -93,31 +110,59 @@ def combination_cost(
         t_alongside = max(gap.x - gap.rear - s0, 0.0) / closing
         missing_time = max(travel - lateral_speed * max(t_alongside - t_free, 0.0), 0.0)
         cost += travel + PENALTY * (missing_room + missing_time)
+        missing += missing_room + missing_time
         if gap.held is not None and side != gap.held:
             cost += SWITCH_COST
         t_free = max(gap.x + gap.front - s0, 0.0) / closing  # past it: free to move again
-    return cost
+    return cost, missing
 
 
 def choose_sides(
     gaps: Sequence[OpponentGap], s0: float, d0: float, v0: float, lateral_speed: float
 ) -> tuple[str | None, ...]:
-    """The cheapest side combination for ``gaps`` (sorted by ``x``); locked sides are kept.
+    """The cheapest side combination for ``gaps`` (sorted by ``x``).
 
+    Locked sides are kept, unless every combination that keeps them misses room or lateral time
+    and one that changes them misses nothing: the lock guards against a late swerve behind the
+    opponent, and a side that misses nothing leaves the time to get there (measured: a blocker that
+    closed the locked side for a corner left the other open, and the EV stayed and collided).
     When even the best one misses room or time (costs more than :data:`FOLLOW_COST`) and the EV can
     still fall in behind the first opponent: ``(FOLLOW, None, ...)``, no pass now.
     """
-    options = [((gap.held,) if gap.locked and gap.held is not None else SIDES) for gap in gaps]
+    kept = [((gap.held,) if gap.locked and gap.held is not None else SIDES) for gap in gaps]
     best: tuple[str | None, ...] | None = None
-    best_cost = FOLLOW_COST if gaps and gaps[0].can_follow else np.inf
+    best_cost, best_missing = (FOLLOW_COST if gaps and gaps[0].can_follow else np.inf), 0.0
     if np.isfinite(best_cost):
         best = (FOLLOW, *([None] * (len(gaps) - 1)))
-    for combo in itertools.product(*options):
-        cost = combination_cost(combo, gaps, s0, d0, v0, lateral_speed)
+    for combo in itertools.product(*kept):
+        cost, missing = _scored(combo, gaps, s0, d0, v0, lateral_speed)
         if cost < best_cost:
-            best, best_cost = tuple(str(side) for side in combo), cost
+            best, best_cost, best_missing = tuple(str(side) for side in combo), cost, missing
+    if best is not None and best[0] != FOLLOW and best_missing > 0.0:
+        for combo in itertools.product(SIDES, repeat=len(gaps)):
+            cost, missing = _scored(combo, gaps, s0, d0, v0, lateral_speed)
+            if missing == 0.0 and cost < best_cost:
+                best, best_cost = tuple(combo), cost
     assert best is not None
     return best
+
+
+def lateral_trend(
+    y0: float, vy0: float, accel: float, t: np.ndarray, limits: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """Where an opponent that keeps its lateral acceleration ``accel`` is at times ``t`` ``(n,)``
+    [s] from ``(y0, vy0)``: its lateral offsets ``(n,)``.
+
+    A blocker heading for a corner's inside accelerates sideways at its limit for seconds; the
+    predictors' lateral means (constant speed, or a GP that has seen a few steps of it) fell short
+    of where it got by 0.5-0.8 m at k = 10 (measured on the circuit collisions of 0.9.0). The
+    acceleration is held until it has spent the lateral speed (an opponent braking its sideways
+    motion stops, it is not assumed to come back) and the path stays within ``limits`` (its centre's
+    road bounds at ``t``).
+    """
+    if accel * vy0 < 0.0:  # braking its sideways motion: it stops at t_stop and holds
+        t = np.minimum(t, -vy0 / accel)
+    return np.clip(y0 + vy0 * t + 0.5 * accel * t * t, limits[0], limits[1])
 
 
 def follow_instead(mattering: Sequence[tuple[int, OpponentGap]]) -> int | None:

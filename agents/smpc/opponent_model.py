@@ -10,16 +10,29 @@ predictor does not know, and :meth:`OpponentModel.constraints_for` turns it into
 
 from __future__ import annotations
 
+import math
+from collections import deque
+
 import numpy as np
 
 from agents.road import AgentRoad
-from agents.smpc.constraints import ConstraintGenerator, ConstraintGeometry, ConstraintSet, safety_rectangle
+from agents.smpc.constraints import (
+    ConstraintGenerator,
+    ConstraintGeometry,
+    ConstraintSet,
+    SafetyRectangle,
+    safety_rectangle,
+)
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter, changed_materially
-from agents.smpc.gap_choice import OpponentGap
+from agents.smpc.gap_choice import OpponentGap, lateral_trend
 from agents.smpc.options import SMPCOptions
 from agents.smpc.predictors import TVPrediction, TVPredictor, shift_longitudinally
 from agents.spec import ControllerSpec
 
+TREND_STEPS = 2
+"""Steps over which the opponent's lateral acceleration is measured (its estimated lateral speeds)."""
+PAST_HORIZONS = 3
+"""The gap choice looks at most this many horizons ahead for the time the EV needs to get past."""
 PASSED_MARGIN = 5.0
 """[m] beyond the safety rectangle's front (at its uncertainty's least) an opponent counts as passed."""
 
@@ -45,6 +58,9 @@ class OpponentModel:
         self.tv_filter: TVKalmanFilter | None = None
         self._sync_filter(self.noise_std)
         self.predictor = predictor
+        chosen = options.constraints.lateral_trend
+        self.uses_lateral_trend = road.circuit if chosen is None else chosen
+        self._lateral_speeds: deque[float] = deque(maxlen=TREND_STEPS + 1)
 
     # --- sensor noise and the filter ---------------------------------------------------------
     def _prior_noise_std(self, spec: ControllerSpec) -> np.ndarray:
@@ -116,6 +132,7 @@ class OpponentModel:
             self.tv_filter.reset()
         self.told_noise_std = self.noise_std.copy()
         self.predictor.set_estimate_error(self.estimate_error_var())
+        self._lateral_speeds.clear()
 
     def estimate(self, measurement: np.ndarray, ev: np.ndarray) -> np.ndarray:
         """The opponent's state estimate from its measured ``[x, vx, y, vy]``; the predictor observes
@@ -126,7 +143,15 @@ class OpponentModel:
         else:
             tv = measurement.copy()
         self.predictor.observe(ev, tv)
+        self._lateral_speeds.append(float(tv[3]))
         return tv
+
+    def lateral_acceleration(self) -> float:
+        """The opponent's lateral acceleration over the last :data:`TREND_STEPS` estimates [m/s²]."""
+        speeds = self._lateral_speeds
+        if len(speeds) < 2:
+            return 0.0
+        return (speeds[-1] - speeds[0]) / ((len(speeds) - 1) * self.spec.dt)
 
     def expected(
         self, tv: np.ndarray, prediction: TVPrediction, horizon: int
@@ -196,17 +221,44 @@ class OpponentModel:
         x0, s0 = float(mean[0, 0]), float(ev[0])
         if x0 - s0 > gen.tuning.far_gap or s0 >= x0 + float(rect.front[0]):
             return None
-        if self.road.circuit:
-            lo, hi = self.road.limits_along(mean[1:, 0])
-            room = (float(np.max(lo)), float(np.min(hi)))
-        else:
-            room = (-gen.geometry.d_max, gen.geometry.d_max)
         closing = max(float(ev[3]) - float(mean[0, 1]), 0.0)
+        x_path, y_path, half_width = mean[1:, 0], rect.center_y, rect.half_width
+        trend_path = None
+        if self.uses_lateral_trend:
+            x_path, y_path, half_width, trend_path = self._until_past(
+                mean, rect, x0 + float(rect.front[0]) - s0, closing
+            )
+        if self.road.circuit:
+            lo, hi = self.road.limits_along(x_path)
+        else:
+            lo, hi = np.full(len(x_path), -gen.geometry.d_max), np.full(len(x_path), gen.geometry.d_max)
+        if trend_path is not None:  # the wider of the two predictions (the option's doc)
+            trend = lateral_trend(
+                float(mean[0, 2]), float(mean[0, 3]), self.lateral_acceleration(), trend_path, (lo, hi)
+            )
+            y_left, y_right = np.maximum(y_path, trend), np.minimum(y_path, trend)
+        else:
+            y_left = y_right = y_path
         margin = gen.tuning.block_margin  # a side this close to the road limit counts as blocked
-        room = (room[0] + margin, room[1] - margin)
+        room = (float(np.max(lo)) + margin, float(np.min(hi)) - margin)
         return OpponentGap(
-            x=x0, vx=float(mean[0, 1]), left_target=float(np.max(rect.center_y + rect.half_width)),
-            right_target=float(np.min(rect.center_y - rect.half_width)),
+            x=x0, vx=float(mean[0, 1]), left_target=float(np.max(y_left + half_width)),
+            right_target=float(np.min(y_right - half_width)),
             rear=gen.geometry.veh_length, front=float(rect.front[0]), room=room, held=gen.side, locked=gen.locked,
             can_follow=x0 - s0 - float(rect.front[0]) >= closing * closing / gen.geometry.brake_decel,
         )  # fmt: skip
+
+    def _until_past(
+        self, mean: np.ndarray, rect: SafetyRectangle, to_pass: float, closing: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The opponent's predicted ``x``, ``y``, rectangle half widths and times ``(n,)`` until the EV
+        is expected past it (``to_pass`` [m] at ``closing`` [m/s]; at least the horizon, at most
+        :data:`PAST_HORIZONS` of it): beyond the horizon its last predicted speeds are held."""
+        n, dt = len(mean) - 1, self.spec.dt
+        steps = min(max(n, math.ceil(to_pass / max(closing, 0.5) / dt)), PAST_HORIZONS * n)
+        t = dt * np.arange(1, steps + 1)
+        beyond = t[n:] - t[n - 1]
+        x = np.concatenate([mean[1:, 0], mean[n, 0] + mean[n, 1] * beyond])
+        y = np.concatenate([rect.center_y, mean[n, 2] + mean[n, 3] * beyond])
+        half_width = np.concatenate([rect.half_width, np.full(len(beyond), rect.half_width[-1])])
+        return x, y, half_width, t

@@ -1,0 +1,95 @@
+"""A blocker that accelerates sideways for seconds (into a corner's inside) closes a side faster than
+the predictors' lateral means say: the gap choice judges the sides against that trend too, and a
+locked side that can no longer be passed yields to one that can."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import agents
+from agents.episode import run_episode
+from agents.smpc import opponent_model
+from agents.smpc.gap_choice import OpponentGap, choose_sides, lateral_trend
+from experiments.benchmark.families import get_family
+
+NO_LIMITS = (np.full(10, -1e9), np.full(10, 1e9))
+
+
+def test_the_trend_keeps_the_acceleration_until_the_lateral_speed_is_spent():
+    t = 0.2 * np.arange(1, 11)
+    np.testing.assert_allclose(lateral_trend(0.0, 0.5, 0.4, t, NO_LIMITS), 0.5 * t + 0.2 * t * t)
+    # Braking its sideways motion (0.5 m/s at -0.5 m/s²): it stops after 1 s and holds, it does
+    # not come back.
+    braking = lateral_trend(1.0, 0.5, -0.5, t, NO_LIMITS)
+    np.testing.assert_allclose(braking[4:], 1.25)
+    assert np.all(np.diff(braking) >= 0.0)
+    # Within the road: its centre stops at the limit.
+    edge = (np.full(10, -3.0), np.full(10, 1.5))
+    assert np.max(lateral_trend(1.0, 0.5, 0.4, t, edge)) == pytest.approx(1.5)
+
+
+def _gap(left: float, right: float, *, held: str, locked: bool, x: float = 30.0) -> OpponentGap:
+    return OpponentGap(
+        x=x, vx=40.0, left_target=left, right_target=right, rear=5.0, front=8.0, room=(-4.0, 4.0),
+        held=held, locked=locked,
+    )  # fmt: skip
+
+
+def test_a_locked_side_yields_only_to_a_side_that_misses_nothing():
+    # Locked left, which the blocker closes (target beyond the room); the right is open and
+    # there is the time to get there: switch.
+    assert choose_sides([_gap(4.8, -2.0, held="left", locked=True)], 0.0, 0.0, 50.0, 5.0) == ("right",)
+    # Both sides miss room: the lock holds (no swerve between two closed doors).
+    assert choose_sides([_gap(4.8, -4.5, held="left", locked=True)], 0.0, 0.0, 50.0, 5.0) == ("left",)
+    # The right is open but too far to reach before alongside: the lock holds.
+    late = _gap(4.8, -3.5, held="left", locked=True, x=8.0)
+    assert choose_sides([late], 0.0, 2.0, 50.0, 5.0) == ("left",)
+
+
+def test_the_option_resolves_per_race_and_is_validated():
+    straight = gym.make("Overtake-v0", scenario="blocking")
+    circuit = get_family("circuit_norisring").make_env()
+    assert agents.make("gp_smpc", straight).opponent_models[0].uses_lateral_trend is False
+    assert agents.make("gp_smpc", circuit).opponent_models[0].uses_lateral_trend is True
+    assert agents.make("mpc", circuit, lateral_trend=False).opponent_models[0].uses_lateral_trend is False
+    with pytest.raises(ValueError, match="lateral_trend"):
+        agents.make("gp_smpc", circuit, lateral_trend=1)
+
+
+def _outcome(family: str, seed: int, **options: object) -> tuple[str, list[str]]:
+    env = get_family(family).make_env()
+    episode = run_episode(env, agents.make("gp_smpc", env, **options), seed=seed, keep_diagnostics=True)
+    return episode.outcome, [d.case + (d.side or "")[:1] for d in episode.diagnostics]
+
+
+def test_a_blocker_drifting_into_the_pass_side_is_passed_on_the_other():
+    # The seeded circuit, a blocker 34 m ahead drifting left at a growing 0.1 -> 1.4 m/s into the
+    # corner while the EV closes at 15 m/s on its left: without the trend the mean said the left
+    # stayed open until the EV was locked there, braking beside the blocker at the road edge.
+    outcome, _ = _outcome("circuit", 4125734476)
+    assert outcome == "overtaken"
+    assert _outcome("circuit", 4125734476, lateral_trend=False)[0] == "collision"
+
+
+def test_a_locked_side_that_closes_is_given_up():
+    # A procedural circuit: the blocker starts on the right and drifts left, into the side the EV
+    # chose and was locked on 34 m behind it (the rectangle's rear extent at 15 m/s closing). The
+    # lock held while the left closed and the right opened: a collision at step 28 before. (With
+    # the trend the EV does not take the left at all; without it the lock must yield.)
+    outcome, cases = _outcome("circuit_proc1", 3961720253, lateral_trend=False)
+    assert outcome == "overtaken"
+    assert cases[1:12] == ["Bl"] * 11 and cases[16:20] == ["Cr"] * 4
+
+
+def test_the_side_must_hold_until_the_ev_is_past(monkeypatch):
+    # Spa, a narrow stretch (±3.3 m of room): the blocker drifts into the right, the one side open,
+    # while the EV closes at 15-20 m/s from 50 m. Over the QP's 2 s the right stays open; the pass
+    # takes ~3 s. Judged over the horizon only, the EV is committed there before the blocker closes
+    # it and leaves the road under braking (off-road at step 22 in 0.9.0); judged until it is past,
+    # it falls in behind first.
+    outcome, cases = _outcome("circuit_spa", 667204198)
+    assert outcome == "overtaken" and cases[1:6] == ["Fr"] * 5
+    monkeypatch.setattr(opponent_model, "PAST_HORIZONS", 1)
+    assert _outcome("circuit_spa", 667204198)[0] == "off_road"

@@ -34,8 +34,8 @@ QP's horizon: the blocker accelerates sideways into a corner's inside for second
 lateral means fell 0.5-0.8 m short of it at k = 10, and a pass that takes 3 s at 15 m/s closing
 ends beyond the 2 s horizon, where the road may narrow. And a
 locked side that can no longer be passed yields to one that misses nothing (:func:`choose_sides`).
-Both together (GP-SMPC, 9 circuit families x 20, hard rows): collisions 2 -> 0 on the tuning seed 1,
-5 -> 0 on seed 0.
+Measured (GP-SMPC, 9 circuit families x 20, hard rows; README, Circuits): collisions + off-road
+2 -> 1 on the tuning seed 1, 5 -> 0 on seed 0, 15 -> 1 on seeds 0, 3, 4, 5 together.
 """
 
 from __future__ import annotations

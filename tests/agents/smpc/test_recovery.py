@@ -90,9 +90,10 @@ def test_on_a_circuit_the_rows_are_hard_and_the_recovery_keeps_the_car_on_the_ro
     # A blocker braking for the hairpin closes the EV's side: the hard problem has no solution for
     # several steps, the plans of least violation run along the narrowing road edge, and their
     # road check must stay a least-violation solve (re-solved with hard rows it failed every step,
-    # the kept plans left the road at step 17 in 0.8.0 with hard rows).
+    # the kept plans left the road at step 17 in 0.8.0 with hard rows). Without the gap choice's
+    # lateral trend (0.10.0), which falls in behind this blocker before any of that.
     env = get_family("circuit_shanghai").make_env()
-    agent = agents.make("gp_smpc", env)
+    agent = agents.make("gp_smpc", env, lateral_trend=False)
     assert (
         agent.qp.soft_collision is False
         and agents.make("gp_smpc", env, soft_collision=True).qp.soft_collision

@@ -212,7 +212,9 @@ class OpponentModel:
         self, ev: np.ndarray, prediction: TVPrediction, var: np.ndarray, ev_expected: np.ndarray
     ) -> OpponentGap | None:
         """What the gap choice needs of this opponent, or ``None`` if it does not matter now (far
-        ahead or passed: case A)."""
+        ahead or passed: case A). With the lateral trend (option ``lateral_trend``) the pass-side
+        targets are the wider of the prediction and the trend, and they and the room are taken
+        over the time until the EV is past it (:meth:`_until_past`)."""
         gen = self.constraints
         mean = prediction.mean
         rect = safety_rectangle(

@@ -129,20 +129,31 @@ def choose_sides(
     When even the best one misses room or time (costs more than :data:`FOLLOW_COST`) and the EV can
     still fall in behind the first opponent: ``(FOLLOW, None, ...)``, no pass now.
     """
-    kept = [((gap.held,) if gap.locked and gap.held is not None else SIDES) for gap in gaps]
+    scored = {
+        combo: _scored(combo, gaps, s0, d0, v0, lateral_speed)
+        for combo in itertools.product(SIDES, repeat=len(gaps))
+    }
+    keeps_locks = [
+        combo
+        for combo in scored
+        if all(
+            side == gap.held
+            for side, gap in zip(combo, gaps, strict=True)
+            if gap.locked and gap.held is not None
+        )
+    ]
     best: tuple[str | None, ...] | None = None
-    best_cost, best_missing = (FOLLOW_COST if gaps and gaps[0].can_follow else np.inf), 0.0
+    best_cost = FOLLOW_COST if gaps and gaps[0].can_follow else np.inf
     if np.isfinite(best_cost):
         best = (FOLLOW, *([None] * (len(gaps) - 1)))
-    for combo in itertools.product(*kept):
-        cost, missing = _scored(combo, gaps, s0, d0, v0, lateral_speed)
-        if cost < best_cost:
-            best, best_cost, best_missing = tuple(str(side) for side in combo), cost, missing
-    if best is not None and best[0] != FOLLOW and best_missing > 0.0:
-        for combo in itertools.product(SIDES, repeat=len(gaps)):
-            cost, missing = _scored(combo, gaps, s0, d0, v0, lateral_speed)
-            if missing == 0.0 and cost < best_cost:
-                best, best_cost = tuple(combo), cost
+    kept = min(keeps_locks, key=lambda combo: scored[combo][0])  # the first of equal costs, as before
+    if scored[kept][0] < best_cost:
+        best, best_cost = kept, scored[kept][0]
+        if scored[kept][1] > 0.0:  # it misses room or time: a combination that misses nothing wins
+            clean = [combo for combo in scored if scored[combo][1] == 0.0]
+            cheapest = min(clean, key=lambda combo: scored[combo][0], default=None)
+            if cheapest is not None and scored[cheapest][0] < best_cost:
+                best = cheapest
     assert best is not None
     return best
 

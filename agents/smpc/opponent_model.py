@@ -230,10 +230,7 @@ class OpponentModel:
             x_path, y_path, half_width, trend_path = self._until_past(
                 mean, rect, x0 + float(rect.front[0]) - s0, closing
             )
-        if self.road.circuit:
-            lo, hi = self.road.limits_along(x_path)
-        else:
-            lo, hi = np.full(len(x_path), -gen.geometry.d_max), np.full(len(x_path), gen.geometry.d_max)
+        lo, hi = self.road.limits_along(x_path)  # the straight road's: ±d_max
         if trend_path is not None:  # the wider of the two predictions (the option's doc)
             trend = lateral_trend(
                 float(mean[0, 2]), float(mean[0, 3]), self.lateral_acceleration(), trend_path, (lo, hi)

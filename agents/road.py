@@ -183,6 +183,34 @@ class AgentRoad:
             dx[k], dvx[k] = x - x_cv, vx - float(tv_state[1])
         return dx, dvx
 
+    def progress_on_profiles(
+        self, ev: tuple[float, float], tv: tuple[float, float], steps: int, dt: float
+    ) -> np.ndarray:
+        """``(steps,)`` how far the car gains on an opponent at each of the next ``steps`` steps,
+        both driving their grip-limited profiles from ``ev = (s, v)`` and ``tv = (x, vx)``.
+
+        The car accelerates at full power (``ev_u_max[0]``) up to :meth:`speed_limit` (which brakes
+        ahead of corners); the opponent follows the law of :meth:`brake_for_corners` (it brakes for
+        the corners ahead at ``OPPONENT_BRAKE``, never speeds up). Into a slow corner both speeds
+        fall to the corner's, so the gain stalls there: the closing speed of now is no guide to
+        when a pass into a corner completes. Zero gain without a grip-limited profile.
+        """
+        gain = np.zeros(steps)
+        if not self._opponent_speed or self.track is None:
+            return gain
+        track, table = self.track, self._opponent_speed
+        (s, v), (x, vx) = (float(ev[0]), max(float(ev[1]), 0.0)), (float(tv[0]), max(float(tv[1]), 0.0))
+        s0, x0, accel = s, x, max(self.spec.ev_u_max[0], 0.0)
+        for k in range(steps):
+            v_next = min(v + accel * dt, max(self.speed_limit(s), 0.0))
+            s += 0.5 * dt * (v + v_next)
+            v = v_next
+            vx_next = min(vx, max(periodic_lerp(table, track.ds, track.length, x), vx - OPPONENT_BRAKE * dt))
+            x += 0.5 * dt * (vx + vx_next)
+            vx = vx_next
+            gain[k] = (s - s0) - (x - x0)
+        return gain
+
     def steering_for(self, s: float) -> float:
         """The steering that follows the centre line's curvature at ``s``: ``tan delta = κ (l_f + l_r)``."""
         return math.atan(self.kappa(s) * (self.spec.l_f + self.spec.l_r))

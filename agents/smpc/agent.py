@@ -218,7 +218,7 @@ class SMPCAgent(PlanRecovery, Agent):
             if self.road.circuit
             else None
         )
-        self._speed_cap = self._follow_cap(rows, tracked, ev)
+        self._speed_cap = self._follow_cap(rows, tracked, ev, ev_expected)
         result = self.qp.solve(
             ev,
             self._u_prev,

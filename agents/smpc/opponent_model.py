@@ -228,7 +228,7 @@ class OpponentModel:
         trend_path = None
         if self.uses_lateral_trend:
             x_path, y_path, half_width, trend_path = self._until_past(
-                mean, rect, x0 + float(rect.front[0]) - s0, closing
+                mean, rect, x0 + float(rect.front[0]) - s0, closing, ev
             )
         lo, hi = self.road.limits_along(x_path)  # the straight road's: ±d_max
         if trend_path is not None:  # the wider of the two predictions (the option's doc)
@@ -248,13 +248,32 @@ class OpponentModel:
         )  # fmt: skip
 
     def _until_past(
-        self, mean: np.ndarray, rect: SafetyRectangle, to_pass: float, closing: float
+        self,
+        mean: np.ndarray,
+        rect: SafetyRectangle,
+        to_pass: float,
+        closing: float,
+        ev: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The opponent's predicted ``x``, ``y``, rectangle half widths and times ``(n,)`` until the EV
-        is expected past it (``to_pass`` [m] at ``closing`` [m/s]; at least the horizon, at most
-        :data:`PAST_HORIZONS` of it): beyond the horizon its last predicted speeds are held."""
+        is expected past it (``to_pass`` [m]; at least the horizon, at most :data:`PAST_HORIZONS` of
+        it): beyond the horizon its last predicted speeds are held. On the straight road the pass
+        takes ``to_pass`` at today's ``closing`` [m/s]; on a circuit (given the EV's state ``ev``)
+        until the gain of both cars on their grip-limited profiles
+        (:meth:`~agents.road.AgentRoad.progress_on_profiles`) reaches ``to_pass``: into a slow
+        corner the closing speed vanishes, and a side judged open for today's closing speed was
+        closed by the blocker taking the inside line before the EV was past (measured:
+        ``circuit_norisring`` 4143422355, a collision at the hairpin)."""
         n, dt = len(mean) - 1, self.spec.dt
-        steps = min(max(n, math.ceil(to_pass / max(closing, 0.5) / dt)), PAST_HORIZONS * n)
+        most = PAST_HORIZONS * n
+        if ev is not None and self.road.circuit:
+            gain = self.road.progress_on_profiles(
+                (float(ev[0]), float(ev[3])), (float(mean[0, 0]), float(mean[0, 1])), most, dt
+            )
+            reached = np.flatnonzero(gain >= to_pass)
+            steps = max(n, int(reached[0]) + 1 if len(reached) else most)
+        else:
+            steps = min(max(n, math.ceil(to_pass / max(closing, 0.5) / dt)), most)
         t = dt * np.arange(1, steps + 1)
         beyond = t[n:] - t[n - 1]
         x = np.concatenate([mean[1:, 0], mean[n, 0] + mean[n, 1] * beyond])

@@ -56,8 +56,20 @@ def reachable(ev_expected: np.ndarray, cons: ConstraintSet) -> bool:
     return bool(np.any(ev_expected[1:, 0] >= rect.center_x - rect.rear - REACH_MARGIN))
 
 
+APPROACH_BRAKING_SHARE = 0.5
+"""Share of the EV's full braking with which the speed reference may still close on a followed
+car's bound (:func:`follow_speed`): half, leaving the rest and the rate limit's ramp for surprises."""
+APPROACH_MARGIN = 5.0
+"""[m] Within this of a followed car's bound the reference is that car's speed (:func:`follow_speed`):
+closing on the bound itself, the EV crept up to it at a hair above the car's speed until the hard
+rows had no solution (measured: ``mixed_traffic`` 1952532156 of seed 3, a swerve off the road)."""
+
+
 def follow_speed(
-    rows: np.ndarray, speeds: list[np.ndarray], braking: tuple[np.ndarray, np.ndarray] | None = None
+    rows: np.ndarray,
+    speeds: list[np.ndarray],
+    braking: tuple[np.ndarray, np.ndarray] | None = None,
+    approach: tuple[np.ndarray, float] | None = None,
 ) -> np.ndarray | None:
     """The speed reference's cap ``(N,)`` while following: per step the least predicted speed
     (``speeds[i] (N,)``, steps ``1..N``) of the opponents whose block of ``rows (K N, 3)`` holds
@@ -70,20 +82,35 @@ def follow_speed(
     row asks for the hardest braking (eased to it, :func:`~agents.smpc.fallback.behind_within_reach`),
     the cap is that braking's speed — behind a car that brakes for a corner the followed car's
     speed is not enough (measured: ``circuit_spa`` 101011354 slalomed off the road at 56 m/s).
+
+    ``approach = (s, b)``: the EV's expected progress ``s (N,)`` at steps ``1..N`` and a
+    deceleration ``b`` [m/s²]. A followed car's cap is then ``sqrt(v² + 2 b gap)`` with ``gap``
+    the room left to its follow bound at that step less :data:`APPROACH_MARGIN`: the speed from
+    which braking at ``b`` still meets the car's speed short of the bound, its own speed once close. Far from the bound the EV
+    may go faster: with several opponents the car followed is often the next one up the road,
+    and the EV must out-run the one it passes to slot in between (capped at their common speed
+    it sat beside the passed car until that one squeezed it against the road edge, measured:
+    ``circuit_train`` 1645743489, 3480017998, 4150455410 of seed 3).
     """
     n = len(speeds[0])
     cap: np.ndarray | None = None
+    follow = follow_rows(rows)
+    bound = np.full(len(rows), np.inf)
+    bound[follow] = -rows[follow, 2] / rows[follow, 1]
     for i, speed in enumerate(speeds):
-        block = rows[i * n : (i + 1) * n]
-        if np.any(follow_rows(block)):
-            cap = speed.copy() if cap is None else np.minimum(cap, speed)
+        block = slice(i * n, (i + 1) * n)
+        if not np.any(follow[block]):
+            continue
+        own = speed.copy()
+        if approach is not None:
+            s_expected, decel = approach
+            gap = np.where(follow[block], np.maximum(bound[block] - s_expected - APPROACH_MARGIN, 0.0), 0.0)
+            own = np.sqrt(np.maximum(own, 0.0) ** 2 + 2.0 * decel * gap)
+        cap = own if cap is None else np.minimum(cap, own)
     if cap is None:
         return None
     if braking is not None:
         s_brake, v_brake = braking
-        follow = follow_rows(rows)
-        bound = np.full(len(rows), np.inf)
-        bound[follow] = -rows[follow, 2] / rows[follow, 1]
         hardest = np.any(bound.reshape(-1, n) <= s_brake + BRAKING_MARGIN + 1e-6, axis=0)
         cap = np.where(hardest, np.minimum(cap, v_brake), cap)
     return np.maximum(cap, 0.0)
@@ -151,7 +178,7 @@ class PlanRecovery:
         followed = follow_instead(self._mattering)
         if followed is not None:
             follow_rows = self._behind(followed, ev, ev_expected, tracked, sets, reach_cap)
-            cap = self._follow_cap(follow_rows, tracked, ev)
+            cap = self._follow_cap(follow_rows, tracked, ev, ev_expected)
             result = self.qp.solve(ev, self._u_prev, follow_rows, stages=self._stages, speed_cap=cap)
             if result.solved:
                 self._speed_cap = cap
@@ -159,7 +186,7 @@ class PlanRecovery:
             candidates.append(follow_rows)
         best: tuple[QPResult, np.ndarray, np.ndarray | None] | None = None
         for candidate in candidates:
-            cap = self._follow_cap(candidate, tracked, ev)
+            cap = self._follow_cap(candidate, tracked, ev, ev_expected)
             result = self.qp.solve(
                 ev, self._u_prev, candidate, stages=self._stages, min_violation=True, speed_cap=cap
             )
@@ -210,18 +237,31 @@ class PlanRecovery:
         )
 
     def _follow_cap(
-        self, rows: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]], ev: np.ndarray
+        self,
+        rows: np.ndarray,
+        tracked: list[tuple[np.ndarray, Any, np.ndarray]],
+        ev: np.ndarray,
+        ev_expected: np.ndarray,
     ) -> np.ndarray | None:
         """:func:`follow_speed` of ``rows`` with the opponents' predicted speeds, and on a circuit the
         EV's hardest braking (on the straight road it changed two ``mpc`` traffic episodes of the
-        tuning seed, one into a collision: not kept there)."""
+        tuning seed, one into a collision: not kept there). With several opponents the reference
+        may close on each follow bound at :data:`APPROACH_BRAKING_SHARE` of the EV's braking from
+        its expected progress (the car followed may be beyond one the EV passes); with one it is
+        the followed car's speed (measured: closing on the bound, one-opponent circuits ran off the
+        road braking into corners, ``circuit_monza`` 459389182 and 524118925 of seed 3)."""
         if not np.any(follow_rows(rows)):  # most steps: nothing followed, no braking profile to compute
             return None
         speeds = [prediction.mean[1:, 1] for _, prediction, _ in tracked]
         braking = (
             braking_profile(ev, self._u_prev, self.spec, self.horizon) if self._stages is not None else None
         )
-        return follow_speed(rows, speeds, braking)
+        approach = (
+            (ev_expected[1:, 0], -APPROACH_BRAKING_SHARE * self.spec.ev_u_min[0])
+            if len(self.opponent_models) > 1
+            else None
+        )
+        return follow_speed(rows, speeds, braking, approach)
 
     def _recovered(self, result: QPResult, rows: np.ndarray, how: str) -> tuple[QPResult, np.ndarray, str]:
         self.counters["qp_failures"] += 1

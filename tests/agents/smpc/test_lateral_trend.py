@@ -93,3 +93,39 @@ def test_the_side_must_hold_until_the_ev_is_past(monkeypatch):
     assert outcome == "overtaken" and cases[1:6] == ["Fr"] * 5
     monkeypatch.setattr(opponent_model, "PAST_HORIZONS", 1)
     assert _outcome("circuit_spa", 667204198)[0] == "off_road"
+
+
+def test_into_a_slow_corner_the_gain_on_the_opponent_stalls():
+    # Norisring's hairpin (radius ~10 m at s ~ 1650): from 150 m before it at 50 m/s against a
+    # blocker at 41 m/s 50 m ahead, both profiles brake to the corner's speed, so the EV's gain
+    # stalls at ~35 m after 3.4 s (then shrinks: the EV brakes later and harder), where today's
+    # 9 m/s closing speed says 54 m in the 6 s.
+    env = gym.make("Overtake-v0", scenario="circuit", config={"track": "Norisring"})
+    agent = agents.make("gp_smpc", env)
+    gain = agent.road.progress_on_profiles((1500.0, 50.0), (1550.0, 41.0), 30, 0.2)
+    per_step = np.diff(gain)
+    assert np.all(per_step[:10] > 1.5) and np.all(per_step[15:26] < 0.5)
+    assert 30.0 < gain.max() < 0.7 * 9.0 * 6.0
+    straight = gym.make("Overtake-v0")
+    assert (
+        not agents.make("gp_smpc", straight)
+        .road.progress_on_profiles((0.0, 50.0), (30.0, 40.0), 5, 0.2)
+        .any()
+    )
+    env.close()
+    straight.close()
+
+
+def test_a_pass_into_a_slow_corner_is_judged_until_the_ev_is_past_on_the_profiles(monkeypatch):
+    # Norisring, benchmark seed 3's episode 4143422355: the EV closes at 9-20 m/s on a blocker that
+    # brakes for the hairpin and takes its inside line. At today's closing speed the pass looked
+    # done within the horizon and the inside open; both cars then slowed to the hairpin's speed
+    # with the EV beside the blocker on the inside, where the blocker turned into it (collision).
+    assert _outcome("circuit_norisring", 4143422355)[0] == "overtaken"
+    until_past = opponent_model.OpponentModel._until_past
+    monkeypatch.setattr(  # today's closing speed instead of the profiles (0.10.0)
+        opponent_model.OpponentModel,
+        "_until_past",
+        lambda self, mean, rect, to_pass, closing, ev=None: until_past(self, mean, rect, to_pass, closing),
+    )
+    assert _outcome("circuit_norisring", 4143422355)[0] == "collision"

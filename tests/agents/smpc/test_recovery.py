@@ -7,6 +7,7 @@ import pytest
 
 import agents
 from agents.episode import run_episode
+from agents.smpc import recovery
 from agents.smpc.constraints import ConstraintGeometry, ConstraintTuning, safety_rectangle, yaw_widening
 from agents.smpc.fallback import BRAKING_MARGIN, behind_within_reach, braking_progress
 from agents.smpc.gap_choice import OpponentGap, follow_instead
@@ -84,6 +85,39 @@ def test_where_a_follow_row_asks_for_the_hardest_braking_the_reference_is_that_b
     assert np.array_equal(follow_speed(follow, speeds), [40.0, 40.0, 40.0])
     lateral = np.tile([-1.0, 0.0, 2.0], (n, 1))
     assert follow_speed(lateral, speeds, (s_brake, v_brake)) is None
+
+
+def test_far_from_the_follow_bound_the_reference_may_close_on_it_at_the_approach_braking():
+    n = 3
+    bounds = np.array([40.0, 40.0, 40.0])
+    follow = np.column_stack([np.zeros(n), np.ones(n), -bounds])
+    lateral = np.tile([-1.0, 0.0, 2.0], (n, 1))
+    speeds = [np.full(n, 30.0), np.full(n, 20.0)]
+    progress = np.array([10.0, 32.0, 37.0])  # 30 m short of the bound, 8 m, 3 m (inside the margin)
+    room = np.array([30.0, 8.0, 0.0]) - np.array([1.0, 1.0, 0.0]) * recovery.APPROACH_MARGIN
+    cap = follow_speed(np.vstack([follow, lateral]), speeds, approach=(progress, 7.5))
+    assert np.allclose(cap, np.sqrt(30.0**2 + 2.0 * 7.5 * room))
+    assert cap[2] == 30.0  # close to the bound: the followed car's speed
+    # The least over the cars followed; no deceleration: the followed car's speed, as without.
+    both = follow_speed(np.vstack([follow, follow]), speeds, approach=(progress, 7.5))
+    assert np.allclose(both, np.sqrt(20.0**2 + 2.0 * 7.5 * room))
+    assert np.array_equal(follow_speed(follow, speeds[:1], approach=(progress, 0.0)), [30.0] * 3)
+    assert follow_speed(lateral, speeds[:1], approach=(progress, 7.5)) is None
+
+
+@pytest.mark.slow
+def test_a_car_passed_to_slot_in_behind_the_next_is_outrun_not_sat_beside(monkeypatch):
+    # circuit_train, seed 3's episode 1645743489: the EV passes the last of three blockers on its
+    # left to fall in behind the middle one 25 m up the road. Capped at the followed car's speed
+    # (the train's common 40.8 m/s) it sat beside the one it passed, 2 m behind its nose, for 16
+    # steps while that one moved left into it (collision at step 48); closing on the follow bound
+    # at half its braking, it outruns it and slots in.
+    env = get_family("circuit_train").make_env()
+    episode = run_episode(env, agents.make("gp_smpc", env), seed=1645743489)
+    assert episode.outcome == "overtaken"
+    monkeypatch.setattr(recovery, "APPROACH_BRAKING_SHARE", 0.0)
+    assert run_episode(env, agents.make("gp_smpc", env), seed=1645743489).outcome == "collision"
+    env.close()
 
 
 def test_on_a_circuit_the_rows_are_hard_and_the_recovery_keeps_the_car_on_the_road():

@@ -12,6 +12,9 @@ from agents.smpc.options import GPOptions
 from agents.smpc.predictors import GPPredictor, predict_together
 
 DT, N = 0.2, 10
+SAME = 1e-9
+"""[m] The same samples: batched BLAS kernels may round differently from one call each (OpenBLAS
+0.3.31 differs by up to 1e-11 m here); a different random stream or pairing differs by metres."""
 
 
 def _predictors(seed: int, count: int = 3) -> list[GPPredictor]:
@@ -43,7 +46,7 @@ def test_one_pass_predicts_what_one_call_each_would():
     together = predict_together(_predictors(seed=7), tvs, plan, [True, True, True])
     for got, want in zip(together, expected, strict=True):
         assert not got.rough and got.samples is not None
-        np.testing.assert_allclose(got.samples, want.samples, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.samples, want.samples, rtol=0, atol=SAME)
         np.testing.assert_allclose(got.var, want.var, rtol=1e-9, atol=1e-15)
 
 
@@ -54,7 +57,7 @@ def test_a_rough_opponent_leaves_the_others_samples_unchanged():
     assert mixed[0].rough and mixed[2].rough and not mixed[1].rough
     assert mixed[0].samples is None  # no sampling for it: the warm-up model's moments
     np.testing.assert_array_equal(mixed[0].mean[:, 0], tvs[0][0] + tvs[0][1] * DT * np.arange(N + 1))
-    np.testing.assert_allclose(mixed[1].samples, full[1].samples, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(mixed[1].samples, full[1].samples, rtol=0, atol=SAME)
 
 
 def test_only_opponents_far_ahead_or_well_passed_are_predicted_roughly():
@@ -85,4 +88,4 @@ def test_opponents_whose_gps_group_their_outputs_differently_are_sampled_apart()
     expected = [p.predict(tv, plan) for p, tv in zip(one_by_one, tvs, strict=True)]
     together = predict_together(split(_predictors(seed=11)), tvs, plan, [True, True, True])
     for got, want in zip(together, expected, strict=True):
-        np.testing.assert_allclose(got.samples, want.samples, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.samples, want.samples, rtol=0, atol=SAME)

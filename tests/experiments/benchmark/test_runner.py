@@ -97,6 +97,8 @@ def test_crashing_agent_is_recorded_and_the_sweep_goes_on(monkeypatch):
 FAULT_TIMEOUT = 10.0
 """Generous: a worker's first episode also imports and builds its env and agent, which on a loaded
 2-core machine took over 3 s and turned innocent episodes into timeouts."""
+HANG_GUARD_S = 600.0
+"""[s] Far below the hung agent's hour, far above a run on a loaded 2-core machine (one took 153 s)."""
 FAULT_AGENTS = {
     "crash_test": "experiments.benchmark.testing:CrashAgent",
     "hang_test": "experiments.benchmark.testing:HangAgent",
@@ -145,7 +147,9 @@ def test_faults_stay_with_their_episode_in_the_pool(monkeypatch, tmp_path):
         )
     _check_faults(records, expected)
     assert "also on the retry" in next(r.error for r in records if r.error and "died" in r.error)
-    assert time.perf_counter() - t0 < 60
+    # A hang guard, not a timing: the hung agent sleeps HangOptions.hang_seconds (an hour), so a
+    # timeout that never fires lands far beyond this bound; a loaded machine stays far inside it.
+    assert time.perf_counter() - t0 < HANG_GUARD_S
 
 
 @pytest.mark.slow
@@ -169,7 +173,9 @@ def test_ray_backend_matches_the_pool_and_bounds_faults(pool_two_workers, monkey
         _check_faults(faults, expected)
     finally:
         ray.shutdown()
-    assert time.perf_counter() - t0 < 120
+    # A hang guard, not a timing: the hung agent sleeps HangOptions.hang_seconds (an hour), so a
+    # timeout that never fires lands far beyond this bound; a loaded machine stays far inside it.
+    assert time.perf_counter() - t0 < HANG_GUARD_S
 
 
 def test_bad_arguments_fail_fast():

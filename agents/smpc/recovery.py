@@ -177,13 +177,13 @@ class PlanRecovery:
         candidates = [rows]
         followed = follow_instead(self._mattering)
         if followed is not None:
-            follow_rows = self._behind(followed, ev, ev_expected, tracked, sets, reach_cap)
-            cap = self._follow_cap(follow_rows, tracked, ev, ev_expected)
-            result = self.qp.solve(ev, self._u_prev, follow_rows, stages=self._stages, speed_cap=cap)
+            behind_rows = self._behind(followed, ev, ev_expected, tracked, sets, reach_cap)
+            cap = self._follow_cap(behind_rows, tracked, ev, ev_expected)
+            result = self.qp.solve(ev, self._u_prev, behind_rows, stages=self._stages, speed_cap=cap)
             if result.solved:
                 self._speed_cap = cap
-                return self._recovered(result, follow_rows, "follow")
-            candidates.append(follow_rows)
+                return self._recovered(result, behind_rows, "follow")
+            candidates.append(behind_rows)
         best: tuple[QPResult, np.ndarray, np.ndarray | None] | None = None
         for candidate in candidates:
             cap = self._follow_cap(candidate, tracked, ev, ev_expected)

@@ -171,14 +171,10 @@ class AgentRoad:
         dx, dvx = np.zeros(n + 1), np.zeros(n + 1)
         if not self._opponent_speed or self.track is None:
             return dx, dvx
-        track, table = self.track, self._opponent_speed
         x, vx = float(tv_state[0]), float(tv_state[1])
         x_cv = x
         for k in range(1, n + 1):
-            cap = periodic_lerp(table, track.ds, track.length, x)
-            v_next = min(vx, max(cap, vx - OPPONENT_BRAKE * dt))
-            x += 0.5 * dt * (vx + v_next)
-            vx = v_next
+            x, vx = self._opponent_step(x, vx, dt)
             x_cv += dt * float(tv_state[1])
             dx[k], dvx[k] = x - x_cv, vx - float(tv_state[1])
         return dx, dvx
@@ -198,18 +194,24 @@ class AgentRoad:
         gain = np.zeros(steps)
         if not self._opponent_speed or self.track is None:
             return gain
-        track, table = self.track, self._opponent_speed
         (s, v), (x, vx) = (float(ev[0]), max(float(ev[1]), 0.0)), (float(tv[0]), max(float(tv[1]), 0.0))
         s0, x0, accel = s, x, max(self.spec.ev_u_max[0], 0.0)
         for k in range(steps):
             v_next = min(v + accel * dt, max(self.speed_limit(s), 0.0))
             s += 0.5 * dt * (v + v_next)
             v = v_next
-            vx_next = min(vx, max(periodic_lerp(table, track.ds, track.length, x), vx - OPPONENT_BRAKE * dt))
-            x += 0.5 * dt * (vx + vx_next)
-            vx = vx_next
+            x, vx = self._opponent_step(x, vx, dt)
             gain[k] = (s - s0) - (x - x0)
         return gain
+
+    def _opponent_step(self, x: float, vx: float, dt: float) -> tuple[float, float]:
+        """One step ``(x, vx)`` of the assumed opponent (a circuit's): it brakes at ``OPPONENT_BRAKE``
+        towards its grip-limited corner speed ahead and never speeds up (trapezoidal in ``x``)."""
+        track = self.track
+        assert track is not None
+        cap = periodic_lerp(self._opponent_speed, track.ds, track.length, x)
+        vx_next = min(vx, max(cap, vx - OPPONENT_BRAKE * dt))
+        return x + 0.5 * dt * (vx + vx_next), vx_next
 
     def steering_for(self, s: float) -> float:
         """The steering that follows the centre line's curvature at ``s``: ``tan delta = κ (l_f + l_r)``."""

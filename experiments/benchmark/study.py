@@ -215,9 +215,21 @@ def run_study(
 def _stored(
     entries: Sequence[AgentEntry], families: Sequence[Family], run: RunOptions
 ) -> list[EpisodeRecord]:
-    """``--report-only``: the records in ``run.out`` of the planned episodes; SetupError if there is no run."""
+    """``--report-only``: the records in ``run.out`` of the planned episodes; SetupError if there is no
+    run, or if it was made with other parameters than the given ones (the code aside: rewriting
+    the outputs after the code changed is what the flag is for). The report rewrites the journals
+    from the records it keeps, so a plan that misses the run's episodes would silently delete them
+    (it did: a ``difficulty --report-only`` that left out the run's ``--dv`` emptied its journal)."""
     if not (run.out / "run.json").is_file():
         raise SetupError(f"--report-only: {run.out} holds no run (no run.json)")
+    stored = RunStore(run.out).read_params() or {}
+    given = study_params(entries, families, run)
+    diffs = [d for d in param_differences(stored, given) if not d.startswith("code:")]
+    if diffs:
+        raise SetupError(
+            f"--report-only: the run in {run.out} was made with other parameters: {'; '.join(diffs)} "
+            "(give the run's own; nothing was rewritten)"
+        )
     planned = {t.key for t in make_tasks(entries, families, run.episodes, run.seed)}
     records = [r for r in read_records(run.out) if record_key(r) in planned]
     print(f"report only: {len(records)} of {len(planned)} planned episodes found in {run.out}")

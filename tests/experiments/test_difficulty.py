@@ -120,6 +120,10 @@ def test_a_tiny_sweep_runs_end_to_end_writes_its_outputs_and_resumes(tmp_path, c
     assert difficulty.main([*argv, "--report-only", "--no-plots"]) == 0, "rewrites the outputs, runs nothing"
     assert "report only: 4 of 4" in capsys.readouterr().out and (out / "difficulty.md").is_file()
     assert difficulty.main([*argv[:-3], "--out", str(tmp_path / "empty"), "--report-only"]) == 2
+    journal = (out / "episodes.jsonl").read_bytes()
+    assert difficulty.main([*argv[2:], "--report-only", "--no-plots"]) == 2, "the run's --dv left out"
+    assert "was made with other parameters: families" in capsys.readouterr().err
+    assert (out / "episodes.jsonl").read_bytes() == journal, "a report of another plan rewrote the journal"
     other = ["--uy" if a == "--uy" else a for a in argv]
     other[other.index("--uy") + 1] = "1.2"
     assert difficulty.main([*other, "--resume", "--no-plots"]) == 2

@@ -25,7 +25,7 @@ Each control step (:meth:`SMPCAgent.act`):
 4. the QP (:mod:`agents.smpc.qp`) is updated about the current state and solved; a plan that
    comes near the road edge is rolled out with the EV's own nonlinear model and, if it would
    leave the road in reality, re-solved with the road bound tightened by the excess;
-5. solved: apply ``u_0``. Not solved with several opponents or hard rows on a circuit: fall in behind the
+5. solved: apply ``u_0``. Not solved with several opponents or hard rows (``recover``): fall in behind the
    nearest opponent the EV can still brake behind, else the plan of least violation, else brake
    and hold the lane (:meth:`~agents.smpc.recovery.PlanRecovery._recover`). Still not solved
    (counted in ``qp_failures``): the previous optimal sequence shifted by one step (the paper's
@@ -228,7 +228,9 @@ class SMPCAgent(PlanRecovery, Agent):
             iteration_cap=self._retry_cap(),
         )
         recovery, road_check = "", ""
-        if not result.solved and (len(sets) > 1 or (self.road.circuit and not self.qp.soft_collision)):
+        # Hard rows anywhere, or several opponents: the recovery before the fallback chain (QPTuning.recover;
+        # until 0.11.0 one opponent on the straight road went to the chain alone).
+        if not result.solved and self.options.qp.recover and (len(sets) > 1 or not self.qp.soft_collision):
             result, rows, recovery = self._recover(ev, ev_expected, tracked, sets, reach_cap, rows, result)
         if result.solved:
             result, road_check = self._kept_on_road(

@@ -6,7 +6,8 @@ the group that owns it (:func:`agents.base.build_options`):
 =================  ====================================  =======================================
 group              class                                 names
 =================  ====================================  =======================================
-``qp``             :class:`~agents.smpc.qp.QPTuning`      horizon, soft_collision, slack_*, eps_*,
+``qp``             :class:`~agents.smpc.qp.QPTuning`      horizon, soft_collision, recover,
+                                                         slack_*, eps_*,
                                                          max_iter, several_hard_max_iter,
                                                          retry_max_iter, exact_rescue,
                                                          rescue_after, rescue_max_iter, polish,

@@ -25,6 +25,14 @@ class QPTuning:
     collided in 28, with hard rows and the recovery of :mod:`agents.smpc.recovery` in 25 and 2;
     README, traffic) and on a circuit (:meth:`soft_rows`; 0.9.0: GP-SMPC on three
     benchmark seeds x 180 episodes 10 collisions and 0 off-road against soft rows' 15 and 1)."""
+    recover: bool = True
+    """A QP without solution under hard rows (or against several opponents) is first recovered
+    (:meth:`~agents.smpc.recovery.PlanRecovery._recover`: fall in behind an opponent, else the plan
+    of least violation, counted as a planned violation), and only what that cannot solve goes to
+    the fallback chain; False: the fallback chain alone, the paper's rule (the shifted previous
+    plan, a relaxed re-solve, brake and hold the lane). Measured (0.11.1, one opponent on the
+    straight road, six families x 100 episodes, hard rows; README, safety): collisions with the
+    chain alone / with the recovery first, GP-SMPC 10 / 0 of 600, ``smpc_fixed`` 12 / 0, ``mpc`` 12 / 3."""
     slack_linear: float = 100.0
     """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
     hard problem seen on the benchmark was ~2, so the penalty is exact)."""
@@ -93,6 +101,7 @@ class QPTuning:
         check_int("horizon", self.horizon, low=1, high=MAX_HORIZON)
         if self.soft_collision is not None:
             check_bool("soft_collision", self.soft_collision)
+        check_bool("recover", self.recover)
         check_real("slack_linear", self.slack_linear, low=0.0)
         check_real("slack_quadratic", self.slack_quadratic, low=0.0)
         check_real("eps_abs", self.eps_abs, low=0.0, low_open=True, high=1.0)

@@ -3,7 +3,7 @@
 
 * :meth:`~PlanRecovery._kept_on_road` — a solved plan that the EV's own nonlinear model says
   leaves the road is re-solved with the road bound tightened by the excess;
-* :meth:`~PlanRecovery._recover` — several opponents, or hard rows on a circuit, and the QP
+* :meth:`~PlanRecovery._recover` — several opponents, or hard rows, and the QP
   failed: follow the nearest opponent the EV can still brake behind, else the plan of least
   violation, else brake;
 * :meth:`~PlanRecovery._fallback` — nothing solved: the paper's shifted plan, a relaxed re-solve,
@@ -158,7 +158,7 @@ class PlanRecovery:
         rows: np.ndarray,
         failed: QPResult,
     ) -> tuple[QPResult, np.ndarray, str]:
-        """Several opponents, or hard rows on a circuit, and the QP failed: no pass that meets every
+        """Several opponents, or hard rows (on any road), and the QP failed: no pass that meets every
         row exists now.
 
         1. ``follow``: fall in behind the nearest opponent the EV can still brake behind

@@ -100,6 +100,9 @@ class _FailingOnce:
     def reset(self, *args, **kwargs):
         return self.qp.reset(*args, **kwargs)
 
+    def __getattr__(self, name):  # everything else is the wrapped QP's (its mode, its settings)
+        return getattr(self.qp, name)
+
     def solve(self, xi0, u_prev, rows, **kwargs):
         self.calls += 1
         if self.calls in self.fail_at:
@@ -109,7 +112,7 @@ class _FailingOnce:
 
 def test_an_infeasible_qp_applies_the_shifted_previous_plan_then_solves_again():
     env = gym.make("Overtake-v0", scenario="paper")
-    agent = agents.make("gp_smpc", env, soft_collision=False)
+    agent = agents.make("gp_smpc", env, soft_collision=False, recover=False)  # the paper's rule alone
     obs, info = env.reset(seed=0)
     agent.reset(seed=0)
     agent.qp = _FailingOnce(agent.qp, {6})
@@ -130,7 +133,7 @@ def test_an_infeasible_qp_applies_the_shifted_previous_plan_then_solves_again():
 
 def test_when_the_plan_runs_out_the_safe_fallback_brakes_and_holds_the_lane():
     env = gym.make("Overtake-v0", scenario="paper")
-    agent = agents.make("gp_smpc", env, soft_collision=False)
+    agent = agents.make("gp_smpc", env, soft_collision=False, recover=False)  # the paper's rule alone
     obs, info = env.reset(seed=0)
     agent.reset(seed=0)
     agent.qp = _FailingOnce(agent.qp, set(range(2, 40)))

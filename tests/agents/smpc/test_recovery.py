@@ -226,3 +226,19 @@ def test_the_iteration_caps_are_validated_options():
     assert agent.options.qp.retry_max_iter == 10_000 and agent.options.qp.several_hard_max_iter == 3000
     with pytest.raises(ValueError, match="retry_max_iter"):
         agents.make("gp_smpc", env, retry_max_iter=0)
+
+
+def test_hard_rows_on_the_straight_road_recover_before_the_fallback_chain():
+    # multi_blocker 1907605468 (benchmark seed 0): with hard rows and one opponent, 0.11.0 went
+    # straight to the paper's fallback chain when the QP had no solution (shifted plan, relaxed
+    # re-solve, brake) and hit the blocker; the recovery's plan of least violation passes it.
+    env = get_family("multi_blocker").make_env()
+    agent = agents.make("mpc", env, soft_collision=False)
+    episode = run_episode(env, agent, seed=1907605468)
+    assert agent.counters["fallback_least_violation"] > 0, "the QP failed and the recovery answered"
+    assert episode.outcome == "overtaken"
+    paper = agents.make("mpc", env, soft_collision=False, recover=False)  # the paper's chain alone
+    assert run_episode(env, paper, seed=1907605468).outcome == "collision"
+    assert paper.counters["fallback_least_violation"] == 0 and paper.counters["qp_failures"] > 0
+    with pytest.raises(ValueError, match="recover"):
+        agents.make("mpc", env, recover="yes")

@@ -132,7 +132,7 @@ def _drive_with_an_outward_plan(steps: int):
     """EV 4 m left, heading out, a stored plan that steers further out; every QP infeasible."""
     config = {"ev_init": (0.0, 4.0, 0.04, 60.0), "tv_init": (150.0, 50.0, 0.0, 0.0), "tv_behavior": "passive"}
     env = gym.make("Overtake-v0", config=config)
-    agent = agents.make("mpc", env, soft_collision=False)
+    agent = agents.make("mpc", env, soft_collision=False, recover=False)  # the fallback chain alone
     obs, info = env.reset(seed=0)
     agent.reset(seed=0)
     spec = agent.spec

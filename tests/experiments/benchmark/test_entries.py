@@ -81,8 +81,11 @@ def test_soft_and_hard_rows_side_by_side_in_records_and_report():
     by_label = {r.agent: r for r in records}
     assert by_label["mpc"].collision_rows == "soft" and by_label["mpc[hard]"].collision_rows == "hard"
     assert by_label["mpc[hard]"].agent_options == {"soft_collision": False}
-    # Hard rows: the slack is fixed at 0, so no planned violation can hide in it.
-    assert by_label["mpc[hard]"].max_slack < 1e-9 and not by_label["mpc[hard]"].planned_violation
+    # Hard rows: a plan has slack only where the QP had no solution and the recovery planned the
+    # least violation; that is a counted QP failure and, above 5 cm, a planned violation.
+    hard = by_label["mpc[hard]"]
+    assert hard.max_slack < 1e-9 or hard.qp_failures > 0
+    assert hard.planned_violation == (hard.max_slack > 0.05)
     text = summary_markdown(summarize(records))
     row = next(line for line in text.splitlines() if line.startswith("| mpc[hard] |"))
     assert "| hard |" in row and "QP fail /step (eps.)" in text

@@ -155,8 +155,11 @@ def prepare(out: Path, resume: bool, overwrite: bool) -> RunStore:
     return RunStore(out)
 
 
-def param_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
-    """How the record-making parameters of two runs differ (empty: the same run)."""
+def param_differences(
+    old: Mapping[str, Any], new: Mapping[str, Any], ignore: Sequence[str] = ()
+) -> list[str]:
+    """How the record-making parameters of two runs differ (empty: the same run), leaving out the
+    keys in ``ignore`` (``--report-only`` rewrites a run's outputs after the code changed)."""
 
     def show(key: str, value: Any) -> str:
         if key == "agents" and isinstance(value, list):
@@ -170,7 +173,7 @@ def param_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[st
 
     out = []
     for key in COMPARED:
-        if old.get(key) != new.get(key):
+        if key not in ignore and old.get(key) != new.get(key):
             if key == "code":
                 out.append(
                     "code: the env/agents code or the models changed since the run started "

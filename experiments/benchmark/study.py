@@ -224,7 +224,7 @@ def _stored(
         raise SetupError(f"--report-only: {run.out} holds no run (no run.json)")
     stored = RunStore(run.out).read_params() or {}
     given = study_params(entries, families, run)
-    diffs = [d for d in param_differences(stored, given) if not d.startswith("code:")]
+    diffs = param_differences(stored, given, ignore=("code",))
     if diffs:
         raise SetupError(
             f"--report-only: the run in {run.out} was made with other parameters: {'; '.join(diffs)} "

@@ -99,6 +99,7 @@ def test_parameter_differences_are_named():
     diffs = param_differences(old, new)
     assert diffs == ['agents: rule in run.json, rule{"clearance": 1.2} now', "episodes: 2 in run.json, 3 now"]
     assert "models changed since the run started" in param_differences(old, {**old, "code": "def"})[0]
+    assert param_differences(old, {**new, "code": "def"}, ignore=("code",)) == diffs, "all but the code"
     assert code_fingerprint() == code_fingerprint() and len(code_fingerprint()) == 16
 
 

@@ -51,6 +51,7 @@ from experiments.benchmark.metrics import Summary
 from experiments.learning_curves import plot_learning_curve, read_evaluations
 from experiments.scenario_mixture import ScenarioMixture, scenario_weights
 from gp_overtake_env.config import OvertakeConfig
+from gp_overtake_env.wrappers import check_track_preview
 
 __all__ = [
     "ALGOS", "DEFAULTS", "DEFAULT_EVAL_FREQ", "DEFAULT_N_ENVS", "DEFAULT_TIMESTEPS", "EVAL_FAMILIES",
@@ -88,6 +89,8 @@ DEFAULTS = {"ppo": PPO_DEFAULTS, "sac": SAC_DEFAULTS}
 DEFAULT_TIMESTEPS = {"ppo": 2_000_000, "sac": 150_000}
 DEFAULT_N_ENVS = {"ppo": 8, "sac": 4}
 DEFAULT_EVAL_FREQ = {"ppo": 50_000, "sac": 10_000}
+CIRCUIT_TRACK_PREVIEW = 12
+"""Curvature points of the circuit policies' observation (every 15 m: 180 m ahead)."""
 
 
 @dataclass
@@ -113,7 +116,14 @@ class TrainConfig:
     eval_seed: int | None = None
     """Seed of the evaluation env; default ``seed + 10_000``."""
     ship: str = "best"
-    """Which model to save as ``<algo>.zip``: the ``best`` evaluation or the ``final`` one."""
+    """Which model to save as ``<name>.zip``: the ``best`` evaluation or the ``final`` one."""
+    track_preview: int = 0
+    """Road features of :class:`~gp_overtake_env.wrappers.RelativeObservation` (0: the 8 features;
+    the circuit policies use :data:`CIRCUIT_TRACK_PREVIEW`)."""
+    max_episode_steps: int | None = None
+    """Step limit of the training and evaluation episodes (``None``: the env's registered 150)."""
+    name: str | None = None
+    """File stem of the shipped model: ``<name>.zip`` / ``<name>.json`` (default: ``algo``)."""
     verbose: bool = True
 
     def __post_init__(self) -> None:
@@ -126,6 +136,17 @@ class TrainConfig:
         self.eval_freq = int(self.eval_freq or DEFAULT_EVAL_FREQ[self.algo])
         if self.eval_seed is None:
             self.eval_seed = self.seed + 10_000
+        if self.name is None:
+            self.name = self.algo
+        if not self.name or not self.name.replace("_", "").isalnum():
+            raise ValueError(f"name must be letters, digits and '_' (a file stem), got {self.name!r}")
+        check_track_preview(self.track_preview)
+        if self.max_episode_steps is not None and (
+            isinstance(self.max_episode_steps, bool) or int(self.max_episode_steps) < 1
+        ):
+            raise ValueError(
+                f"max_episode_steps must be a positive int or None, got {self.max_episode_steps!r}"
+            )
 
     @property
     def weights(self) -> dict[str, float]:
@@ -235,7 +256,10 @@ def _train(
     log_dir.mkdir(parents=True, exist_ok=True)
     weights = cfg.weights
     hp = cfg.resolved_hyperparams()
-    env_kwargs = {"weights": weights, "config": dict(cfg.env_config)}
+    env_kwargs = {
+        "weights": weights, "config": dict(cfg.env_config), "track_preview": cfg.track_preview,
+        "max_episode_steps": cfg.max_episode_steps,
+    }  # fmt: skip
     monitor_kwargs = {"info_keywords": ("is_success", "scenario")}
 
     env = make_vec_env(
@@ -281,7 +305,8 @@ def _train(
 
     best_path = log_dir / "best" / "best_model.zip"
     shipped = "best" if cfg.ship == "best" and best_path.is_file() else "final"
-    model_path = out_dir / f"{cfg.algo}.zip"
+    name = cfg.name or cfg.algo
+    model_path = out_dir / f"{name}.zip"
     shutil.copyfile(best_path if shipped == "best" else final_path, model_path)
     evaluations = read_evaluations(log_dir / "evaluations.npz")
     best = max(evaluations, key=lambda e: e["mean_reward"]) if evaluations else None
@@ -302,7 +327,14 @@ def _train(
         "scenario_mix": weights,
         "env_config": dict(cfg.env_config),
         "reward_weights": dataclasses.asdict(OvertakeConfig.from_dict(cfg.env_config).reward),
-        "observation": "gp_overtake_env.wrappers.RelativeObservation (float32, 8 features)",
+        "observation": "gp_overtake_env.wrappers.RelativeObservation (float32, "
+        + (
+            f"8 + 3 + {cfg.track_preview} features, track_preview={cfg.track_preview})"
+            if cfg.track_preview
+            else "8 features)"
+        ),
+        "track_preview": cfg.track_preview,
+        "max_episode_steps": cfg.max_episode_steps,
         "action": "gymnasium.wrappers.RescaleAction(env, -1.0, 1.0) of the physical [a, delta]",
         "eval": {"freq_steps": eval_freq, "episodes": cfg.eval_episodes, "deterministic": True},
         "shipped": shipped,
@@ -313,7 +345,7 @@ def _train(
         "reproducibility": "seeded; bitwise reproducibility of SB3/torch training across machines is not guaranteed",
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
-    metadata_path = out_dir / f"{cfg.algo}.json"
+    metadata_path = out_dir / f"{name}.json"
     metadata_path.write_text(json.dumps(metadata, indent=2) + "\n")
     env.close()
     eval_env.close()
@@ -322,8 +354,8 @@ def _train(
     if docs_dir is not None:
         docs_dir = Path(docs_dir)
         docs_dir.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(log_dir / "progress.csv", docs_dir / f"{cfg.algo}_progress.csv")
-        curve_path = Path(shutil.copyfile(curve_path, docs_dir / f"{cfg.algo}_learning_curve.png"))
+        shutil.copyfile(log_dir / "progress.csv", docs_dir / f"{name}_progress.csv")
+        curve_path = Path(shutil.copyfile(curve_path, docs_dir / f"{name}_learning_curve.png"))
     return TrainResult(model_path, metadata_path, curve_path, log_dir, metadata)
 
 

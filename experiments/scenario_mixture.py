@@ -22,11 +22,19 @@ class ScenarioMixture(gym.Env):
     follows from the seed alone. ``info["scenario"]`` names it; ``info["is_success"]`` is
     ``info["overtaken"]`` (what SB3's loggers and ``EvalCallback`` count as a success).
     ``reset(options=...)`` is handed to the drawn env, which accepts only ``None`` or ``{}``.
+    ``track_preview`` and ``max_episode_steps`` go to every member's :func:`make_rl_env` (``None``:
+    the registered step limit).
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, weights: Mapping[str, float], config: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        weights: Mapping[str, float],
+        config: Mapping[str, Any] | None = None,
+        track_preview: int = 0,
+        max_episode_steps: int | None = None,
+    ) -> None:
         if not weights:
             raise ValueError("a scenario mixture needs at least one scenario")
         for name, w in weights.items():
@@ -39,7 +47,8 @@ class ScenarioMixture(gym.Env):
             raise ValueError("scenario weights must not all be 0")
         self.names = list(weights)
         self.probs = np.array([weights[n] / total for n in self.names])
-        self.envs = {n: make_rl_env(n, dict(config or {})) for n in self.names}
+        limit = {} if max_episode_steps is None else {"max_episode_steps": int(max_episode_steps)}
+        self.envs = {n: make_rl_env(n, dict(config or {}), track_preview, **limit) for n in self.names}
         first = self.envs[self.names[0]]
         self.observation_space = first.observation_space
         self.action_space = first.action_space

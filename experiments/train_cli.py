@@ -7,17 +7,21 @@ Train the RL baselines (stable-baselines3 PPO / SAC) on ``Overtake-v0`` and ship
     gp-overtake train --algo ppo sac --evaluate-only      # the model card's table
 
     gp-overtake train --algo ppo sac --docs-dir docs/rl   # also refresh the model card's files
+    gp-overtake train --algo ppo sac --circuit --docs-dir docs/rl   # the circuit policies
 
 Per algorithm this writes ``<out>/<algo>.zip`` (the policy, no replay buffer) and
-``<out>/<algo>.json`` (hyperparameters, steps, wall time, seeds, versions, evaluations). SB3's
+``<out>/<algo>.json``; with ``--circuit`` (the ``circuit`` scenario, no passive share, the road
+features of ``--track-preview`` points, 300-step episodes like the circuit families)
+``<algo>_circuit.zip`` / ``.json`` (hyperparameters, steps, wall time, seeds, versions, evaluations). SB3's
 logs (``progress.csv``, monitor files, ``evaluations.npz``, checkpoints) and the learning curve
 ``learning_curve.png`` go to ``--log-dir/<algo>`` (default: a new temporary directory). Only
 with ``--docs-dir`` are the learning curve and ``progress.csv`` copied there
 (``<algo>_learning_curve.png``, ``<algo>_progress.csv``). ``--timesteps`` env steps are taken,
 no more (PPO's last partial rollout is not learned from; see ``timesteps_learned_from``).
 With ``--evaluate`` (or ``--evaluate-only``) the models in ``--out`` are run on the benchmark
-families (``--episodes`` seeded episodes each) and the table is written to ``evaluation.md``
-and ``evaluation.json`` in ``--docs-dir`` (default: ``--out``). The work is in
+families (``--episodes`` seeded episodes each; with ``--circuit`` the circuit families) and the
+table is written to ``evaluation.md`` and ``evaluation.json`` (``evaluation_circuit.*``) in
+``--docs-dir`` (default: ``--out``). The work is in
 :mod:`experiments.rl_training`.
 """
 
@@ -31,6 +35,7 @@ from pathlib import Path
 
 from agents.sb3 import ALGOS, MODELS_DIR
 from experiments import rl_training as rl
+from experiments.benchmark.families import CIRCUIT_FAMILIES
 from experiments.benchmark.metrics import Summary
 from experiments.benchmark.report import summary_markdown
 
@@ -50,10 +55,15 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int, default=None, help=f"default {rl.DEFAULT_N_ENVS}")
     p.add_argument("--out", type=Path, default=MODELS_DIR, help="where <algo>.zip / <algo>.json go")
-    p.add_argument("--scenario", default="blocking", help="the training scenario preset")
     p.add_argument(
-        "--passive-fraction", type=float, default=0.5,
-        help="share of 'passive' episodes mixed into --scenario (0 disables the mixture)",
+        "--scenario",
+        default=None,
+        help="the training scenario preset (default blocking; circuit with --circuit)",
+    )
+    p.add_argument(
+        "--passive-fraction", type=float, default=None,
+        help="share of 'passive' episodes mixed into --scenario (0 disables the mixture; default 0.5, "
+        "0 with --circuit)",
     )  # fmt: skip
     p.add_argument(
         "--eval-freq", type=int, default=None,
@@ -69,6 +79,17 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
         "--env-config", type=json.loads, default=None,
         help="OvertakeConfig overrides of the training envs as JSON (default: none)",
     )  # fmt: skip
+    p.add_argument(
+        "--circuit", action="store_true",
+        help="train the circuit policies <algo>_circuit: scenario 'circuit', --passive-fraction 0, "
+        f"--track-preview {rl.CIRCUIT_TRACK_PREVIEW}, --max-episode-steps 300 (each still overridable)",
+    )  # fmt: skip
+    p.add_argument(
+        "--track-preview", type=int, default=None, help="road features (curvature points) of the observation"
+    )
+    p.add_argument(
+        "--max-episode-steps", type=int, default=None, help="episode step limit (default: the env's 150)"
+    )
     p.add_argument("--log-dir", type=Path, default=None, help="SB3 logs (default: a temporary directory)")
     p.add_argument(
         "--docs-dir", type=Path, default=None,
@@ -77,7 +98,10 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--evaluate", action="store_true", help="evaluate the models on the benchmark families")
     p.add_argument("--evaluate-only", action="store_true", help="no training; evaluate the models in --out")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per family")
-    p.add_argument("--families", nargs="+", default=list(rl.EVAL_FAMILIES))
+    p.add_argument(
+        "--families", nargs="+", default=None,
+        help="evaluation families (default: the straight-road ones; the circuit families with --circuit)",
+    )  # fmt: skip
     p.add_argument("--workers", type=int, default=0, help="evaluation processes (0: in this process)")
     p.add_argument("--quiet", action="store_true")
     return p
@@ -92,7 +116,25 @@ def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> ar
         p.error("--timesteps must be >= 1")
     if args.n_envs is not None and args.n_envs < 1:
         p.error("--n-envs must be >= 1")
+    if args.track_preview is not None and args.track_preview < 0:
+        p.error("--track-preview must be >= 0")
+    if args.max_episode_steps is not None and args.max_episode_steps < 1:
+        p.error("--max-episode-steps must be >= 1")
+    if args.families is None:
+        args.families = list(CIRCUIT_FAMILIES if args.circuit else rl.EVAL_FAMILIES)
+    if args.scenario is None:
+        args.scenario = "circuit" if args.circuit else "blocking"
+    if args.passive_fraction is None:
+        args.passive_fraction = 0.0 if args.circuit else 0.5
+    if args.circuit:
+        args.track_preview = rl.CIRCUIT_TRACK_PREVIEW if args.track_preview is None else args.track_preview
+        args.max_episode_steps = 300 if args.max_episode_steps is None else args.max_episode_steps
     return args
+
+
+def model_name(args: argparse.Namespace, algo: str) -> str:
+    """``<algo>`` or, with ``--circuit``, ``<algo>_circuit``."""
+    return f"{algo}_circuit" if args.circuit else algo
 
 
 def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
@@ -107,6 +149,8 @@ def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
             algo=algo, timesteps=timesteps, seed=args.seed, n_envs=args.n_envs, scenario=args.scenario,
             passive_fraction=args.passive_fraction, hyperparams=hp, eval_freq=args.eval_freq,
             eval_episodes=args.eval_episodes, ship=args.ship, verbose=not args.quiet,
+            track_preview=args.track_preview or 0, max_episode_steps=args.max_episode_steps,
+            name=model_name(args, algo),
             **({} if args.env_config is None else {"env_config": args.env_config}),
         )  # fmt: skip
         result = rl.train(cfg, out_dir=args.out, log_dir=log_root / algo, docs_dir=args.docs_dir)
@@ -121,7 +165,7 @@ def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
 
 
 def evaluate_all(args: argparse.Namespace) -> list[Summary]:
-    specs = [(algo, {"model_path": str(args.out / f"{algo}.zip")}) for algo in args.algo]
+    specs = [(algo, {"model_path": str(args.out / f"{model_name(args, algo)}.zip")}) for algo in args.algo]
     summaries = rl.evaluate(
         specs, families=args.families, episodes=args.episodes, seed=args.seed, workers=args.workers
     )
@@ -129,9 +173,10 @@ def evaluate_all(args: argparse.Namespace) -> list[Summary]:
     table = summary_markdown(summaries, meta)
     target: Path = args.docs_dir if args.docs_dir is not None else args.out
     target.mkdir(parents=True, exist_ok=True)
-    (target / "evaluation.md").write_text(table)
+    stem = "evaluation_circuit" if args.circuit else "evaluation"
+    (target / f"{stem}.md").write_text(table)
     payload = {"meta": meta, "summaries": [s.to_dict() for s in summaries]}
-    (target / "evaluation.json").write_text(json.dumps(payload, indent=1, default=repr) + "\n")
+    (target / f"{stem}.json").write_text(json.dumps(payload, indent=1, default=repr) + "\n")
     print(table)
     return summaries
 

@@ -14,12 +14,29 @@ translation-invariant, roughly unit-scaled one (each feature clipped to ``[-10, 
 | 6   | EV heading                 | ``phi / 0.2``             |
 | 7   | TV lateral speed           | ``vy / 2``                |
 
+With ``track_preview=K`` (for circuits; ``K >= 1``) ``3 + K`` features of the road follow, all
+computed from the EV's ``s`` on the episode's own track (``config.track``, which a team knows;
+the straight road gives the constants of a ``road_width`` road with no corners):
+
+| idx    | feature                        | formula                                        |
+|--------|--------------------------------|------------------------------------------------|
+| 8      | room to the left edge          | ``(w_left(s) - w/2 - d) / d_max``              |
+| 9      | room to the right edge         | ``(w_right(s) - w/2 + d) / d_max``             |
+| 10     | speed over the grip profile    | ``(v - v_grip(s)) / 10``                       |
+| 11..   | curvature ahead                | ``50 κ(s + 15 j)``, ``j = 1..K``               |
+
+``w`` is the car's width and ``v_grip`` the car's grip-limited speed profile of the lap
+(:func:`gp_overtake_env.frenet.grip_speed_profile` with ``ev_a_lat_max``, braking ``-ev_u_min[0]``,
+acceleration ``ev_u_max[0]``, capped at ``ev_v_ref``; ``ev_v_ref`` everywhere without a grip
+limit). The default (``track_preview=0``) is the 8 features above, unchanged.
+
 For the action use Gymnasium's own wrapper: ``RescaleAction(env, -1.0, 1.0)``.
 :func:`make_rl_env` applies both.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Protocol
 
 import gymnasium as gym
@@ -27,9 +44,16 @@ import numpy as np
 from gymnasium import spaces
 
 from gp_overtake_env.env import OvertakeEnv
+from gp_overtake_env.frenet import grip_speed_profile
 
 FEATURE_NAMES = ("gap", "rel_speed", "speed_error", "d", "y", "lateral_offset", "phi", "vy")
+TRACK_FEATURE_NAMES = ("room_left", "room_right", "grip_speed_margin")
+"""The road features of ``track_preview > 0``, before the ``K`` curvatures ``kappa_1 .. kappa_K``."""
 FEATURE_LIMIT = 10.0
+PREVIEW_SPACING = 15.0
+"""[m] Between the curvature preview points: ``K = 12`` sees 180 m, a braking zone at 60 m/s."""
+KAPPA_SCALE = 50.0
+"""[m] The curvature features are ``KAPPA_SCALE κ``: a 50 m radius corner is 1."""
 
 
 class ObservationScales(Protocol):
@@ -40,6 +64,29 @@ class ObservationScales(Protocol):
 
     @property
     def ev_v_ref(self) -> float: ...
+
+
+class TrackScales(ObservationScales, Protocol):
+    """What :func:`track_features` reads of a config (an ``OvertakeConfig`` and a
+    :class:`~agents.spec.ControllerSpec` have all of it)."""
+
+    @property
+    def track(self) -> str: ...
+
+    @property
+    def road_width(self) -> float: ...
+
+    @property
+    def veh_width(self) -> float: ...
+
+    @property
+    def ev_a_lat_max(self) -> float | None: ...
+
+    @property
+    def ev_u_min(self) -> Any: ...
+
+    @property
+    def ev_u_max(self) -> Any: ...
 
 
 def relative_observation(obs: np.ndarray, config: ObservationScales) -> np.ndarray:
@@ -62,26 +109,79 @@ def relative_observation(obs: np.ndarray, config: ObservationScales) -> np.ndarr
     return np.clip(features, -FEATURE_LIMIT, FEATURE_LIMIT)
 
 
+@functools.lru_cache(maxsize=64)
+def _road_tables(
+    track: str, a_lat_max: float, a_brake: float, a_accel: float, v_max: float
+) -> tuple[Any, Any]:
+    """The track (loaded once per name or path) and the car's grip speed profile on it."""
+    from gp_overtake_env import tracks  # lazy: the track data only for a circuit
+
+    road = tracks.load(track)
+    kappa = np.asarray(road.curvature(road.s_grid), dtype=float)
+    profile = grip_speed_profile(kappa, road.ds, a_lat_max, a_brake, a_accel, v_max, closed=True)
+    return road, profile
+
+
+def check_track_preview(value: object, minimum: int = 0) -> int:
+    """``value`` if it is an int ``>= minimum``, else a ``ValueError`` naming ``track_preview``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"track_preview must be an int >= {minimum}, got {value!r}")
+    return value
+
+
+def track_features(obs: np.ndarray, config: TrackScales, count: int) -> np.ndarray:
+    """The ``3 + count`` road features of :class:`RelativeObservation` (module table; pure function)."""
+    check_track_preview(count, minimum=1)
+    s, d, v = float(obs[0]), float(obs[1]), float(obs[3])
+    d_max, half = config.d_max, config.veh_width / 2.0
+    out = np.zeros(3 + count, dtype=np.float32)
+    if config.track == "straight":
+        w_left = w_right = config.road_width / 2.0
+        v_grip = config.ev_v_ref
+    else:
+        a_lat = config.ev_a_lat_max
+        road, profile = _road_tables(
+            config.track, np.inf if a_lat is None else float(a_lat), -float(config.ev_u_min[0]),
+            max(float(config.ev_u_max[0]), 1e-3), max(config.ev_v_ref, 1e-3),
+        )  # fmt: skip
+        w_left, w_right = road.widths_at(s)
+        # the profile at the node behind s: a step function, conservative for braking zones
+        v_grip = float(profile[int((s % road.length) / road.ds) % len(profile)])
+        out[3:] = KAPPA_SCALE * road.curvature_preview(s, count, PREVIEW_SPACING)
+    out[:3] = ((w_left - half - d) / d_max, (w_right - half + d) / d_max, (v - v_grip) / 10.0)
+    return np.clip(out, -FEATURE_LIMIT, FEATURE_LIMIT)
+
+
 class RelativeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Float32, translation-invariant, normalised observation (see the module table)."""
 
-    def __init__(self, env: gym.Env) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self)  # lets env.spec re-create the wrapper stack
+    def __init__(self, env: gym.Env, track_preview: int = 0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, track_preview=track_preview)
         gym.ObservationWrapper.__init__(self, env)
         if not isinstance(env.unwrapped, OvertakeEnv):
             raise TypeError(f"RelativeObservation wraps Overtake-v0, got {type(env.unwrapped).__name__}")
+        check_track_preview(track_preview)
         self._overtake = env.unwrapped  # its config changes at each reset: read it per observation
+        self.track_preview = track_preview
+        size = len(FEATURE_NAMES) + (len(TRACK_FEATURE_NAMES) + track_preview if track_preview else 0)
         self.observation_space = spaces.Box(
-            low=-FEATURE_LIMIT, high=FEATURE_LIMIT, shape=(len(FEATURE_NAMES),), dtype=np.float32
+            low=-FEATURE_LIMIT, high=FEATURE_LIMIT, shape=(size,), dtype=np.float32
         )
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        return relative_observation(observation, self._overtake.config)
+        config = self._overtake.config
+        features = relative_observation(observation, config)
+        if not self.track_preview:
+            return features
+        return np.concatenate([features, track_features(observation, config, self.track_preview)])
 
 
-def make_rl_env(scenario: str = "random", config: dict[str, Any] | None = None, **kwargs: Any) -> gym.Env:
-    """``Overtake-v0`` with :class:`RelativeObservation` and ``RescaleAction`` to ``[-1, 1]``."""
+def make_rl_env(
+    scenario: str = "random", config: dict[str, Any] | None = None, track_preview: int = 0, **kwargs: Any
+) -> gym.Env:
+    """``Overtake-v0`` with :class:`RelativeObservation` (``track_preview``) and ``RescaleAction`` to
+    ``[-1, 1]``; ``kwargs`` go to ``gym.make`` (e.g. ``max_episode_steps``)."""
     env = gym.make("Overtake-v0", scenario=scenario, config=config, **kwargs)
-    env = RelativeObservation(env)
+    env = RelativeObservation(env, track_preview=track_preview)
     # Gymnasium documents (and accepts) Python floats here; its annotation lists only numpy types.
     return gym.wrappers.RescaleAction(env, min_action=-1.0, max_action=1.0)  # type: ignore[arg-type]

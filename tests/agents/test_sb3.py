@@ -131,3 +131,79 @@ def test_missing_sb3_raises_import_error_with_install_hint(monkeypatch):
 def test_unknown_option_is_rejected():
     with pytest.raises(ValueError, match="model_path"):
         agents.make("ppo", gym.make("Overtake-v0"), temperature=1.0)
+
+
+# --- circuits: the road features and the circuit models ----------------------------------------
+def _untrained_model(tmp_path, algo: str, track_preview: int):
+    """An untrained SB3 model of the circuit observation (its mapping is what is under test)."""
+    sb3_lib = sb3.import_sb3()
+    env = make_rl_env("circuit", track_preview=track_preview)
+    model = getattr(sb3_lib, sb3.SB3_CLASSES[algo])("MlpPolicy", env, seed=0, device="cpu", **(
+        {"n_steps": 8, "batch_size": 8} if algo == "ppo" else {"buffer_size": 10, "learning_starts": 1}
+    ))  # fmt: skip
+    path = tmp_path / f"{algo}_circuit.zip"
+    model.save(path)
+    return path
+
+
+@pytest.mark.parametrize("algo", sb3.ALGOS)
+def test_adapter_matches_the_circuit_wrapper_along_an_episode(tmp_path, algo):
+    path = _untrained_model(tmp_path, algo, track_preview=5)
+    raw = gym.make("Overtake-v0", scenario="circuit")
+    wrapped = make_rl_env("circuit", track_preview=5)
+    agent = agents.make(algo, raw, model_path=str(path))
+    rng = np.random.default_rng(0)
+    for seed in range(3):
+        obs, _ = raw.reset(seed=seed)
+        wobs, _ = wrapped.reset(seed=seed)
+        agent.reset(seed=seed)
+        assert wobs.shape == (16,)
+        for _ in range(30):
+            np.testing.assert_array_equal(agent.observation(obs), wobs)
+            u = rng.uniform(-1, 1, 2).astype(np.float32)
+            obs, _, term, trunc, _ = raw.step(agent.to_physical(u))
+            wobs, _, wterm, wtrunc, _ = wrapped.step(u)
+            assert (term, trunc) == (wterm, wtrunc)
+            if term or trunc:
+                break
+
+
+def test_the_default_model_follows_the_episodes_road(tmp_path, monkeypatch):
+    assert sb3.default_model_path("ppo", circuit=True).name == "ppo_circuit.zip"
+    assert sb3.default_model_path("sac").name == "sac.zip"
+    monkeypatch.setattr(sb3, "MODELS_DIR", tmp_path)
+    env = gym.make("Overtake-v0", scenario="circuit")
+    env.reset(seed=0)  # the preset draws the circuit at reset
+    with pytest.raises(FileNotFoundError, match=r"ppo_circuit\.zip.*gp-overtake train --algo ppo --circuit"):
+        agents.make("ppo", env)
+    _untrained_model(tmp_path, "ppo", track_preview=2)
+    agent = agents.make("ppo", env)
+    assert agent.model_path == tmp_path / "ppo_circuit.zip"
+    straight = gym.make("Overtake-v0", scenario="blocking")
+    with pytest.raises(FileNotFoundError, match=r"ppo\.zip.*--algo ppo` "):
+        agents.make("ppo", straight)
+    assert agent.observation(np.zeros(8)).shape == (13,)  # 8 + 3 + 2: read off the model
+
+
+def test_a_model_of_no_relative_observation_size_is_refused():
+    for size, preview in ((8, 0), (12, 1), (23, 12)):
+        assert sb3.track_preview_of(size) == preview
+    for size in (7, 9, 11):
+        with pytest.raises(ValueError, match="RelativeObservation"):
+            sb3.track_preview_of(size)
+
+
+@pytest.mark.parametrize("algo", [a for a in sb3.ALGOS if sb3.default_model_path(a, circuit=True).is_file()])
+def test_shipped_circuit_model_is_documented_and_races_a_circuit(algo):
+    path = sb3.default_model_path(algo, circuit=True)
+    assert path.stat().st_size < 5e6 and "replay_buffer" not in zipfile.ZipFile(path).namelist()
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["algo"] == algo and meta["scenario_mix"] == {"circuit": 1.0}
+    env = gym.make("Overtake-v0", scenario="circuit", max_episode_steps=300)
+    env.reset(seed=0)
+    agent = agents.make(algo, env)
+    assert agent.model_path == path
+    assert agent.model.observation_space.shape == (11 + meta["track_preview"],)
+    outcomes = [run_episode(env, agent, seed).outcome for seed in range(10)]
+    # a broken road mapping (a flipped curvature, a wrong edge) sends it off the road in nearly every episode
+    assert outcomes.count("overtaken") >= 5 and outcomes.count("off_road") <= 3, outcomes

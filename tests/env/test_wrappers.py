@@ -97,3 +97,67 @@ def test_make_rl_env_recreates_from_its_spec():
     b, _ = clone.reset(seed=5)
     np.testing.assert_array_equal(a, b)
     assert type(clone) is type(env)
+
+
+# --- the road features of track_preview (circuits) -------------------------------------------------
+def test_track_preview_adds_the_road_features_of_the_episodes_own_track():
+    from gp_overtake_env import tracks
+    from gp_overtake_env.wrappers import KAPPA_SCALE, PREVIEW_SPACING, TRACK_FEATURE_NAMES
+
+    env = make_rl_env("circuit", track_preview=12)
+    assert env.observation_space.shape == (len(FEATURE_NAMES) + len(TRACK_FEATURE_NAMES) + 12,)
+    seen_tracks, corners = set(), 0
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        cfg = env.unwrapped.config
+        road = tracks.load(cfg.track)
+        seen_tracks.add(cfg.track)
+        for _ in range(30):
+            raw = env.unwrapped._observe()  # the physical state the features were made of
+            s, d, v = raw[0], raw[1], raw[3]
+            wl, wr = road.widths_at(s)
+            room_left, room_right, margin = obs[8:11]
+            assert room_left == pytest.approx((wl - cfg.veh_width / 2 - d) / cfg.d_max, abs=1e-5)
+            assert room_right == pytest.approx((wr - cfg.veh_width / 2 + d) / cfg.d_max, abs=1e-5)
+            assert margin * 10 + 60.0 >= v - 1e-3  # the grip speed never exceeds ev_v_ref
+            kappa = KAPPA_SCALE * road.curvature(s + PREVIEW_SPACING * np.arange(1, 13))
+            np.testing.assert_allclose(obs[11:], kappa, atol=1e-5)
+            corners += int(np.abs(obs[11:]).max() > 0.5)
+            assert env.observation_space.contains(obs)
+            obs, _, term, trunc, _ = env.step(np.array([0.0, 0.0], dtype=np.float32))
+            if term or trunc:
+                break
+    assert len(seen_tracks) > 1 and corners > 0  # drawn circuits, and some corner in sight
+
+
+def test_grip_speed_margin_is_positive_too_fast_into_a_corner():
+    from gp_overtake_env import tracks
+    from gp_overtake_env.wrappers import track_features
+
+    cfg = OvertakeConfig.from_dict({"track": "Monza", "ev_a_lat_max": 15.0})
+    road = tracks.load("Monza")
+    kappa = np.abs(road.curvature(road.s_grid))
+    s_corner = float(road.s_grid[int(np.argmax(kappa))])  # the tightest corner: ~sqrt(15 |κ|^-1) m/s
+    fast = track_features(np.array([s_corner, 0.0, 0.0, 55.0, 0, 0, 0, 0]), cfg, 3)
+    slow = track_features(np.array([s_corner, 0.0, 0.0, 5.0, 0, 0, 0, 0]), cfg, 3)
+    assert fast[2] > 1.0 and slow[2] < 0.0
+    straight = track_features(np.array([0.0, 1.0, 0.0, 55.0, 0, 0, 0, 0]), OvertakeConfig(), 3)
+    np.testing.assert_allclose(straight, [(6 - 1 - 1) / 5, (6 - 1 + 1) / 5, -0.5, 0, 0, 0], atol=1e-6)
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True, "3"])
+def test_track_preview_rejects_what_is_no_count(bad):
+    with pytest.raises(ValueError, match="track_preview"):
+        RelativeObservation(gym.make("Overtake-v0"), track_preview=bad)
+
+
+def test_track_preview_env_passes_the_checkers_and_recreates_from_its_spec():
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = make_rl_env("circuit", track_preview=4, max_episode_steps=300)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env.unwrapped)
+        sb3_check_env(env)
+    again = gym.make(env.spec)
+    assert again.observation_space == env.observation_space and again.spec.max_episode_steps == 300

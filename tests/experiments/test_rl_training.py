@@ -17,6 +17,7 @@ from agents.episode import run_episode  # noqa: E402
 from agents.sb3 import ALGOS, load_model  # noqa: E402
 from experiments import rl_training as rl  # noqa: E402
 from experiments import train_cli  # noqa: E402
+from experiments.benchmark.families import CIRCUIT_FAMILIES  # noqa: E402
 from gp_overtake_env.config import RewardWeights  # noqa: E402
 
 TINY = {
@@ -68,6 +69,29 @@ def test_train_config_defaults_and_validation():
         rl.TrainConfig(algo="dqn")
     with pytest.raises(ValueError, match="ship"):
         rl.TrainConfig(algo="ppo", ship="latest")
+    assert rl.TrainConfig(algo="ppo").name == "ppo"
+    for bad in ({"name": "../x"}, {"name": ""}, {"track_preview": -1}, {"track_preview": 2.0},
+                {"max_episode_steps": 0}):  # fmt: skip
+        with pytest.raises(ValueError, match=next(iter(bad)) if bad != {"name": ""} else "name"):
+            rl.TrainConfig(algo="ppo", **bad)
+
+
+def test_cli_circuit_flag_sets_the_circuit_training_and_keeps_overrides():
+    args = train_cli.parse_args(["--algo", "sac", "--circuit"])
+    assert (args.scenario, args.passive_fraction, args.track_preview, args.max_episode_steps) == (
+        "circuit", 0.0, rl.CIRCUIT_TRACK_PREVIEW, 300,
+    )  # fmt: skip
+    assert train_cli.model_name(args, "sac") == "sac_circuit"
+    assert args.families == list(CIRCUIT_FAMILIES)
+    mine = train_cli.parse_args(["--circuit", "--track-preview", "4", "--passive-fraction", "0.2"])
+    assert (mine.track_preview, mine.passive_fraction) == (4, 0.2)
+    plain = train_cli.parse_args([])
+    assert (plain.scenario, plain.passive_fraction, plain.track_preview, plain.max_episode_steps) == (
+        "blocking", 0.5, None, None,
+    )  # fmt: skip
+    assert train_cli.model_name(plain, "ppo") == "ppo"
+    with pytest.raises(SystemExit):
+        train_cli.parse_args(["--track-preview", "-2"])
 
 
 def test_cli_parses_the_documented_flags(tmp_path):
@@ -117,6 +141,25 @@ def test_tiny_training_run_end_to_end(tmp_path):
         ("ppo", "passive", 2), ("sac", "passive", 2),
     ]  # fmt: skip
     assert "| ppo | 2 |" in (docs / "evaluation.md").read_text()
+
+
+@pytest.mark.slow
+def test_tiny_circuit_training_ships_a_circuit_policy_the_agent_drives(tmp_path):
+    out = tmp_path / "models"
+    argv = [
+        "--algo", "ppo", "--circuit", "--track-preview", "3", "--timesteps", "256", "--n-envs", "2",
+        "--out", str(out), "--log-dir", str(tmp_path / "logs"), "--eval-freq", "128", "--eval-episodes", "1",
+        "--hyperparams", json.dumps(TINY), "--quiet",
+    ]  # fmt: skip
+    assert train_cli.main(argv) == 0
+    meta = json.loads((out / "ppo_circuit.json").read_text())
+    assert meta["scenario_mix"] == {"circuit": 1.0} and meta["track_preview"] == 3
+    assert meta["max_episode_steps"] == 300 and "8 + 3 + 3 features" in meta["observation"]
+    env = gym.make("Overtake-v0", scenario="circuit", config={"track": "Norisring"})
+    agent = agents.make("ppo", env, model_path=str(out / "ppo_circuit.zip"))
+    assert agent.model.observation_space.shape == (14,)
+    episode = run_episode(env, agent, seed=0, max_steps=20)
+    assert len(episode.actions) >= 1
 
 
 @pytest.mark.slow

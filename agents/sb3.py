@@ -118,7 +118,7 @@ class SB3Agent(Agent):
     def __init__(self, env: gym.Env, **options: Any) -> None:
         super().__init__(env, **options)
         import_sb3()  # fail at construction, with the install hint
-        self._models: dict[Path, Any] = {}
+        self._models: dict[Path, tuple[Any, int]] = {}  # path -> (model, its curvature points)
         self.model_path = self._model_path()
         space = env.unwrapped.action_space
         if not isinstance(space, gym.spaces.Box) or space.shape != (2,):
@@ -137,12 +137,17 @@ class SB3Agent(Agent):
             raise _missing_model(self.algo, path)
         return path
 
+    def _loaded(self) -> tuple[Any, int]:
+        """The model of :attr:`model_path` and its :func:`track_preview_of`, loaded once and cached."""
+        if self.model_path not in self._models:
+            model = load_model(self.algo, self.model_path)
+            self._models[self.model_path] = (model, track_preview_of(int(model.observation_space.shape[0])))
+        return self._models[self.model_path]
+
     @property
     def model(self) -> Any:
         """The SB3 model of :attr:`model_path`, loaded on first use and then cached."""
-        if self.model_path not in self._models:
-            self._models[self.model_path] = load_model(self.algo, self.model_path)
-        return self._models[self.model_path]
+        return self._loaded()[0]
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
@@ -156,7 +161,7 @@ class SB3Agent(Agent):
         """The policy's input: :class:`RelativeObservation` of the physical observation (with the
         road features when the model was trained with them)."""
         features = relative_observation(obs, self.spec)
-        preview = track_preview_of(int(self.model.observation_space.shape[0]))
+        preview = self._loaded()[1]
         if not preview:
             return features
         return np.concatenate([features, track_features(obs, self.spec, preview)])

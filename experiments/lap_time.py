@@ -10,7 +10,7 @@ near, so no constraint is ever active), the ``circuit`` preset's car. The env re
 The reference is the **grip-limited centre-line lap**: ``T_grip = Σ ds / v(s)`` over the lap,
 ``v`` the largest speed profile with ``v ≤ sqrt(ev_a_lat_max / |κ|)``, braking at the car's full
 ``|ev_u_min[0]|`` and accelerating at ``ev_u_max[0]``, capped at ``ev_v_ref``
-(:func:`gp_overtake_env.frenet.grip_speed_profile`): the fastest a kinematic car that follows
+(:func:`gp_overtake_env.circuit.car_speed_profile`): the fastest a kinematic car that follows
 the centre line can lap within its grip (a racing line would cut corners and be faster; no
 controller here drives one). The ratio ``T / T_grip`` says how much of the grip a controller
 leaves unused; an episode that leaves the road or runs out of steps has no lap time.
@@ -27,7 +27,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from gp_overtake_env.frenet import grip_speed_profile
+from gp_overtake_env.circuit import car_speed_profile
 from gp_overtake_env.scenarios import CIRCUIT_OVERRIDES
 from gp_overtake_env.tracks import load
 
@@ -43,11 +43,9 @@ def grip_lap_time(track_name: str) -> float:
     from gp_overtake_env.config import OvertakeConfig
 
     cfg = OvertakeConfig.from_dict(dict(CIRCUIT_OVERRIDES))
-    track = load(track_name)
-    kappa = np.asarray(track.curvature(track.s_grid), dtype=float)
     assert cfg.ev_a_lat_max is not None
-    speed = grip_speed_profile(
-        kappa, track.ds, cfg.ev_a_lat_max, -cfg.ev_u_min[0], cfg.ev_u_max[0], cfg.ev_v_ref, closed=True
+    track, speed = car_speed_profile(
+        track_name, cfg.ev_a_lat_max, -cfg.ev_u_min[0], cfg.ev_u_max[0], cfg.ev_v_ref
     )
     return float(np.sum(track.ds / speed))
 

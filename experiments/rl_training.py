@@ -305,7 +305,7 @@ def _train(
 
     best_path = log_dir / "best" / "best_model.zip"
     shipped = "best" if cfg.ship == "best" and best_path.is_file() else "final"
-    name = cfg.name or cfg.algo
+    name = cfg.name or cfg.algo  # set by __post_init__; the "or" is for the type checker
     model_path = out_dir / f"{name}.zip"
     shutil.copyfile(best_path if shipped == "best" else final_path, model_path)
     evaluations = read_evaluations(log_dir / "evaluations.npz")

@@ -47,8 +47,10 @@ class ScenarioMixture(gym.Env):
             raise ValueError("scenario weights must not all be 0")
         self.names = list(weights)
         self.probs = np.array([weights[n] / total for n in self.names])
-        limit = {} if max_episode_steps is None else {"max_episode_steps": int(max_episode_steps)}
-        self.envs = {n: make_rl_env(n, dict(config or {}), track_preview, **limit) for n in self.names}
+        self.envs = {
+            n: make_rl_env(n, dict(config or {}), track_preview, max_episode_steps=max_episode_steps)
+            for n in self.names
+        }  # gym.make: max_episode_steps=None keeps the registered limit
         first = self.envs[self.names[0]]
         self.observation_space = first.observation_space
         self.action_space = first.action_space

@@ -33,9 +33,9 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.sb3 import ALGOS, MODELS_DIR
+from agents.sb3 import ALGOS, CIRCUIT_SUFFIX, MODELS_DIR
 from experiments import rl_training as rl
-from experiments.benchmark.families import CIRCUIT_FAMILIES
+from experiments.benchmark.families import CIRCUIT_FAMILIES, CIRCUIT_STEPS
 from experiments.benchmark.metrics import Summary
 from experiments.benchmark.report import summary_markdown
 
@@ -82,7 +82,7 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p.add_argument(
         "--circuit", action="store_true",
         help="train the circuit policies <algo>_circuit: scenario 'circuit', --passive-fraction 0, "
-        f"--track-preview {rl.CIRCUIT_TRACK_PREVIEW}, --max-episode-steps 300 (each still overridable)",
+        f"--track-preview {rl.CIRCUIT_TRACK_PREVIEW}, --max-episode-steps {CIRCUIT_STEPS} (each still overridable)",
     )  # fmt: skip
     p.add_argument(
         "--track-preview", type=int, default=None, help="road features (curvature points) of the observation"
@@ -128,13 +128,13 @@ def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> ar
         args.passive_fraction = 0.0 if args.circuit else 0.5
     if args.circuit:
         args.track_preview = rl.CIRCUIT_TRACK_PREVIEW if args.track_preview is None else args.track_preview
-        args.max_episode_steps = 300 if args.max_episode_steps is None else args.max_episode_steps
+        args.max_episode_steps = CIRCUIT_STEPS if args.max_episode_steps is None else args.max_episode_steps
     return args
 
 
 def model_name(args: argparse.Namespace, algo: str) -> str:
     """``<algo>`` or, with ``--circuit``, ``<algo>_circuit``."""
-    return f"{algo}_circuit" if args.circuit else algo
+    return f"{algo}{CIRCUIT_SUFFIX}" if args.circuit else algo
 
 
 def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
@@ -173,7 +173,7 @@ def evaluate_all(args: argparse.Namespace) -> list[Summary]:
     table = summary_markdown(summaries, meta)
     target: Path = args.docs_dir if args.docs_dir is not None else args.out
     target.mkdir(parents=True, exist_ok=True)
-    stem = "evaluation_circuit" if args.circuit else "evaluation"
+    stem = f"evaluation{CIRCUIT_SUFFIX if args.circuit else ''}"
     (target / f"{stem}.md").write_text(table)
     payload = {"meta": meta, "summaries": [s.to_dict() for s in summaries]}
     (target / f"{stem}.json").write_text(json.dumps(payload, indent=1, default=repr) + "\n")

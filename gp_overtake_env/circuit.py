@@ -179,6 +179,21 @@ def _build(
     )
 
 
+@functools.lru_cache(maxsize=64)
+def car_speed_profile(
+    track_name: str, a_lat_max: float, a_brake: float, a_accel: float, v_max: float
+) -> tuple[Track, np.ndarray]:
+    """The track (loaded once per name or path) and the grip-limited speed profile at its grid
+    points of a car with this grip, braking, acceleration and top speed
+    (:func:`~gp_overtake_env.frenet.grip_speed_profile` on the closed lap; ``a_lat_max = inf``:
+    no grip limit). Shared by the RL road features and the lap-time reference."""
+    from gp_overtake_env.tracks import load
+
+    track = load(track_name)
+    kappa = np.asarray(track.curvature(track.s_grid), dtype=float)
+    return track, grip_speed_profile(kappa, track.ds, a_lat_max, a_brake, a_accel, v_max, closed=True)
+
+
 def circuit_road(config: OvertakeConfig) -> CircuitRoad | None:
     """The :class:`CircuitRoad` of a config on a circuit; ``None`` on the straight road."""
     if not config.on_circuit:

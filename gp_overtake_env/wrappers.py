@@ -36,7 +36,6 @@ For the action use Gymnasium's own wrapper: ``RescaleAction(env, -1.0, 1.0)``.
 
 from __future__ import annotations
 
-import functools
 from typing import Any, Protocol
 
 import gymnasium as gym
@@ -44,7 +43,6 @@ import numpy as np
 from gymnasium import spaces
 
 from gp_overtake_env.env import OvertakeEnv
-from gp_overtake_env.frenet import grip_speed_profile
 
 FEATURE_NAMES = ("gap", "rel_speed", "speed_error", "d", "y", "lateral_offset", "phi", "vy")
 TRACK_FEATURE_NAMES = ("room_left", "room_right", "grip_speed_margin")
@@ -109,19 +107,6 @@ def relative_observation(obs: np.ndarray, config: ObservationScales) -> np.ndarr
     return np.clip(features, -FEATURE_LIMIT, FEATURE_LIMIT)
 
 
-@functools.lru_cache(maxsize=64)
-def _road_tables(
-    track: str, a_lat_max: float, a_brake: float, a_accel: float, v_max: float
-) -> tuple[Any, Any]:
-    """The track (loaded once per name or path) and the car's grip speed profile on it."""
-    from gp_overtake_env import tracks  # lazy: the track data only for a circuit
-
-    road = tracks.load(track)
-    kappa = np.asarray(road.curvature(road.s_grid), dtype=float)
-    profile = grip_speed_profile(kappa, road.ds, a_lat_max, a_brake, a_accel, v_max, closed=True)
-    return road, profile
-
-
 def check_track_preview(value: object, minimum: int = 0) -> int:
     """``value`` if it is an int ``>= minimum``, else a ``ValueError`` naming ``track_preview``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
@@ -140,7 +125,9 @@ def track_features(obs: np.ndarray, config: TrackScales, count: int) -> np.ndarr
         v_grip = config.ev_v_ref
     else:
         a_lat = config.ev_a_lat_max
-        road, profile = _road_tables(
+        from gp_overtake_env.circuit import car_speed_profile  # lazy: the track data only for a circuit
+
+        road, profile = car_speed_profile(
             config.track, np.inf if a_lat is None else float(a_lat), -float(config.ev_u_min[0]),
             max(float(config.ev_u_max[0]), 1e-3), max(config.ev_v_ref, 1e-3),
         )  # fmt: skip

@@ -122,7 +122,7 @@ def _rollout(
     """Shared trajectory loop from ``tv0 (..., 4)`` to ``(..., M, N + 1, 4)``: ``draw(k, z (..., M, D))
     -> f (..., M, 4)`` gives the residual at step k (``...``: no axis, or the opponents)."""
     N = ev_plan.shape[0]
-    tv = np.broadcast_to(tv0[..., None, :], (*tv0.shape[:-1], M, 4)).copy()
+    tv = np.repeat(tv0[..., None, :], M, axis=-2)
     out = np.empty((*tv.shape[:-1], N + 1, 4))
     out[..., 0, :] = tv
     for k in range(N):
@@ -293,12 +293,12 @@ def _sample_batched(
     def draw(k: int, z: np.ndarray) -> np.ndarray:
         # z (K, M, D): opponent o's points serve its G groups
         z = np.asarray(z, dtype=np.float64)
-        Zs = ((z[0] if n_opp == 1 else np.repeat(z, G, axis=0)) - centre) * inv_ell  # (GO, M, D)
-        zz = np.vecdot(Zs, Zs)
-        b_np[..., :D] = Zs
-        b_np[..., D + 1] = zz
+        Zs = b_np[..., :D]  # (GO, M, D), written in place: every numpy call here costs ~1 µs
+        np.subtract(z[0] if n_opp == 1 else np.repeat(z, G, axis=0), centre, out=Zs)
+        np.multiply(Zs, inv_ell, out=Zs)
+        zz = np.vecdot(Zs, Zs, out=b_np[..., D + 1])
         Ah[:, :, k, :D] = Zs
-        Ah[:, :, k, D] = -0.5 * zz
+        np.multiply(zz, -0.5, out=Ah[:, :, k, D])
         if n:
             # At k = 0 every sample starts from tv0: one column serves all (saves 1/N of the work)
             bk = b[:, :1] if k == 0 and (z == z[:, :1]).all() else b
@@ -307,13 +307,16 @@ def _sample_batched(
             W = torch.linalg.solve_triangular(L, Rt.mT, upper=False)  # the O(M n^2) part
             Wk = Wh_np[:, :, k]  # (GO, M, n)
             Wk[...] = W.mT.numpy()  # broadcasts the single column at k = 0
-            mean = np.broadcast_to(Rt.numpy() @ alphaT, (GO, M, P))
+            mean = Rt.numpy() @ alphaT  # (GO, 1, P) at k = 0: broadcast where it is used
             v = 1.0 - np.vecdot(Wk, Wk)
         else:
             mean = np.zeros((GO, M, P))
             v = np.ones((GO, M))
         if k:
-            S = np.exp(np.clip(Ah[:, :, :k] @ b_np[..., None], -HALF_SQDIST_MAX, 0.0))  # (GO, M, k, 1)
+            S = Ah[:, :, :k] @ b_np[..., None]  # (GO, M, k, 1): exp(clip(., -max, 0)) in place
+            np.maximum(S, -HALF_SQDIST_MAX, out=S)
+            np.minimum(S, 0.0, out=S)
+            np.exp(S, out=S)
             if n:
                 S -= Wh_np[:, :, :k] @ Wk[..., None]  # S(Zp, z) = R(Zp, z) - W_p . W_z
             Ck = Cw[:, :, :k]  # (GO, M, k, N + P)

@@ -51,6 +51,7 @@ from agents.road import AgentRoad, agent_road
 from agents.smpc.circuit_stages import CircuitStages, circuit_stages
 from agents.smpc.constraints import ConstraintGenerator
 from agents.smpc.diagnostics import SMPCDiagnostics
+from agents.smpc.escape import escape_accel_cap
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter
 from agents.smpc.fallback import behind_within_reach, braking_progress, follow_rows
 from agents.smpc.gap_choice import OpponentGap, choose_sides
@@ -103,6 +104,7 @@ class SMPCAgent(PlanRecovery, Agent):
         )  # fmt: skip
         chosen = opt.constraints.gap_choice
         self._uses_gap_choice = (spec.opponent_count > 1 or self.road.circuit) if chosen is None else chosen
+        self._keeps_escape = opt.constraints.keep_escape
         # One estimator, predictor and constraint generator per opponent (one: the paper's agent).
         self.opponent_models = [
             OpponentModel(opt, spec, self._make_predictor(spec), self.road)
@@ -155,6 +157,7 @@ class SMPCAgent(PlanRecovery, Agent):
         # OSQP is set up here, once per episode, so that no control step pays for it; the
         # linearisation point is only a nominal one (the first solve updates it to the real state).
         nominal = np.array([0.0, spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref])
+        self.qp.first_accel_cap = None
         self.qp.reset(nominal, self._u_prev)
         self.counters = {
             "qp_failures": 0,
@@ -209,6 +212,14 @@ class SMPCAgent(PlanRecovery, Agent):
                 rows, braking_progress(ev, self._u_prev, self.spec, n), self._holding(ev, tracked)
             )
         tv, prediction, var = tracked[0]
+        if self._keeps_escape:
+            opponents = [
+                (estimate, m.lateral_acceleration()) for m, estimate in zip(models, estimates, strict=True)
+            ]
+            self.qp.first_accel_cap = escape_accel_cap(
+                ev, float(self._u_prev[0]), opponents, self.spec,
+                self.options.constraints.far_gap, self.options.constraints.escape_lateral_accel,
+            )  # fmt: skip
         t_cons = time.perf_counter()
 
         self._stages = (

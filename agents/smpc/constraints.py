@@ -110,6 +110,13 @@ class ConstraintTuning:
     acceleration (until its lateral speed is spent, within the road): the predictors' lateral
     mean underestimated a blocker that accelerates sideways for seconds into a corner. Only ever
     narrows a side (:func:`~agents.smpc.gap_choice.lateral_trend`). ``None``: on circuits."""
+    keep_escape: bool = False
+    """Bound the first acceleration so that the EV can still brake behind every opponent it has not
+    surely passed (:mod:`agents.smpc.escape`). Off by default: on held-out circuit seeds it traded
+    one collision for slower overtakes and more planned violations (README, "Keeping the way back")."""
+    escape_lateral_accel: float = 0.5
+    """[m/s²] The lateral acceleration toward the EV an opponent is assumed able to add while it is
+    passed (on top of its observed one), for ``keep_escape``'s "surely past"."""
 
     def __post_init__(self) -> None:
         check_real("beta", self.beta, low=0.0, high=1.0, low_open=True, high_open=True)
@@ -119,6 +126,8 @@ class ConstraintTuning:
             check_bool("gap_choice", self.gap_choice)
         if self.lateral_trend is not None:
             check_bool("lateral_trend", self.lateral_trend)
+        check_bool("keep_escape", self.keep_escape)
+        check_real("escape_lateral_accel", self.escape_lateral_accel, low=0.0)
         for name in ("eps_safe", "c_a", "front_margin", "slope_margin", "block_margin", "lock_gap"):
             check_real(name, getattr(self, name), low=0.0)
         check_real("far_gap", self.far_gap, low=0.0, low_open=True)

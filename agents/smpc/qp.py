@@ -92,6 +92,9 @@ class OvertakeQP:
         self._setup_point: tuple[np.ndarray, np.ndarray] | None = None
         self.solve_count = 0
         self.rescue_count = 0
+        self.first_accel_cap: float | None = None
+        """Upper bound on the first acceleration in every solve until changed (the caller's, per
+        control step: :mod:`agents.smpc.escape`); ``None``: only the input bounds."""
 
     # --- indices ---------------------------------------------------------------------------
     def ix(self, k: int) -> int:
@@ -277,6 +280,8 @@ class OvertakeQP:
             lo[b + 1 : b + self.n_x : NX], hi[b + 1 : b + self.n_x : NX] = -road, road
         lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_min, n)
         hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_max, n)
+        if self.first_accel_cap is not None:
+            hi[b + self.n_x] = min(hi[b + self.n_x], self.first_accel_cap)
         if stages is not None:
             d_lo, d_hi = stages.d_lo, stages.d_hi
             if road is not None:  # a tightened re-solve: the road check's bounds as well

@@ -1,0 +1,116 @@
+"""Keeping the way back: no acceleration that the EV could not brake out of behind a car it has not
+passed, while that car could still close the pass side (option ``keep_escape``).
+
+The MPC plans against the *predicted* opponent. When the prediction is wrong — a blocker that
+keeps accelerating sideways into the EV's gap for seconds, which a constant-velocity mean or a GP
+that has seen a few steps of it does not foresee — the plan that was feasible a step ago is not,
+and the EV must brake behind. With the input-rate limit (``ev_du_max``: 5 m/s² per 0.2 s step)
+going from full throttle (+10) to full braking (−15) takes five steps, 1 s, in which the EV keeps
+closing: a plan that accelerates hard 20 m behind a car that is 13 m/s slower has given up the
+way back before anything is wrong (0.12.0's collision on held-out circuit seed 25,
+``circuit_melbourne`` 855001687: the door closed, the recovery had no braking left). This module
+bounds the *first* acceleration
+so that braking at the rate limit from it still stops the closing ``ESCAPE_MARGIN`` behind the
+car, for every opponent the EV is still behind (bumpers apart), within ``far_gap``, and not
+surely past: the pass is *sure* when the lateral room between the bodies exceeds how far the
+opponent could come sideways toward the EV until the EV is past it, at its current lateral speed
+and trend plus ``escape_lateral_accel`` (an assumption about opponents, not read from the env).
+
+Where the way back is already gone (not even the hardest braking the rate allows keeps it) there
+is no bound: braking then only ends the pass that is the EV's best chance. The opponent is taken
+at its estimated speed (as :meth:`ConstraintGenerator.generate`'s ``can_follow``): one that brakes
+makes the real way back shorter than this one.
+
+Measured (README, "Keeping the way back"): on circuit seeds 0, 24 and 25 it removes that collision
+but not the others, costs 1.1–1.8 s of time to overtake and about doubles the episodes with
+planned violations, for all three MPCs — so it is an option, off by default.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from agents.spec import ControllerSpec
+
+State = Sequence[float] | np.ndarray
+"""A state vector: the EV's ``[s, d, phi, v]`` or an opponent's ``[x, vx, y, vy]``."""
+
+ESCAPE_MARGIN = 1.0
+"""[m] Bumper-to-bumper room that braking from the bounded acceleration leaves behind the car."""
+BISECTION_STEPS = 20
+"""Halvings of the admissible acceleration interval (25 m/s² / 2^20: far below what matters)."""
+MAX_BRAKING_STEPS = 100
+"""The braking simulation's horizon [steps] (20 s: any closing speed is spent long before)."""
+
+
+def stopping_room(bumper: float, closing: float, a_first: float, spec: ControllerSpec) -> float:
+    """The least bumper-to-bumper distance [m] when the EV applies ``a_first`` for one step and then
+    brakes at its rate limit (down to its hardest), behind a car at constant speed ``closing`` m/s
+    slower, from ``bumper`` m behind it. Exact for piecewise-constant accelerations."""
+    dt, du, a_min = spec.dt, float(spec.ev_du_max[0]), float(spec.ev_u_min[0])
+    gap, c, a = bumper, closing, a_first
+    for _ in range(MAX_BRAKING_STEPS):
+        if a < 0.0 and c + a * dt <= 0.0:  # the closing ends within this step
+            return gap - c * c / (-2.0 * a) if c > 0.0 else gap
+        gap -= c * dt + 0.5 * a * dt * dt
+        c += a * dt
+        a = max(a_min, a - du)
+    return gap
+
+
+def surely_past(
+    ev: State, tv: State, lateral_accel: float, spec: ControllerSpec, assumed_accel: float
+) -> bool:
+    """Is the lateral room between the bodies larger than how far the opponent ``tv = [x, vx, y, vy]``
+    can come toward the EV ``ev = [s, d, phi, v]`` until the EV's tail is past its nose, at its
+    lateral speed, its observed lateral acceleration ``lateral_accel`` and ``assumed_accel`` more?"""
+    s, d, v = float(ev[0]), float(ev[1]), float(ev[3])
+    x, vx, y, vy = (float(value) for value in tv)
+    closing = v - vx
+    if closing <= 0.0:
+        return False  # never past at this speed: the way back stays needed
+    toward = 1.0 if d > y else -1.0  # the opponent's sideways direction toward the EV
+    t = (x - s + spec.veh_length) / closing
+    speed, accel = max(toward * vy, 0.0), max(toward * lateral_accel, 0.0) + assumed_accel
+    reach = speed * t + 0.5 * accel * t * t
+    return abs(d - y) - spec.veh_width > reach
+
+
+def escape_accel_cap(
+    ev: State,
+    a_prev: float,
+    opponents: Sequence[tuple[State, float]],
+    spec: ControllerSpec,
+    far_gap: float,
+    assumed_accel: float,
+) -> float | None:
+    """The largest first acceleration that keeps the way back behind every opponent (module doc),
+    or ``None`` if none needs a bound. ``opponents``: per opponent its estimated state
+    ``[x, vx, y, vy]`` and observed lateral acceleration [m/s²]; ``a_prev`` the last applied
+    acceleration (the rate limit starts from it)."""
+    s, v = float(ev[0]), float(ev[3])
+    du = float(spec.ev_du_max[0])
+    lo = max(float(spec.ev_u_min[0]), a_prev - du)
+    hi = min(float(spec.ev_u_max[0]), a_prev + du)
+    cap: float | None = None
+    for tv, lateral_accel in opponents:
+        gap = float(tv[0]) - s
+        bumper = gap - spec.veh_length
+        if bumper <= 0.0 or gap > far_gap or surely_past(ev, tv, lateral_accel, spec, assumed_accel):
+            continue
+        closing = v - float(tv[1])
+        if stopping_room(bumper, closing, hi, spec) >= ESCAPE_MARGIN:
+            continue  # full throttle keeps the way back
+        if stopping_room(bumper, closing, lo, spec) < ESCAPE_MARGIN:
+            continue  # already gone: braking would only end the pass
+        good, bad = lo, hi
+        for _ in range(BISECTION_STEPS):
+            mid = 0.5 * (good + bad)
+            if stopping_room(bumper, closing, mid, spec) >= ESCAPE_MARGIN:
+                good = mid
+            else:
+                bad = mid
+        cap = good if cap is None else min(cap, good)
+    return cap

@@ -157,7 +157,7 @@ class SMPCAgent(PlanRecovery, Agent):
         # OSQP is set up here, once per episode, so that no control step pays for it; the
         # linearisation point is only a nominal one (the first solve updates it to the real state).
         nominal = np.array([0.0, spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref])
-        self.qp.first_accel_cap = None
+        self.qp.first_accel_cap = np.inf
         self.qp.reset(nominal, self._u_prev)
         self.counters = {
             "qp_failures": 0,
@@ -216,10 +216,11 @@ class SMPCAgent(PlanRecovery, Agent):
             opponents = [
                 (estimate, m.lateral_acceleration()) for m, estimate in zip(models, estimates, strict=True)
             ]
-            self.qp.first_accel_cap = escape_accel_cap(
+            cap = escape_accel_cap(
                 ev, float(self._u_prev[0]), opponents, self.spec,
                 self.options.constraints.far_gap, self.options.constraints.escape_lateral_accel,
             )  # fmt: skip
+            self.qp.first_accel_cap = np.inf if cap is None else cap
         t_cons = time.perf_counter()
 
         self._stages = (

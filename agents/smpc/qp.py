@@ -6,14 +6,12 @@ inputs ``[a, delta]``, one collision slack per step). Cost (``results.tex``)::
     sum_{k=1}^{N} ||xi_k - xi_ref||_Q^2 + ||u_{k-1}||_R^2 + ||u_{k-1} - u_{k-2}||_S^2
                   + rho_1 eps_k + rho_2 eps_k^2            (u_{-1}: the input applied last step)
 
-subject to the linearised, exactly discretised EV model
-(:mod:`agents.smpc.prediction_model`), input bounds, input-rate bounds, the road
-``|d_k| <= d_max``, ``v_k >= 0`` and one collision half-plane per step
-``q_y d_k + q_x s_k + q_t <= eps_k`` (a block per opponent). With hard rows (``soft_collision=False``,
-and by default against several opponents) the slack is fixed at 0
-(the paper's hard constraint); otherwise it is an exact penalty (``rho_1`` larger than any
-multiplier the hard problem needs, so the soft QP returns the hard solution whenever that
-is feasible).
+subject to the linearised, exactly discretised EV model (:mod:`agents.smpc.prediction_model`), input
+bounds, input-rate bounds, the road ``|d_k| <= d_max``, ``v_k >= 0`` and one collision half-plane per
+step ``q_y d_k + q_x s_k + q_t <= eps_k`` (a block per opponent). With hard rows (``soft_collision=False``,
+and by default against several opponents) the slack is fixed at 0 (the paper's hard constraint);
+otherwise it is an exact penalty (``rho_1`` larger than any multiplier the hard problem needs, so the
+soft QP returns the hard solution whenever that is feasible). ``first_accel_cap`` bounds ``a_0``.
 
 OSQP is set up once (:meth:`OvertakeQP.reset`) and then only updated: the sparsity pattern
 is fixed, with every entry that can ever be non-zero stored explicitly (an entry that is 0
@@ -92,9 +90,7 @@ class OvertakeQP:
         self._setup_point: tuple[np.ndarray, np.ndarray] | None = None
         self.solve_count = 0
         self.rescue_count = 0
-        self.first_accel_cap: float | None = None
-        """Upper bound on the first acceleration in every solve until changed (the caller's, per
-        control step: :mod:`agents.smpc.escape`); ``None``: only the input bounds."""
+        self.first_accel_cap = np.inf  # on a_0 in every solve (agents.smpc.escape)
 
     # --- indices ---------------------------------------------------------------------------
     def ix(self, k: int) -> int:
@@ -280,8 +276,7 @@ class OvertakeQP:
             lo[b + 1 : b + self.n_x : NX], hi[b + 1 : b + self.n_x : NX] = -road, road
         lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_min, n)
         hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_max, n)
-        if self.first_accel_cap is not None:
-            hi[b + self.n_x] = min(hi[b + self.n_x], self.first_accel_cap)
+        hi[b + self.n_x] = min(hi[b + self.n_x], self.first_accel_cap)
         if stages is not None:
             d_lo, d_hi = stages.d_lo, stages.d_hi
             if road is not None:  # a tightened re-solve: the road check's bounds as well

@@ -75,7 +75,7 @@ def test_the_option_is_off_by_default_validated_and_bounds_the_applied_accelerat
     caps: list[tuple[float, float]] = []
 
     def record(step) -> None:  # type: ignore[no-untyped-def]
-        if agent.qp.first_accel_cap is not None:
+        if np.isfinite(agent.qp.first_accel_cap):
             caps.append((agent.qp.first_accel_cap, float(step.action[0])))
 
     bounded = run_episode(env, agent, seed=seed, callback=record)

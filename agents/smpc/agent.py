@@ -166,6 +166,8 @@ class SMPCAgent(PlanRecovery, Agent):
             "fallback_follow": 0,
             "fallback_brake": 0,
             "fallback_least_violation": 0,
+            "relinearized": 0,
+            "relinearize_failed": 0,
         }
 
     # --- the control step ------------------------------------------------------------------
@@ -239,6 +241,8 @@ class SMPCAgent(PlanRecovery, Agent):
             speed_cap=self._speed_cap,
             iteration_cap=self._retry_cap(),
         )
+        if result.solved:
+            result = self._relinearized(ev, rows, result)
         recovery, road_check = "", ""
         # Hard rows anywhere, or several opponents: the recovery before the fallback chain (QPTuning.recover;
         # until 0.11.0 one opponent on the straight road went to the chain alone).

@@ -74,6 +74,10 @@ class QPTuning:
     rescue_max_iter: int = 2000
     """DAQP's iteration limit (active-set changes) for the exact solve."""
     polish: bool = True
+    relinearize: bool = True
+    """On a circuit, a solved plan that steers beyond the grip at its own speeds is re-solved once
+    with its stages linearised along it (one more SQP step,
+    :meth:`~agents.smpc.recovery.PlanRecovery._relinearized`); ``False``: never (until 0.12.1)."""
     road_margin: float = 0.01
     """The QP keeps the EV's centre ``road_margin`` [m] inside the env's off-road limit: the
     solver's tolerance and the linearisation error would otherwise put it micrometres outside."""
@@ -114,6 +118,7 @@ class QPTuning:
         check_int("rescue_after", self.rescue_after, low=1)
         check_int("rescue_max_iter", self.rescue_max_iter, low=1)
         check_bool("polish", self.polish)
+        check_bool("relinearize", self.relinearize)
         check_real("road_margin", self.road_margin, low=0.0, high=1.0)
 
 

@@ -1,6 +1,8 @@
 """What an MPC agent does when a plan or the QP fails: :class:`PlanRecovery`, a mixin of
 :class:`~agents.smpc.agent.SMPCAgent`.
 
+* :meth:`~PlanRecovery._relinearized` — on a circuit, a solved plan far from the one its stages were
+  linearised along is re-solved once along itself;
 * :meth:`~PlanRecovery._kept_on_road` — a solved plan that the EV's own nonlinear model says
   leaves the road is re-solved with the road bound tightened by the excess;
 * :meth:`~PlanRecovery._recover` — several opponents, or hard rows, and the QP
@@ -21,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from agents.road import AgentRoad
-from agents.smpc.circuit_stages import CircuitStages, tightened_for
+from agents.smpc.circuit_stages import CircuitStages, circuit_stages, tightened_for
 from agents.smpc.constraints import FOLLOW, ConstraintSet
 from agents.smpc.fallback import (
     BRAKING_MARGIN,
@@ -59,6 +61,9 @@ def reachable(ev_expected: np.ndarray, cons: ConstraintSet) -> bool:
 APPROACH_BRAKING_SHARE = 0.5
 """Share of the EV's full braking with which the speed reference may still close on a followed
 car's bound (:func:`follow_speed`): half, leaving the rest and the rate limit's ramp for surprises."""
+GRIP_TOLERANCE = 1e-3
+"""[rad] A plan steering more than this beyond the grip at its own speed is re-linearised
+(:meth:`PlanRecovery._relinearized`): the solver's tolerance is not a broken linearisation."""
 APPROACH_MARGIN = 5.0
 """[m] Within this of a followed car's bound the reference is that car's speed (:func:`follow_speed`):
 closing on the bound itself, the EV crept up to it at a hair above the car's speed until the hard
@@ -267,6 +272,39 @@ class PlanRecovery:
         self.counters["qp_failures"] += 1
         self.counters[f"fallback_{how}"] += 1
         return result, rows, how
+
+    def _relinearized(self, ev: np.ndarray, rows: np.ndarray, result: QPResult) -> QPResult:
+        """On a circuit: the solved plan, re-solved once with the stages linearised along itself
+        when it steers beyond the grip at its own speeds (one more SQP step).
+
+        The stages are linearised along the previous plan, and so is the grip's steering limit
+        (its tangent at the expected speed never allows more than the grip, but where that speed is
+        low the steering lock binds and the tangent is flat). When the new plan drives much faster
+        than the old one (a followed car predicted to stop, then to pull away), its late stages may
+        steer what the car cannot at their speed, and the QP's model of them is the slow plan's
+        (measured: 0.6 rad at 22 m/s in the plan, a swerve to the road edge and off it behind a
+        ``paper_blocker`` pulling out of a Budapest corner). A plan within the grip everywhere is
+        kept as it is; if the re-solve fails, so is this one (counted, ``relinearize_failed``).
+        """
+        stages = self._stages
+        if stages is None or not self.options.qp.relinearize:
+            return result
+        speeds, steering = result.states[:-1, 3], np.abs(result.inputs[:, 1])
+        grip = np.array([self.road.grip_steering(float(v)) for v in speeds])
+        if not np.any(steering > grip + GRIP_TOLERANCE):
+            return result
+        self.counters["relinearized"] += 1
+        along = circuit_stages(
+            self.road, ev, result.states, result.inputs, self._u_prev, self.options.qp.road_margin
+        )
+        again = self.qp.solve(
+            ev, self._u_prev, rows, stages=along, speed_cap=self._speed_cap, iteration_cap=self._retry_cap()
+        )
+        if not again.solved:
+            self.counters["relinearize_failed"] += 1
+            return result
+        self._stages = along
+        return again
 
     def _kept_on_road(
         self, ev: np.ndarray, rows: np.ndarray, result: QPResult, min_violation: bool = False

@@ -130,6 +130,22 @@ for _seed in PROCEDURAL_SEEDS:
         )
     )
 
+CIRCUIT_OPPONENTS = ("paper_blocker", "multi_blocker", "late_blocker", "weaver", "passive")
+"""The straight road's opponents raced on circuits: family ``circuit_vs_<behaviour>`` is ``circuit``
+(its seeds, so its tracks and starts) with the TV's behaviour swapped for that one. The circuit
+families race only the circuit blocker, which every circuit change was traced on."""
+for _behavior in CIRCUIT_OPPONENTS:
+    register_family(
+        Family(
+            f"circuit_vs_{_behavior}",
+            "circuit",
+            {"tv_behavior": _behavior},
+            description=f"``circuit``'s tracks and starts (its seeds), the TV a `{_behavior}` instead of the circuit blocker",
+            seeds_from="circuit",
+            max_episode_steps=CIRCUIT_STEPS,
+        )
+    )
+
 
 TRAFFIC_STEPS = 300
 """Step limit of the traffic families (60 s: three blockers take a while to pass)."""

@@ -252,6 +252,7 @@ class SMPCAgent(PlanRecovery, Agent):
             result, road_check = self._kept_on_road(
                 ev, rows, result, min_violation=recovery == "least_violation"
             )
+        if result.solved:
             self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0
             action, fallback = result.inputs[0].copy(), (recovery if recovery in FALLBACKS else "none")
         else:

@@ -62,7 +62,9 @@ class SMPCDiagnostics(Diagnostics):
     """After a failed solve: the status of the relaxed re-solve (``""`` if none ran)."""
     road_check: str = ""
     """``""``: the plan stays on the road; else the status of the re-solve with tightened road
-    bounds (its rollout left the road), ``kept: <status>`` when that failed and the plan was kept."""
+    bounds (its rollout left the road), ``kept: <status>`` when that failed and the plan was kept,
+    ``failed: <status>`` when it failed and the step took the fallback chain (several opponents on
+    the straight road)."""
     gp_size: int = 0
     """Data points in the GP (0 for predictors without one)."""
     sensor_noise_estimate: np.ndarray = field(default_factory=lambda: np.zeros(4))

@@ -317,7 +317,12 @@ class PlanRecovery:
         within ``ROAD_CHECK_BAND`` of the bound are rolled out with the nonlinear model; where the
         rollout passes the bound, the bound is tightened by that excess and the QP re-solved.
         If the re-solve fails the plan is kept (its first input is still the best there is) and
-        the status says so; no plan far from the edge pays for any of it. A least-violation plan
+        the status says so (``kept: …``) — except on the straight road against several opponents,
+        where the failed result is returned (``failed: …``) and the caller takes the fallback chain:
+        there such a plan was a slalom between two opponents at the limit of the paper's steering,
+        and keeping it drove off the road (``mixed_traffic`` 3481963884 of seed 20; over traffic
+        seeds 0, 2, 18, 19, 20 it also turned an `smpc_fixed` collision into an overtake and changed no
+        other outcome). No plan far from the edge pays for any of it. A least-violation plan
         (``min_violation``) is re-solved as one: with hard rows the problem it relaxed is still
         infeasible (measured: the re-solve failed at every step and the kept plans left the road,
         ``circuit_shanghai`` 3975520962).
@@ -350,6 +355,8 @@ class PlanRecovery:
         )
         if tightened.solved:
             return tightened, tightened.status
+        if len(self.opponent_models) > 1:  # the fallback chain, not a plan known to leave the road
+            return tightened, f"failed: {tightened.status}"
         return result, f"kept: {tightened.status}"
 
     # --- when the QP fails ---------------------------------------------------------------------

@@ -242,3 +242,18 @@ def test_hard_rows_on_the_straight_road_recover_before_the_fallback_chain():
     assert paper.counters["fallback_least_violation"] == 0 and paper.counters["qp_failures"] > 0
     with pytest.raises(ValueError, match="recover"):
         agents.make("mpc", env, recover="yes")
+
+
+@pytest.mark.slow
+def test_a_plan_whose_road_check_fails_against_several_opponents_falls_back_not_off_the_road():
+    # mixed_traffic, traffic seed 20's episode 3481963884: left of a first opponent moving right, right
+    # of a second at the left edge, the hard QP plans a slalom to 4.9 m and back at 47 m/s; its rollout
+    # leaves the road, the tightened re-solve fails, and the kept plan drove off the road (0.12.1).
+    env = get_family("mixed_traffic").make_env()
+    episode = run_episode(env, agents.make("gp_smpc", env), seed=3481963884, keep_diagnostics=True)
+    checks = [d.road_check for d in episode.diagnostics]
+    failed = [i for i, c in enumerate(checks) if c.startswith("failed:")]
+    assert failed and all(episode.diagnostics[i].fallback != "none" for i in failed)
+    assert not any(c.startswith("kept:") for c in checks)
+    assert episode.outcome == "overtaken"
+    env.close()

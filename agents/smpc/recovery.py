@@ -1,10 +1,11 @@
 """What an MPC agent does when a plan or the QP fails: :class:`PlanRecovery`, a mixin of
 :class:`~agents.smpc.agent.SMPCAgent`.
 
-* :meth:`~PlanRecovery._relinearized` — on a circuit, a solved plan far from the one its stages were
-  linearised along is re-solved once along itself;
+* :meth:`~PlanRecovery._relinearized` — on a circuit, a solved plan that steers beyond the grip at
+  its own speeds (its stages were linearised along a much slower one) is re-solved once along itself;
 * :meth:`~PlanRecovery._kept_on_road` — a solved plan that the EV's own nonlinear model says
-  leaves the road is re-solved with the road bound tightened by the excess;
+  leaves the road is re-solved with the road bound tightened by the excess (if that fails against
+  several opponents on the straight road, the step takes the fallback chain);
 * :meth:`~PlanRecovery._recover` — several opponents, or hard rows, and the QP
   failed: follow the nearest opponent the EV can still brake behind, else the plan of least
   violation, else brake;

@@ -104,7 +104,6 @@ class SMPCAgent(PlanRecovery, Agent):
         )  # fmt: skip
         chosen = opt.constraints.gap_choice
         self._uses_gap_choice = (spec.opponent_count > 1 or self.road.circuit) if chosen is None else chosen
-        self._keeps_escape = opt.constraints.keep_escape
         # One estimator, predictor and constraint generator per opponent (one: the paper's agent).
         self.opponent_models = [
             OpponentModel(opt, spec, self._make_predictor(spec), self.road)
@@ -157,7 +156,6 @@ class SMPCAgent(PlanRecovery, Agent):
         # OSQP is set up here, once per episode, so that no control step pays for it; the
         # linearisation point is only a nominal one (the first solve updates it to the real state).
         nominal = np.array([0.0, spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref])
-        self.qp.first_accel_cap = np.inf
         self.qp.reset(nominal, self._u_prev)
         self.counters = {
             "qp_failures": 0,
@@ -214,7 +212,7 @@ class SMPCAgent(PlanRecovery, Agent):
                 rows, braking_progress(ev, self._u_prev, self.spec, n), self._holding(ev, tracked)
             )
         tv, prediction, var = tracked[0]
-        if self._keeps_escape:
+        if self.options.constraints.keep_escape:
             opponents = [
                 (estimate, m.lateral_acceleration()) for m, estimate in zip(models, estimates, strict=True)
             ]

@@ -15,9 +15,25 @@ benchmark's workers do).
 
 from __future__ import annotations
 
+import os
 import sys
 from types import TracebackType
 from typing import Any
+
+MKL_CODE_PATH = "AVX2"
+"""MKL's code path for :func:`reproducible_math` (``MKL_CBWR``): one every x86 machine here has."""
+
+
+def reproducible_math() -> None:
+    """Pin MKL (torch's BLAS and LAPACK: the GP sampler's kernel matmul and triangular solve) to
+    one code path, ``MKL_CBWR=AVX2``, unless the caller set ``MKL_CBWR``; effective when set
+    before MKL's first call. By default MKL picks its kernels per CPU and data alignment, and an
+    episode is chaotic: a 1e-16 difference in a sample grows into another outcome (measured: two
+    of the suite's pinned traffic and circuit episodes ended differently on two VMs of the same
+    kind, 2026-12-24). The tests and the command line call it; the library itself sets nothing
+    process-wide.
+    """
+    os.environ.setdefault("MKL_CBWR", MKL_CODE_PATH)
 
 
 class ThreadScope:

@@ -225,7 +225,12 @@ class SMPCAgent(PlanRecovery, Agent):
 
         self._stages = (
             circuit_stages(
-                self.road, ev, ev_expected, self._shifted_inputs(), self._u_prev, self.options.qp.road_margin
+                self.road,
+                ev,
+                ev_expected,
+                self._shifted_inputs(),
+                self._u_prev,
+                self.options.qp.edge_margin(True),
             )
             if self.road.circuit
             else None

@@ -11,7 +11,8 @@ group              class                                 names
                                                          max_iter, several_hard_max_iter,
                                                          retry_max_iter, exact_rescue,
                                                          rescue_after, rescue_max_iter, polish,
-                                                         relinearize, road_margin
+                                                         relinearize, road_margin,
+                                                         circuit_road_margin
 ``constraints``    :class:`~agents.smpc.constraints.      beta, tighten, eps_safe, c_a, far_gap,
                    ConstraintTuning`                     front_margin, c_sd, slope_margin, …
 ``estimator``      :class:`EstimatorOptions`             state_estimator, filter_accel_std,

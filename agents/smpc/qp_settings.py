@@ -81,6 +81,15 @@ class QPTuning:
     road_margin: float = 0.01
     """The QP keeps the EV's centre ``road_margin`` [m] inside the env's off-road limit: the
     solver's tolerance and the linearisation error would otherwise put it micrometres outside."""
+    circuit_road_margin: float = 0.05
+    """``road_margin`` on a circuit: there the stages are linearised along the previous plan and the
+    widths change along ``s``, so a plan that holds the edge is a centimetre off where the car goes
+    (0.12.2: ``circuit_train`` 2977595109, Spielberg, planned 4.44 m against a 4.45 m limit, drove
+    4.453 m against 4.444 m: off the road)."""
+
+    def edge_margin(self, on_circuit: bool) -> float:
+        """The margin [m] the plan keeps from the road's edge: ``circuit_road_margin`` on a circuit."""
+        return self.circuit_road_margin if on_circuit else self.road_margin
 
     def soft_rows(self, opponents: int, on_circuit: bool) -> bool:
         """Are the collision rows soft? ``soft_collision``, or for ``None`` soft only against one
@@ -120,6 +129,7 @@ class QPTuning:
         check_bool("polish", self.polish)
         check_bool("relinearize", self.relinearize)
         check_real("road_margin", self.road_margin, low=0.0, high=1.0)
+        check_real("circuit_road_margin", self.circuit_road_margin, low=0.0, high=1.0)
 
 
 @dataclass(frozen=True)

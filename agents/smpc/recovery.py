@@ -296,7 +296,7 @@ class PlanRecovery:
             return result
         self.counters["relinearized"] += 1
         along = circuit_stages(
-            self.road, ev, result.states, result.inputs, self._u_prev, self.options.qp.road_margin
+            self.road, ev, result.states, result.inputs, self._u_prev, self.options.qp.edge_margin(True)
         )
         again = self.qp.solve(
             ev, self._u_prev, rows, stages=along, speed_cap=self._speed_cap, iteration_cap=self._retry_cap()

@@ -88,11 +88,12 @@ def test_the_side_must_hold_until_the_ev_is_past(monkeypatch):
     # while the EV closes at 15-20 m/s from 50 m. Over the QP's 2 s the right stays open; the pass
     # takes ~3 s. Judged over the horizon only, the EV is committed there before the blocker closes
     # it and leaves the road under braking (off-road at step 22 in 0.9.0); judged until it is past,
-    # it falls in behind first.
+    # it falls in behind first. (Judged over the horizon only it failed off the road with the
+    # 1 cm circuit margin of 0.12.2, and collides beside the blocker with the 5 cm of 0.12.3.)
     outcome, cases = _outcome("circuit_spa", 667204198)
     assert outcome == "overtaken" and cases[1:6] == ["Fr"] * 5
     monkeypatch.setattr(opponent_model, "PAST_HORIZONS", 1)
-    assert _outcome("circuit_spa", 667204198)[0] == "off_road"
+    assert _outcome("circuit_spa", 667204198)[0] in ("off_road", "collision")
 
 
 def test_into_a_slow_corner_the_gain_on_the_opponent_stalls():

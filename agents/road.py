@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +26,7 @@ from gp_overtake_env.frenet import (
     periodic_lerp,
     steering_limit_for_grip,
 )
+from gp_overtake_env.frenet_batched import periodic_lerp_batched, steering_limit_for_grip_batched
 
 GRIP_MARGIN = 0.97
 """The speed profile plans with this share of the car's grip (the rest absorbs the linearisation)."""
@@ -37,6 +39,11 @@ know the other car; a constant-speed prediction through a corner is the worse gu
 OPPONENT_BRAKE = 6.0
 """[m/s²] The opponent's assumed braking ahead of corners."""
 """...and this share of its braking (leaving room to react to the opponent)."""
+SHORT_ALONG = 64
+"""The ``*_along`` look-ups (a plan's stages at once) take up to this many points one by one with
+the scalar look-up (Python floats), more with numpy: below ~50 points a numpy call's overhead
+costs more than the scalar arithmetic (measured at a horizon of 10: the grip limit in numpy 27 µs,
+one by one 6 µs), as in :meth:`~gp_overtake_env.tracks.track.Track.curvature_preview`."""
 
 
 class AgentRoad:
@@ -49,6 +56,7 @@ class AgentRoad:
         self.track = None
         self._speed: list[float] = []
         self._opponent_speed: list[float] = []
+        self._dkappa: list[float] = []
         if self.circuit:
             from gp_overtake_env.tracks import load  # lazy: only a circuit needs the data
 
@@ -71,6 +79,8 @@ class AgentRoad:
             self.d_max = max(
                 float(np.max(track.width_left(track.s_grid))), float(np.max(track.width_right(track.s_grid)))
             )
+        # The same tables as arrays, for the look-ups along a plan (the `*_along` methods).
+        self._speed_array, self._dkappa_array = np.array(self._speed), np.array(self._dkappa)
 
     # --- the car's own model ---------------------------------------------------------------
     def grip_steering(self, v: float) -> float:
@@ -91,9 +101,40 @@ class AgentRoad:
         lock = max(abs(spec.ev_u_min[1]), abs(spec.ev_u_max[1]))
         if self.grip_steering(v) >= min(lock, _FULL_LOCK):
             return 0.0
+        return float(_tangent_slope(spec.ev_a_lat_max * (spec.l_f + spec.l_r), v))
+
+    def grip_steering_along(self, v: np.ndarray) -> np.ndarray:
+        """:meth:`grip_steering` at each of the speeds ``v (N,)`` (see :data:`SHORT_ALONG`)."""
+        spec = self.spec
+        lock = min(max(abs(spec.ev_u_min[1]), abs(spec.ev_u_max[1])), _FULL_LOCK)
+        v = np.asarray(v, dtype=float)
+        if v.size > SHORT_ALONG:
+            return steering_limit_for_grip_batched(v, spec.ev_a_lat_max, spec.l_f, spec.l_r, lock)
+        a_lat, l_f, l_r = spec.ev_a_lat_max, spec.l_f, spec.l_r
+        return np.array([steering_limit_for_grip(x, a_lat, l_f, l_r, lock) for x in v.tolist()], dtype=float)
+
+    def grip_slope_along(self, v: np.ndarray, steering: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`grip_slope` at each of the speeds ``v (N,)`` (``steering``: their
+        :meth:`grip_steering_along`, if already at hand; see :data:`SHORT_ALONG`)."""
+        spec = self.spec
+        v = np.asarray(v, dtype=float)
+        if spec.ev_a_lat_max is None:
+            return np.zeros(v.shape)
+        lock = min(max(abs(spec.ev_u_min[1]), abs(spec.ev_u_max[1])), _FULL_LOCK)
+        steering = np.asarray(self.grip_steering_along(v) if steering is None else steering, dtype=float)
         c = spec.ev_a_lat_max * (spec.l_f + spec.l_r)
-        ratio = c / (v * v)
-        return -2.0 * ratio / v / (1.0 + ratio * ratio)
+        if v.size <= SHORT_ALONG:
+            return np.array(
+                [
+                    0.0 if x <= 0.0 or g >= lock else _tangent_slope(c, x)
+                    for x, g in zip(v.tolist(), steering.tolist(), strict=True)
+                ],
+                dtype=float,
+            )
+        with np.errstate(all="ignore"):  # at v = 0 (or nearly) the lock binds: 0 there
+            slope = _tangent_slope(c, v)
+        slope[(v <= 0.0) | (steering >= lock)] = 0.0
+        return slope
 
     def advance(
         self, state: tuple[float, float, float, float], a: float, delta: float, substeps: int
@@ -114,9 +155,8 @@ class AgentRoad:
         n = len(expected) - 1
         if self.spec.ev_a_lat_max is None:
             return np.full(n, np.inf)
-        used = np.array(
-            [v * v * abs(self.kappa(float(s))) for s, v in zip(expected[:, 0], expected[:, 3], strict=True)]
-        )
+        v = expected[:, 3]
+        used = v * v * np.abs(self.kappa_along(expected[:, 0]))
         spare = max(self.spec.ev_a_lat_max - float(np.max(used)), 0.0)
         t = dt * np.arange(1, n + 1)
         return 0.5 * spare * t * t
@@ -136,6 +176,10 @@ class AgentRoad:
             return np.full(len(s), -self.d_max), np.full(len(s), self.d_max)
         half = 0.5 * self.spec.veh_width
         s = np.asarray(s, dtype=float)
+        if s.size <= SHORT_ALONG:  # one by one (see SHORT_ALONG): the same numbers
+            widths_at = self.track.widths_at
+            w = np.array([widths_at(x) for x in s.tolist()], dtype=float).reshape(-1, 2)
+            return half - w[:, 1], w[:, 0] - half
         return half - np.asarray(self.track.width_right(s)), np.asarray(self.track.width_left(s)) - half
 
     def excess(self, states: np.ndarray) -> np.ndarray:
@@ -160,6 +204,45 @@ class AgentRoad:
         if not self._speed or self.track is None:
             return self.spec.ev_v_ref
         return periodic_lerp(self._speed, self.track.ds, self.track.length, s)
+
+    # --- the same along a plan: at each of ``s (N,)`` in one call (see SHORT_ALONG) -----------
+    def kappa_along(self, s: np.ndarray) -> np.ndarray:
+        """:meth:`kappa` at each of ``s (N,)``."""
+        s = np.asarray(s, dtype=float)
+        if self.track is None:
+            return np.zeros(s.shape)
+        if s.size > SHORT_ALONG:
+            return np.asarray(self.track.curvature(s), dtype=float)
+        kappa_at = self.track.kappa_at
+        return np.array([kappa_at(x) for x in s.tolist()], dtype=float)
+
+    def dkappa_along(self, s: np.ndarray) -> np.ndarray:
+        """:meth:`dkappa` at each of ``s (N,)``."""
+        s = np.asarray(s, dtype=float)
+        if self.track is None:
+            return np.zeros(s.shape)
+        return self._table_along(self._dkappa, self._dkappa_array, s)
+
+    def speed_limit_along(self, s: np.ndarray) -> np.ndarray:
+        """:meth:`speed_limit` at each of ``s (N,)``."""
+        s = np.asarray(s, dtype=float)
+        if not self._speed or self.track is None:
+            return np.full(s.shape, float(self.spec.ev_v_ref))
+        return self._table_along(self._speed, self._speed_array, s)
+
+    def steering_along(self, s: np.ndarray, kappa: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`steering_for` at each of ``s (N,)`` (``kappa``: their :meth:`kappa_along`, if at hand)."""
+        kappa = self.kappa_along(s) if kappa is None else kappa
+        return np.arctan(kappa * (self.spec.l_f + self.spec.l_r))
+
+    def _table_along(self, table: list[float], array: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """:func:`periodic_lerp` of a lap's table (as a list and as an array) at each of ``s``."""
+        track = self.track
+        assert track is not None
+        ds, length = track.ds, track.length
+        if s.size > SHORT_ALONG:
+            return periodic_lerp_batched(array, ds, length, s)
+        return np.array([periodic_lerp(table, ds, length, x) for x in s.tolist()], dtype=float)
 
     def brake_for_corners(self, tv_state: np.ndarray, n: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """``(dx, dvx)`` ``(n+1,)``: how a TV that must make the corners ahead departs from constant speed.
@@ -216,6 +299,12 @@ class AgentRoad:
     def steering_for(self, s: float) -> float:
         """The steering that follows the centre line's curvature at ``s``: ``tan delta = κ (l_f + l_r)``."""
         return math.atan(self.kappa(s) * (self.spec.l_f + self.spec.l_r))
+
+
+def _tangent_slope(c: Any, v: Any) -> Any:
+    """``d/dv atan(c / v^2)`` (:meth:`AgentRoad.grip_slope`'s formula, on floats or arrays)."""
+    ratio = c / (v * v)
+    return -2.0 * ratio / v / (1.0 + ratio * ratio)
 
 
 @functools.lru_cache(maxsize=32)

@@ -32,6 +32,8 @@ straight-road one of :mod:`~gp_overtake_env.dynamics`.
   its Jacobians (for an MPC's linearisation; they need ``dkappa/ds`` for ``ds'/ds``).
 * :func:`steering_limit_for_grip` is the grip limit of SPEC §9: the largest ``|delta|`` with
   ``v^2 tan(delta) / (l_f + l_r) <= a_lat_max`` (the car understeers, it does not turn tighter).
+* :mod:`gp_overtake_env.frenet_batched` has the derivative, the Jacobians, the grip limit and
+  :func:`periodic_lerp` at many points at once (numpy; an MPC's horizon of stages).
 
 Target vehicle (TV): it stays the paper's double integrator, in Frenet coordinates
 ``(x, y) = (s, d)``, so it uses :func:`gp_overtake_env.dynamics.tv_advance` unchanged (there

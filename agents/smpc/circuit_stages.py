@@ -103,20 +103,22 @@ def circuit_stages(
     """
     spec = road.spec
     n = len(expected) - 1
+    s_now = np.asarray(expected[:n, 0], dtype=float)
+    kappa = road.kappa_along(s_now)
     inputs = np.empty((n, NU))
     inputs[:, 0] = 0.0
-    inputs[:, 1] = [road.steering_for(float(s)) for s in expected[:n, 0]]
+    inputs[:, 1] = road.steering_along(s_now, kappa)
     u_ref = inputs.copy()
     if shifted_inputs is not None:
         inputs[: len(shifted_inputs)] = shifted_inputs[:n]
     a_d, b_d, c_d = linearize_along(
-        expected[:n], inputs, spec.dt, spec.l_f, spec.l_r, road.kappa, road.dkappa
+        expected[:n], inputs, spec.dt, spec.l_f, spec.l_r, kappa, road.dkappa_along(s_now)
     )
     s_next = expected[1:, 0]
     d_lo, d_hi = road.limits_along(s_next)
     d_lo, d_hi = d_lo + road_margin, d_hi - road_margin
     d_hi = np.maximum(d_hi, d_lo)  # never an empty bound (a stretch narrower than the margins)
-    profile = np.array([road.speed_limit(float(s)) for s in s_next])
+    profile = road.speed_limit_along(s_next)
     v, a = float(ev[3]), float(u_prev[0])
     reachable = np.empty(n)
     for k in range(n):  # the slowest speeds the car can reach, braking at its rate limit
@@ -129,8 +131,9 @@ def circuit_stages(
     phi_lo, phi_hi = np.full(n, -np.inf), np.full(n, np.inf)
     phi_lo[-1], phi_hi[-1] = hold - TERMINAL_HEADING, hold + TERMINAL_HEADING
     v_bar = expected[:n, 3].copy()
-    grip = np.array([road.grip_steering(float(v)) for v in v_bar]) * GRIP_SHARE
-    slope = np.array([road.grip_slope(float(v)) for v in v_bar]) * GRIP_SHARE
+    steering = road.grip_steering_along(v_bar)
+    grip = steering * GRIP_SHARE
+    slope = road.grip_slope_along(v_bar, steering) * GRIP_SHARE
     return CircuitStages(
         a_d=a_d, b_d=b_d, c_d=c_d, d_lo=d_lo, d_hi=d_hi,
         v_max=np.maximum(profile, reachable + SPEED_SLACK), delta_max=grip,

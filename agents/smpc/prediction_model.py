@@ -15,14 +15,13 @@ term through the heading), which makes the closed loop oscillate.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
 
 from gp_overtake_env.dynamics import ev_derivative, ev_jacobians
-from gp_overtake_env.frenet import ev_derivative_frenet, ev_jacobians_frenet
+from gp_overtake_env.frenet_batched import ev_linearization_frenet_batched
 
 
 @dataclass(frozen=True)
@@ -72,13 +71,16 @@ def expm_batched(matrices: np.ndarray) -> np.ndarray:
     after scaling by ``2^-j`` to an infinity norm of at most 1/2 the series' remainder is below
     ``0.5^13 / 13!``.
     """
-    norm = float(np.max(np.sum(np.abs(matrices), axis=-1))) if matrices.size else 0.0
+    norm = float(np.abs(matrices).sum(axis=-1).max()) if matrices.size else 0.0
     squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
     scaled = matrices / (2.0**squarings)
-    out = np.broadcast_to(np.eye(matrices.shape[-1]), matrices.shape).copy()
+    out = np.zeros(matrices.shape)
+    diagonal = np.arange(matrices.shape[-1])
+    out[..., diagonal, diagonal] = 1.0
     term = out.copy()
     for k in range(1, _TAYLOR_ORDER + 1):
-        term = term @ scaled / k
+        term = term @ scaled
+        term /= k
         out += term
     for _ in range(squarings):
         out = out @ out
@@ -109,23 +111,22 @@ def linearize_along(
     dt: float,
     l_f: float,
     l_r: float,
-    kappa: Callable[[float], float],
-    dkappa_ds: Callable[[float], float],
+    kappa: np.ndarray,
+    dkappa_ds: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The Frenet EV model (SPEC §9) linearised at each stage of a plan, discretised exactly.
 
     ``states (N, 4)``: the linearisation points ``xi_bar_k`` (absolute ``s``), ``inputs (N, 2)``:
-    ``u_bar_k``; the curvature is evaluated at each ``s_k``. Returns ``a_d (N, 4, 4)``,
-    ``b_d (N, 4, 2)``, ``c_d (N, 4)`` for :class:`~agents.smpc.qp.CircuitStages`. On a straight
-    stretch (``κ = 0``) each stage is the paper's model linearised at that point.
+    ``u_bar_k``; ``kappa``, ``dkappa_ds (N,)``: the curvature and its derivative at each ``s_k``
+    (:meth:`~agents.road.AgentRoad.kappa_along`, :meth:`~agents.road.AgentRoad.dkappa_along`).
+    Returns ``a_d (N, 4, 4)``, ``b_d (N, 4, 2)``, ``c_d (N, 4)`` for
+    :class:`~agents.smpc.qp.CircuitStages`. On a straight stretch (``κ = 0``) each stage is the
+    paper's model linearised at that point. All stages at once
+    (:func:`~gp_overtake_env.frenet_batched.ev_linearization_frenet_batched`: per stage the
+    numbers of :func:`~gp_overtake_env.frenet.ev_jacobians_frenet` and
+    :func:`~gp_overtake_env.frenet.ev_derivative_frenet`).
     """
     states, inputs = np.asarray(states, dtype=float), np.asarray(inputs, dtype=float)
-    n = len(states)
-    a_c, b_c, f0 = np.empty((n, 4, 4)), np.empty((n, 4, 2)), np.empty((n, 4))
-    for k in range(n):
-        s = float(states[k, 0])
-        k_s, dk_s = kappa(s), dkappa_ds(s)
-        a_c[k], b_c[k] = ev_jacobians_frenet(states[k], inputs[k], k_s, dk_s, l_f, l_r)
-        f0[k] = ev_derivative_frenet(states[k], inputs[k], k_s, l_f, l_r)
-        f0[k, 3] = inputs[k, 0]  # the smooth model's v' = a (no standstill kink)
+    f0, a_c, b_c = ev_linearization_frenet_batched(states, inputs, kappa, dkappa_ds, l_f, l_r)
+    f0[:, 3] = inputs[:, 0]  # the smooth model's v' = a (no standstill kink)
     return discretize_affine(a_c, b_c, f0, states, inputs, dt)

@@ -291,7 +291,7 @@ class PlanRecovery:
         if stages is None or not self.options.qp.relinearize:
             return result
         speeds, steering = result.states[:-1, 3], np.abs(result.inputs[:, 1])
-        grip = np.array([self.road.grip_steering(float(v)) for v in speeds])
+        grip = self.road.grip_steering_along(speeds)
         if not np.any(steering > grip + GRIP_TOLERANCE):
             return result
         self.counters["relinearized"] += 1

@@ -173,3 +173,37 @@ def test_tightening_grows_with_beta_and_sigma():
     # Lateral tightening uses sigma_y, longitudinal sigma_x (the brief's correction of the paper).
     np.testing.assert_allclose(rect.half_width - 2.5, 0.3 * np.sqrt(eta))
     np.testing.assert_allclose(rect.front - 8.0, np.sqrt(0.4) * np.sqrt(eta))
+
+
+def _locked_after_dropping_out_of_the_lock(ev_speed: float, road: bool, **tuning: object) -> bool:
+    """Lock the side 6 m behind a TV at 20 m/s, then look again 9 m behind it at ``ev_speed``."""
+    gen = ConstraintGenerator(ConstraintTuning(**tuning))
+    road_at_tv = (np.full(N, -5.0), np.full(N, 5.0)) if road else None
+    ev = np.array([0.0, 2.0, 0.0, 24.0])
+    gen.generate(
+        ev, 24.0 * DT * np.arange(1, N + 1), _tv(6.0, -1.0, vx=20.0), np.zeros((N + 1, 4)), road_at_tv
+    )
+    assert gen.locked
+    ev = np.array([0.0, 2.0, 0.0, ev_speed])
+    cs = gen.generate(
+        ev, ev_speed * DT * np.arange(1, N + 1), _tv(9.0, -1.0, vx=20.0), np.zeros((N + 1, 4)), road_at_tv
+    )
+    assert float(cs.rectangles.rear[0]) < 9.0, "the EV is outside the rear extent: only the hold can lock"
+    return gen.locked
+
+
+def test_on_a_circuit_a_lock_holds_while_the_ev_still_closes():
+    # The rear extent shrinks as the EV brakes, so the gap can outgrow it while the EV still closes
+    # on the TV: switching sides there is crossing right behind it (circuit 4138119192 of seed 35).
+    assert _locked_after_dropping_out_of_the_lock(22.0, road=True)
+    assert not _locked_after_dropping_out_of_the_lock(18.0, road=True), "falling back releases it"
+    assert not _locked_after_dropping_out_of_the_lock(22.0, road=True, lock_while_closing=False)
+    assert not _locked_after_dropping_out_of_the_lock(22.0, road=False), (
+        "the paper's rule on the straight road"
+    )
+    assert _locked_after_dropping_out_of_the_lock(22.0, road=False, lock_while_closing=True)
+
+
+def test_the_lock_hold_is_a_validated_option():
+    with pytest.raises(ValueError, match="lock_while_closing"):
+        ConstraintTuning(lock_while_closing="yes")  # type: ignore[arg-type]

@@ -97,9 +97,9 @@ class ConstraintTuning:
     """[m per step] How far sideways the EV is assumed to get per step when deciding to level a row,
     or whether a switch against its own sideways motion can be completed."""
     lock_while_closing: bool | None = None
-    """A locked side stays locked while the EV still closes on the TV (the rectangle's rear extent
-    shrinks as the EV brakes; released 7 m behind a blocker braking for a corner, the side flipped
-    and the EV crossed behind it). ``None``: on circuits."""
+    """A locked side stays locked while the EV still closes on the TV within ``2 lock_gap`` of it (the
+    rectangle's rear extent shrinks as the EV brakes; released 7 m behind a blocker braking for a
+    corner, the side flipped and the EV crossed behind it). ``None``: on circuits."""
     switch_dwell: int = 5
     """Steps after a side switch during which the side is kept (no flip-flopping on a noisy prediction)."""
     side_memory: bool = True
@@ -315,10 +315,11 @@ class ConstraintGenerator:
         # Locked once close, or once inside the rectangle's rear extent: switching sides there
         # means crossing right behind the TV.
         inside = s0 >= float(rect.center_x[0] - rect.rear[0])
-        # The rear extent shrinks as the EV brakes: a lock may hold while it still closes
-        # (``lock_while_closing``; ``circuit`` 4138119192 of seed 35 crossed behind the blocker).
+        # The rear extent shrinks as the EV brakes: a lock may hold while it still closes, near
+        # (``lock_while_closing``; ``circuit`` 4138119192 of seed 35 crossed behind the blocker;
+        # held at any gap it slowed two passes of seeds 33-34 by 13-21 s, and timed one of mpc's out).
         hold = road_at_tv is not None if st.lock_while_closing is None else st.lock_while_closing
-        holding = hold and self.locked and v0 > float(tv_mean[0, 1])
+        holding = hold and self.locked and v0 > float(tv_mean[0, 1]) and gap < 2.0 * st.lock_gap
         self.locked = st.side_memory and (gap < st.lock_gap or inside or holding)
         self.steps_since_switch += 1
         if side is None and not self.locked and self.steps_since_switch > st.switch_dwell:

@@ -175,8 +175,10 @@ def test_tightening_grows_with_beta_and_sigma():
     np.testing.assert_allclose(rect.front - 8.0, np.sqrt(0.4) * np.sqrt(eta))
 
 
-def _locked_after_dropping_out_of_the_lock(ev_speed: float, road: bool, **tuning: object) -> bool:
-    """Lock the side 6 m behind a TV at 20 m/s, then look again 9 m behind it at ``ev_speed``."""
+def _locked_after_dropping_out_of_the_lock(
+    ev_speed: float, road: bool, gap: float = 9.0, **tuning: object
+) -> bool:
+    """Lock the side 6 m behind a TV at 20 m/s, then look again ``gap`` behind it at ``ev_speed``."""
     gen = ConstraintGenerator(ConstraintTuning(**tuning))
     road_at_tv = (np.full(N, -5.0), np.full(N, 5.0)) if road else None
     ev = np.array([0.0, 2.0, 0.0, 24.0])
@@ -186,9 +188,9 @@ def _locked_after_dropping_out_of_the_lock(ev_speed: float, road: bool, **tuning
     assert gen.locked
     ev = np.array([0.0, 2.0, 0.0, ev_speed])
     cs = gen.generate(
-        ev, ev_speed * DT * np.arange(1, N + 1), _tv(9.0, -1.0, vx=20.0), np.zeros((N + 1, 4)), road_at_tv
+        ev, ev_speed * DT * np.arange(1, N + 1), _tv(gap, -1.0, vx=20.0), np.zeros((N + 1, 4)), road_at_tv
     )
-    assert float(cs.rectangles.rear[0]) < 9.0, "the EV is outside the rear extent: only the hold can lock"
+    assert float(cs.rectangles.rear[0]) < gap, "the EV is outside the rear extent: only the hold can lock"
     return gen.locked
 
 
@@ -202,6 +204,9 @@ def test_on_a_circuit_a_lock_holds_while_the_ev_still_closes():
         "the paper's rule on the straight road"
     )
     assert _locked_after_dropping_out_of_the_lock(22.0, road=False, lock_while_closing=True)
+    assert not _locked_after_dropping_out_of_the_lock(22.0, road=True, gap=15.0), (
+        "beyond 2 lock_gap it is free"
+    )
 
 
 def test_the_lock_hold_is_a_validated_option():

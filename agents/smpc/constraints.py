@@ -96,10 +96,14 @@ class ConstraintTuning:
     lateral_reach: float = 1.0
     """[m per step] How far sideways the EV is assumed to get per step when deciding to level a row,
     or whether a switch against its own sideways motion can be completed."""
-    lock_while_closing: bool | None = None
+    lock_while_closing: bool = False
     """A locked side stays locked while the EV still closes on the TV within ``2 lock_gap`` of it (the
     rectangle's rear extent shrinks as the EV brakes; released 7 m behind a blocker braking for a
-    corner, the side flipped and the EV crossed behind it). ``None``: on circuits."""
+    corner, the side flipped and the EV crossed behind it: ``circuit`` 4138119192 of circuit seed 35).
+    Off: measured on GP-SMPC (0.12.3), it fixed that collision and changed 7 of 1320 other circuit
+    episodes (seeds 1, 33, 34, 36, 37 and ``circuit_vs_*`` + ``circuit_train`` of seed 36): one new
+    collision (``circuit_vs_late_blocker`` 3029755957), two passes 11-16 s slower, two 3-4 s faster
+    (README, Circuits)."""
     switch_dwell: int = 5
     """Steps after a side switch during which the side is kept (no flip-flopping on a noisy prediction)."""
     side_memory: bool = True
@@ -130,8 +134,7 @@ class ConstraintTuning:
             check_bool("gap_choice", self.gap_choice)
         if self.lateral_trend is not None:
             check_bool("lateral_trend", self.lateral_trend)
-        if self.lock_while_closing is not None:
-            check_bool("lock_while_closing", self.lock_while_closing)
+        check_bool("lock_while_closing", self.lock_while_closing)
         check_bool("keep_escape", self.keep_escape)
         check_real("escape_lateral_accel", self.escape_lateral_accel, low=0.0)
         for name in ("eps_safe", "c_a", "front_margin", "slope_margin", "block_margin", "lock_gap"):
@@ -315,11 +318,10 @@ class ConstraintGenerator:
         # Locked once close, or once inside the rectangle's rear extent: switching sides there
         # means crossing right behind the TV.
         inside = s0 >= float(rect.center_x[0] - rect.rear[0])
-        # The rear extent shrinks as the EV brakes: a lock may hold while it still closes, near
-        # (``lock_while_closing``; ``circuit`` 4138119192 of seed 35 crossed behind the blocker;
-        # held at any gap it slowed two passes of seeds 33-34 by 13-21 s, and timed one of mpc's out).
-        hold = road_at_tv is not None if st.lock_while_closing is None else st.lock_while_closing
-        holding = hold and self.locked and v0 > float(tv_mean[0, 1]) and gap < 2.0 * st.lock_gap
+        # The rear extent shrinks as the EV brakes: a lock may hold while it still closes, near.
+        holding = (
+            st.lock_while_closing and self.locked and v0 > float(tv_mean[0, 1]) and gap < 2.0 * st.lock_gap
+        )
         self.locked = st.side_memory and (gap < st.lock_gap or inside or holding)
         self.steps_since_switch += 1
         if side is None and not self.locked and self.steps_since_switch > st.switch_dwell:

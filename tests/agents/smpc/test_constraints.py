@@ -194,19 +194,16 @@ def _locked_after_dropping_out_of_the_lock(
     return gen.locked
 
 
-def test_on_a_circuit_a_lock_holds_while_the_ev_still_closes():
+def test_with_the_option_a_lock_holds_while_the_ev_still_closes():
     # The rear extent shrinks as the EV brakes, so the gap can outgrow it while the EV still closes
     # on the TV: switching sides there is crossing right behind it (circuit 4138119192 of seed 35).
-    assert _locked_after_dropping_out_of_the_lock(22.0, road=True)
-    assert not _locked_after_dropping_out_of_the_lock(18.0, road=True), "falling back releases it"
-    assert not _locked_after_dropping_out_of_the_lock(22.0, road=True, lock_while_closing=False)
-    assert not _locked_after_dropping_out_of_the_lock(22.0, road=False), (
-        "the paper's rule on the straight road"
+    assert _locked_after_dropping_out_of_the_lock(22.0, road=True, lock_while_closing=True)
+    assert not _locked_after_dropping_out_of_the_lock(18.0, road=True, lock_while_closing=True), (
+        "falling back"
     )
+    assert not _locked_after_dropping_out_of_the_lock(22.0, road=True, gap=15.0, lock_while_closing=True)
     assert _locked_after_dropping_out_of_the_lock(22.0, road=False, lock_while_closing=True)
-    assert not _locked_after_dropping_out_of_the_lock(22.0, road=True, gap=15.0), (
-        "beyond 2 lock_gap it is free"
-    )
+    assert not _locked_after_dropping_out_of_the_lock(22.0, road=True), "off by default"
 
 
 def test_the_lock_hold_is_a_validated_option():

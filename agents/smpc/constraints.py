@@ -100,9 +100,9 @@ class ConstraintTuning:
     """A locked side stays locked while the EV still closes on the TV within ``2 lock_gap`` of it (the
     rectangle's rear extent shrinks as the EV brakes; released 7 m behind a blocker braking for a
     corner, the side flipped and the EV crossed behind it: ``circuit`` 4138119192 of circuit seed 35).
-    Off: measured on GP-SMPC (0.12.3), it fixed that collision and changed 7 of 1320 other circuit
-    episodes (seeds 1, 33, 34, 36, 37 and ``circuit_vs_*`` + ``circuit_train`` of seed 36): one new
-    collision (``circuit_vs_late_blocker`` 3029755957), two passes 11-16 s slower, two 3-4 s faster
+    Off: measured on GP-SMPC (0.12.3), it fixed that collision, and on the fresh circuit seeds 36 and 37
+    and seed 36's ``circuit_vs_*`` and ``circuit_train`` (600 episodes) it changed 6: a new collision
+    (``circuit_vs_late_blocker`` 3029755957), passes 2, 11 and 16 s slower, one 4 s faster, one the same
     (README, Circuits)."""
     switch_dwell: int = 5
     """Steps after a side switch during which the side is kept (no flip-flopping on a noisy prediction)."""

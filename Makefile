@@ -8,6 +8,12 @@ DEV_STAMP := $(VENV)/.installed-dev
 export SDL_VIDEODRIVER ?= offscreen
 export PYGAME_HIDE_SUPPORT_PROMPT := 1
 export MPLBACKEND ?= Agg
+# One set of math kernels on every x86 machine with AVX2 (AVX-512 ones too): episodes are chaotic,
+# and a rounding difference changes their outcome (agents/threads.py, tests/conftest.py).
+export MKL_CBWR ?= AVX2
+export OPENBLAS_CORETYPE ?= Haswell
+export NPY_DISABLE_CPU_FEATURES ?= X86_V4 AVX512_ICL AVX512_SPR
+export ATEN_CPU_CAPABILITY ?= avx2
 
 .PHONY: venv dev demo test test-fast lint format bench-env bench-agent bench train-rl clean
 

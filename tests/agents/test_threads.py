@@ -24,3 +24,13 @@ def test_the_command_line_defaults_pin_it(monkeypatch: pytest.MonkeyPatch):
     monkeypatch.delenv("MKL_CBWR", raising=False)
     headless_defaults()
     assert os.environ["MKL_CBWR"] == "AVX2"
+
+
+def test_the_suite_runs_on_one_set_of_kernels():
+    import threadpoolctl
+
+    assert os.environ["MKL_CBWR"] == "AVX2"
+    openblas = [i for i in threadpoolctl.threadpool_info() if i["internal_api"] == "openblas"]
+    assert all(i["architecture"] == "Haswell" for i in openblas)
+    torch = pytest.importorskip("torch")
+    assert torch.backends.cpu.get_cpu_capability() in ("AVX2", "DEFAULT")

@@ -36,7 +36,9 @@ __all__ = ["REGEN_COMMAND", "REGIONS", "RESULT_REGIONS", "main", "replace_region
 REGEN_COMMAND = "python -m experiments.readme --write README.md"
 RESULT_REGIONS: dict[str, str] = {
     "calibration": "gp-overtake calibrate --readme README.md",
-    "difficulty": "gp-overtake difficulty --readme README.md",
+    "difficulty": (
+        "gp-overtake difficulty --dv 2,6,10 --uy 0.4,1,1.6 --opponents multi_blocker --episodes 40 --readme README.md"
+    ),
     "safety-rows": "python -m experiments.safety_table outputs/bench_rows --readme README.md",
     "gp-ablation": "python -m experiments.gp_ablation --corpus outputs/gp/heldout.npz --readme README.md",
     "circuit-bench": "python -m experiments.safety_table outputs/bench_circuits --region circuit-bench --readme README.md",

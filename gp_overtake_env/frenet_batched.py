@@ -8,10 +8,10 @@ they agree with them to rounding; where numpy's ``sin``/``cos``/``tan``/``arctan
 (x86-64 without AVX-512, for one) they agree bit for bit. The tests check them against each
 other on random states.
 
-* :func:`ev_derivative_frenet_batched`, :func:`ev_jacobians_frenet_batched`: the right-hand side
-  and its Jacobians, as :func:`~gp_overtake_env.frenet.ev_derivative_frenet` and
+* :func:`ev_linearization_frenet_batched`: the right-hand side and its Jacobians in one pass, as
+  :func:`~gp_overtake_env.frenet.ev_derivative_frenet` and
   :func:`~gp_overtake_env.frenet.ev_jacobians_frenet` per point (clamp of ``1 - kappa d`` and
-  standstill rule included); :func:`ev_linearization_frenet_batched` gives both in one pass;
+  standstill rule included);
 * :func:`steering_limit_for_grip_batched`: :func:`~gp_overtake_env.frenet.steering_limit_for_grip`
   at many speeds (rounded down in floating point as it is);
 * :func:`periodic_lerp_batched`: :func:`~gp_overtake_env.frenet.periodic_lerp` at many ``s``.
@@ -31,25 +31,6 @@ def _denominator(kappa: np.ndarray, d: np.ndarray) -> np.ndarray:
     return np.maximum(1.0 - kappa * d, MIN_FRENET_DENOMINATOR)
 
 
-def ev_derivative_frenet_batched(
-    states: np.ndarray, inputs: np.ndarray, kappa: np.ndarray, l_f: float, l_r: float
-) -> np.ndarray:
-    """``(N, 4)``: :func:`~gp_overtake_env.frenet.ev_derivative_frenet` at each of ``states (N, 4)``,
-    ``inputs (N, 2)`` and curvatures ``kappa (N,)``."""
-    states, inputs = np.asarray(states, dtype=float), np.asarray(inputs, dtype=float)
-    kappa = np.asarray(kappa, dtype=float)
-    d, phi, v = states[:, 1], states[:, 2], states[:, 3]
-    a = inputs[:, 0]
-    alpha = np.arctan(l_r / (l_r + l_f) * np.tan(inputs[:, 1]))
-    heading = phi + alpha
-    out = np.empty((len(states), 4))
-    out[:, 0] = ds = v * np.cos(heading) / _denominator(kappa, d)
-    out[:, 1] = v * np.sin(heading)
-    out[:, 2] = v / l_r * np.sin(alpha) - kappa * ds
-    out[:, 3] = np.where((v <= 0.0) & (a < 0.0), 0.0, a)
-    return out
-
-
 def ev_linearization_frenet_batched(
     states: np.ndarray,
     inputs: np.ndarray,
@@ -58,9 +39,10 @@ def ev_linearization_frenet_batched(
     l_f: float,
     l_r: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(f (N, 4), A_c (N, 4, 4), B_c (N, 4, 2))``: :func:`ev_derivative_frenet_batched` and
-    :func:`ev_jacobians_frenet_batched` in one pass (they share the slip angle, the heading's sine
-    and cosine and ``1 - kappa d``): an MPC's linearisation along its plan needs both."""
+    """``(f (N, 4), A_c (N, 4, 4), B_c (N, 4, 2))``: :func:`~gp_overtake_env.frenet.ev_derivative_frenet`
+    and :func:`~gp_overtake_env.frenet.ev_jacobians_frenet` at each of ``states (N, 4)``,
+    ``inputs (N, 2)``, ``kappa (N,)`` and ``dkappa_ds (N,)``, in one pass (they share the slip angle,
+    the heading's sine and cosine and ``1 - kappa d``): an MPC's linearisation along its plan."""
     states, inputs = np.asarray(states, dtype=float), np.asarray(inputs, dtype=float)
     kappa, dkappa_ds = np.asarray(kappa, dtype=float), np.asarray(dkappa_ds, dtype=float)
     d, phi, v = states[:, 1], states[:, 2], states[:, 3]
@@ -99,20 +81,6 @@ def ev_linearization_frenet_batched(
     b_c[:, 2, 1] = v_lr * np.cos(alpha) * dalpha - kappa * fs_delta
     b_c[:, 3, 0] = 1.0
     return f, a_c, b_c
-
-
-def ev_jacobians_frenet_batched(
-    states: np.ndarray,
-    inputs: np.ndarray,
-    kappa: np.ndarray,
-    dkappa_ds: np.ndarray,
-    l_f: float,
-    l_r: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``A_c (N, 4, 4)``, ``B_c (N, 4, 2)``: :func:`~gp_overtake_env.frenet.ev_jacobians_frenet` at
-    each of ``states (N, 4)``, ``inputs (N, 2)``, ``kappa (N,)`` and ``dkappa_ds (N,)``."""
-    _, a_c, b_c = ev_linearization_frenet_batched(states, inputs, kappa, dkappa_ds, l_f, l_r)
-    return a_c, b_c
 
 
 def steering_limit_for_grip_batched(

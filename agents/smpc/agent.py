@@ -96,7 +96,7 @@ class SMPCAgent(PlanRecovery, Agent):
             opt.qp,
             VehicleLimits(
                 dt=spec.dt, u_min=spec.ev_u_min, u_max=spec.ev_u_max, du_max=spec.ev_du_max,
-                d_max=self.road.d_max - opt.qp.road_margin,
+                d_max=self.road.d_max - opt.qp.edge_margin(self.road.circuit),
                 reference=(spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref),
                 l_f=spec.l_f, l_r=spec.l_r, grip_rows=self.road.circuit and spec.ev_a_lat_max is not None,
             ),
@@ -230,7 +230,7 @@ class SMPCAgent(PlanRecovery, Agent):
                 ev_expected,
                 self._shifted_inputs(),
                 self._u_prev,
-                self.options.qp.edge_margin(True),
+                self.options.qp.edge_margin(self.road.circuit),
             )
             if self.road.circuit
             else None

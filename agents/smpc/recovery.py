@@ -296,7 +296,12 @@ class PlanRecovery:
             return result
         self.counters["relinearized"] += 1
         along = circuit_stages(
-            self.road, ev, result.states, result.inputs, self._u_prev, self.options.qp.edge_margin(True)
+            self.road,
+            ev,
+            result.states,
+            result.inputs,
+            self._u_prev,
+            self.options.qp.edge_margin(self.road.circuit),
         )
         again = self.qp.solve(
             ev, self._u_prev, rows, stages=along, speed_cap=self._speed_cap, iteration_cap=self._retry_cap()
@@ -344,7 +349,7 @@ class PlanRecovery:
             return (
                 (tightened, tightened.status) if tightened.solved else (result, f"kept: {tightened.status}")
             )
-        limit = self.spec.d_max - self.options.qp.road_margin  # the QP's own bound
+        limit = self.spec.d_max - self.options.qp.edge_margin(self.road.circuit)  # the QP's own bound
         if float(np.max(np.abs(result.states[1:, 1]))) < limit - ROAD_CHECK_BAND:
             return result, ""
         excess = np.abs(rollout_ev(ev, result.inputs, self.spec)[:, 1]) - limit

@@ -14,8 +14,6 @@ from gp_overtake_env.frenet import (
     steering_limit_for_grip,
 )
 from gp_overtake_env.frenet_batched import (
-    ev_derivative_frenet_batched,
-    ev_jacobians_frenet_batched,
     ev_linearization_frenet_batched,
     periodic_lerp_batched,
     steering_limit_for_grip_batched,
@@ -49,12 +47,8 @@ def test_batched_derivative_and_jacobians_are_the_scalar_ones_at_every_point(l_f
     states, inputs, kappa, dkappa = _random_points(rng, 4000)
     assert np.any(1.0 - kappa * states[:, 1] < MIN_FRENET_DENOMINATOR)  # the clamp is exercised
     assert np.any((states[:, 3] == 0.0) & (inputs[:, 0] < 0.0))  # and the standstill rule
-    f = ev_derivative_frenet_batched(states, inputs, kappa, l_f, l_r)
-    a_c, b_c = ev_jacobians_frenet_batched(states, inputs, kappa, dkappa, l_f, l_r)
+    f, a_c, b_c = ev_linearization_frenet_batched(states, inputs, kappa, dkappa, l_f, l_r)
     assert f.shape == (4000, 4) and a_c.shape == (4000, 4, 4) and b_c.shape == (4000, 4, 2)
-    one_pass = ev_linearization_frenet_batched(states, inputs, kappa, dkappa, l_f, l_r)
-    for x, y in zip(one_pass, (f, a_c, b_c), strict=True):
-        np.testing.assert_array_equal(x, y)  # the one-pass linearisation is the two functions
     for k in range(len(states)):
         np.testing.assert_allclose(
             f[k], ev_derivative_frenet(states[k], inputs[k], kappa[k], l_f, l_r), rtol=RTOL, atol=ATOL
@@ -67,7 +61,7 @@ def test_batched_derivative_and_jacobians_are_the_scalar_ones_at_every_point(l_f
 def test_batched_model_keeps_a_nan_a_nan():
     states = np.array([[0.0, math.nan, 0.0, 10.0], [0.0, 1.0, 0.0, 10.0]])
     inputs = np.zeros((2, 2))
-    f = ev_derivative_frenet_batched(states, inputs, np.array([0.1, 0.1]), 2.0, 2.0)
+    f, _, _ = ev_linearization_frenet_batched(states, inputs, np.array([0.1, 0.1]), np.zeros(2), 2.0, 2.0)
     assert np.isnan(f[0, 0]) and np.all(np.isfinite(f[1]))
 
 

@@ -9,6 +9,8 @@ From the :class:`~experiments.benchmark.metrics.Summary` groups (their ``calibra
 * :func:`overview_markdown` — one row per family × agent (the README's): the 0.95 share at
   every ``k``, the range over ``k`` at 0.9 and 0.99, RMS ``z`` at ``k = 1`` and ``N``, verdicts;
 * :func:`write_calibration_csv` — ``calibration.csv``, one row per family × agent × ``k``;
+* :func:`not_yet_passed` — the same groups counted over the opponents not yet passed only (their
+  ``calibration_ahead``), where that differs: in traffic a passed opponent is still predicted;
 * :func:`plot_calibration` — a panel per family: share vs ``k``, one colour per ``β`` with its
   target band ``1 - β ± 3`` points shaded, one line style per agent;
 * :func:`plot_rms_z` — a panel per family: RMS ``z`` vs ``k``, ``x`` solid and ``y`` dashed,
@@ -23,6 +25,7 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -140,6 +143,16 @@ def overview_rows(summaries: Sequence[Summary]) -> list[list[str]]:
 
 def overview_markdown(summaries: Sequence[Summary]) -> str:
     return _table(OVERVIEW_HEADER, overview_rows(summaries))
+
+
+def not_yet_passed(summaries: Sequence[Summary]) -> list[Summary]:
+    """The summaries whose opponents-not-yet-passed calibration differs from the whole one (several
+    opponents: a passed one is still predicted), each with ``calibration`` set to that part."""
+    return [
+        replace(s, calibration=s.calibration_ahead)
+        for s in calibrated(summaries)
+        if s.calibration_ahead and s.calibration_ahead != s.calibration
+    ]
 
 
 CSV_HEADER = (

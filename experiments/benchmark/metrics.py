@@ -140,10 +140,11 @@ class CalibrationAtK:
 
 
 def calibration_per_k(
-    records: Iterable[EpisodeRecord], betas: Sequence[float] = CALIBRATION_BETAS
+    records: Iterable[EpisodeRecord], betas: Sequence[float] = CALIBRATION_BETAS, ahead: bool = False
 ) -> list[CalibrationAtK]:
-    """The records' calibration tables pooled per ``k`` (empty if none has one)."""
-    table = pool_tables(r.calibration for r in records)
+    """The records' calibration tables pooled per ``k`` (empty if none has one); ``ahead``: their
+    ``calibration_ahead`` (the opponents not yet passed)."""
+    table = pool_tables(r.calibration_ahead if ahead else r.calibration for r in records)
     if table is None:
         return []
     rms = rms_z(table)
@@ -214,6 +215,8 @@ class Summary:
     """``soft`` / ``hard`` collision rows (``mixed``: records differ), None for agents without them."""
     calibration: list[CalibrationAtK] = field(default_factory=list)
     """Per horizon step ``k = 1..N`` (SPEC §8); empty for agents without stochastic predictions."""
+    calibration_ahead: list[CalibrationAtK] = field(default_factory=list)
+    """``calibration`` over the predictions of opponents not yet passed (the records' ``calibration_ahead``)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -312,7 +315,7 @@ def summarize_group(
         min_clearance=min(clearances) if clearances else None,
         min_clearance_median=_median(clearances), mean_speed=weighted("mean_speed"),
         error_messages=errors[:5], collision_rows=_collision_rows(records),
-        calibration=calibration_per_k(valid),
+        calibration=calibration_per_k(valid), calibration_ahead=calibration_per_k(valid, ahead=True),
     )  # fmt: skip
 
 

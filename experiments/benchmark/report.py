@@ -16,7 +16,8 @@
 * ``coverage.png`` — empirical coverage of the predicted ``beta``-ellipse per horizon step vs ``beta``;
 * ``calibration.csv`` (always), ``calibration.png`` and ``calibration_z.png`` — the per-family,
   per-``k`` calibration of SPEC §8 (:mod:`experiments.benchmark.calibration_report`), whose
-  table and verdicts also close ``summary.md``.
+  table and verdicts also close ``summary.md``; ``calibration_ahead.csv`` — the same over the opponents
+  not yet passed, where that differs (several opponents).
 
 Without plots, plots left by an earlier write are removed (none of another run's survives).
 Plain Python ``csv``/``json`` and matplotlib's object API (Agg canvas, no pyplot state).
@@ -33,6 +34,8 @@ from typing import Any
 
 from experiments.benchmark.calibration_report import (
     calibration_markdown,
+    not_yet_passed,
+    overview_markdown,
     plot_calibration,
     plot_rms_z,
     write_calibration_csv,
@@ -165,6 +168,18 @@ def summary_markdown(summaries: Sequence[Summary], meta: Mapping[str, Any] | Non
     calibration = calibration_markdown(summaries)
     if calibration:
         out += [calibration, ""]
+    ahead = not_yet_passed(summaries)
+    if ahead:
+        out += [
+            "## Calibration, opponents not yet passed",
+            "",
+            "The per-k calibration above counted over the predictions made while their opponent was still "
+            "ahead of the EV (`s - x < veh_length`): the opponents a plan must clear. A passed opponent is "
+            "still predicted, and brakes behind the EV to keep its distance (`calibration_ahead.csv`).",
+            "",
+            overview_markdown(ahead),
+            "",
+        ]
     errors = [s for s in summaries if s.error_messages and s.family != "all"]
     if errors:
         out += ["## Errors", ""]
@@ -320,6 +335,11 @@ def write_report(
     (out / "summary.json").write_text(json.dumps(payload, indent=1, default=repr) + "\n")
     paths["summary.json"] = out / "summary.json"
     paths["calibration.csv"] = write_calibration_csv(per_family, out / "calibration.csv")
+    ahead = not_yet_passed(per_family)
+    if ahead:
+        paths["calibration_ahead.csv"] = write_calibration_csv(ahead, out / "calibration_ahead.csv")
+    else:
+        (out / "calibration_ahead.csv").unlink(missing_ok=True)  # not kept stale from an earlier run
     if plots:
         paths["rates.png"] = plot_rates(per_family, out / "rates.png")
         paths["step_time.png"] = plot_step_time(records, out / "step_time.png", agents)

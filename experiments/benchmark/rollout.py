@@ -37,6 +37,10 @@ loop) and measures, on the *true* states of ``info``:
   count) — the share outside the ``β``-ellipse for ``β`` in 0.9, 0.95, 0.99 and the per-axis
   RMS of ``z = (true - μ) / σ``; several opponents pooled as for ``coverage``. None exactly when
   ``coverage`` is None;
+* ``calibration_ahead``: the same table over the predictions made while their opponent was still
+  ahead of the EV (not passed: ``s - x < veh_length``), the opponents a plan must still clear. With
+  one opponent it equals ``calibration`` (the episode ends when the TV is passed); in traffic the
+  passed opponents, braking behind the EV to keep their distance to it, are most of the difference;
 * ``collision_rows``: ``soft`` or ``hard``, the agent's ``soft_collision`` option (MPC agents);
   None for agents without collision rows.
 
@@ -112,6 +116,8 @@ class EpisodeRecord:
     calibration: list[list[float]] | None = None
     """Per horizon step ``k = 1..N``: ``[n, out_0.9, out_0.95, out_0.99, sum_zx2, sum_zy2]``
     (:func:`~experiments.benchmark.calibration.calibration_counts`; counts as integers)."""
+    calibration_ahead: list[list[float]] | None = None
+    """``calibration`` over the predictions made while the opponent was not yet passed (module doc)."""
     collision_rows: str | None = None
     """``soft`` / ``hard`` (the ``soft_collision`` option), None for an agent without collision rows."""
 
@@ -377,6 +383,14 @@ def fill_record(record: EpisodeRecord, episode: Episode, log: StepLog, length: f
     if record.coverage is not None:
         pooled = pool_tables(calibration_record(preds, log.gp_sizes, truth) for preds, truth in per_opponent)
         record.calibration = None if pooled is None else _as_record_table(pooled)
+        s = episode.ev_states[:, 0]
+        ahead = pool_tables(
+            calibration_record(
+                [p if s[t] - truth[t, 0] < length else None for t, p in enumerate(preds)], log.gp_sizes, truth
+            )
+            for preds, truth in per_opponent
+        )
+        record.calibration_ahead = None if ahead is None else _as_record_table(ahead)
     record.max_slack = log.max_slack
     record.near_miss = episode.outcome != "collision" and record.min_clearance < NEAR_MISS_CLEARANCE
     record.planned_violation = log.max_slack is not None and log.max_slack > PLANNED_VIOLATION_SLACK

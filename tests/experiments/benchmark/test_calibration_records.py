@@ -95,3 +95,27 @@ def test_report_writes_the_calibration_table_csv_and_figures(tmp_path):
     assert overview_rows(summarize(records))[0][3] == "5 5 20"
     write_report(records, tmp_path, plots=False)
     assert not (tmp_path / "calibration.png").exists() and (tmp_path / "calibration.csv").exists()
+
+
+def test_the_opponents_not_yet_passed_have_their_own_table():
+    # One opponent: the episode ends when it is passed, so every prediction is of one still ahead.
+    one = record_episode("smpc_fixed", {}, "blocking", 4)
+    assert one.calibration_ahead == one.calibration
+    # A train of three: the passed ones are still predicted, and are left out of calibration_ahead.
+    family = get_family("train")
+    env = family.make_env()
+    episode = run_episode(env, agents.make("smpc_fixed", env), 7, keep_diagnostics=True)
+    env.close()
+    rec = record_episode("smpc_fixed", {}, "train", 7)
+    assert rec.outcome == episode.outcome == "overtaken"
+    s, x = episode.ev_states[:-1, 0], episode.opponent_states[:-1, :, 0]
+    rough = np.array([d.opponent_rough for d in episode.diagnostics])
+    ahead = (s[:, None] - x < 5.0) & ~rough  # veh_length 5 m; rough stand-ins are never counted
+    counted = ~rough
+    for k in (1, 5):
+        in_episode = np.arange(episode.steps) + k <= episode.steps
+        assert rec.calibration[k - 1][0] == int((counted & in_episode[:, None]).sum())
+        assert rec.calibration_ahead[k - 1][0] == int((ahead & in_episode[:, None]).sum())
+    assert rec.calibration_ahead[0][0] < rec.calibration[0][0], "passed opponents were predicted"
+    (summary,) = summarize([rec])
+    assert [c.n for c in summary.calibration_ahead] == [row[0] for row in rec.calibration_ahead]

@@ -212,9 +212,12 @@ class SMPCAgent(PlanRecovery, Agent):
                 rows, braking_progress(ev, self._u_prev, self.spec, n), self._holding(ev, tracked)
             )
         tv, prediction, var = tracked[0]
-        if self.options.constraints.keep_escape:
+        learning = self.options.constraints.escape_while_learning
+        if self.options.constraints.keep_escape or learning:
             opponents = [
-                (estimate, m.lateral_acceleration()) for m, estimate in zip(models, estimates, strict=True)
+                (estimate, m.lateral_acceleration())
+                for m, estimate in zip(models, estimates, strict=True)
+                if self.options.constraints.keep_escape or 0 <= m.gp_points() < learning
             ]
             cap = escape_accel_cap(
                 ev, float(self._u_prev[0]), opponents, self.spec,

@@ -122,6 +122,9 @@ class ConstraintTuning:
     """Bound the first acceleration so that the EV can still brake behind every opponent it has not
     surely passed (:mod:`agents.smpc.escape`). Off by default: on held-out circuit seeds it traded
     one collision for slower overtakes and more planned violations (README, "Keeping the way back")."""
+    escape_while_learning: int = 0
+    """Keep the way back (as ``keep_escape``) behind an opponent only while its GP holds fewer than
+    this many points (0: never): the door that closes while the GP is still empty."""
     escape_lateral_accel: float = 0.5
     """[m/s²] The lateral acceleration toward the EV an opponent is assumed able to add while it is
     passed (on top of its observed one), for ``keep_escape``'s "surely past"."""
@@ -136,6 +139,7 @@ class ConstraintTuning:
             check_bool("lateral_trend", self.lateral_trend)
         check_bool("lock_while_closing", self.lock_while_closing)
         check_bool("keep_escape", self.keep_escape)
+        check_int("escape_while_learning", self.escape_while_learning, low=0)
         check_real("escape_lateral_accel", self.escape_lateral_accel, low=0.0)
         for name in ("eps_safe", "c_a", "front_margin", "slope_margin", "block_margin", "lock_gap"):
             check_real(name, getattr(self, name), low=0.0)

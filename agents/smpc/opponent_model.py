@@ -168,6 +168,11 @@ class OpponentModel:
             var = var + self.tv_filter.propagate_variance(horizon)
         return prediction, var
 
+    def gp_points(self) -> int:
+        """How many points this opponent's GP holds; -1 for a predictor without one."""
+        gp = getattr(self.predictor, "gp", None)
+        return -1 if gp is None else int(gp.n)
+
     def may_constrain(self, tv: np.ndarray, ev: np.ndarray) -> bool:
         """Can this opponent constrain this step's plan? No if it is beyond ``far_gap`` (case A) or
         passed by more than a car length plus ``PASSED_MARGIN`` with the EV at least as fast: then

@@ -82,3 +82,24 @@ def test_the_option_is_off_by_default_validated_and_bounds_the_applied_accelerat
     assert bounded.outcome == "overtaken"
     assert caps and all(a <= cap + 1e-6 for cap, a in caps)
     assert np.any([a >= cap - 1e-3 for cap, a in caps])  # the bound is what held it back
+
+
+def test_the_way_back_while_learning_binds_only_while_the_gp_is_short_of_points():
+    family = get_family("circuit_melbourne")
+    env = family.make_env()
+    with pytest.raises(ValueError, match="escape_while_learning"):
+        agents.make("gp_smpc", env, escape_while_learning=-1)
+    # Held-out circuit seed 40: with the GP still empty the EV accelerates at +10 m/s² 29 m behind a
+    # blocker moving into its side; a step later every plan begins +5, 0, -5 m/s² (the rate limit)
+    # and it collides at step 12. Kept the way back while the GP holds < 20 points, it gets through.
+    seed = 716461264
+    assert run_episode(env, agents.make("gp_smpc", env), seed=seed).outcome == "collision"
+    agent = agents.make("gp_smpc", env, escape_while_learning=20)
+    bounded: list[int] = []  # the GP's size at each step whose first acceleration had a bound
+
+    def record(step) -> None:  # type: ignore[no-untyped-def]
+        if np.isfinite(agent.qp.first_accel_cap):
+            bounded.append(int(step.diagnostics.gp_size))
+
+    assert run_episode(env, agent, seed=seed, callback=record).outcome == "overtaken"
+    assert bounded and max(bounded) < 20

@@ -69,6 +69,10 @@ FOLLOW = "follow"
 """The ``side`` that asks for no pass now: stay behind the TV (rows of case F)."""
 
 
+FOLLOW_BODY_MARGIN = 1.0
+"""[m] With ``follow_from_body``: bumper room beyond the TV's body that falling in behind it leaves."""
+
+
 @dataclass(frozen=True)
 class ConstraintTuning:
     """The tunable part of constraint generation (agent options; defaults chosen on the paper scenario)."""
@@ -122,6 +126,10 @@ class ConstraintTuning:
     """Bound the first acceleration so that the EV can still brake behind every opponent it has not
     surely passed (:mod:`agents.smpc.escape`). Off by default: on held-out circuit seeds it traded
     one collision for slower overtakes and more planned violations (README, "Keeping the way back")."""
+    follow_from_body: bool = False
+    """Falling in behind an opponent (``can_follow``) asks for braking room behind its body plus
+    :data:`FOLLOW_BODY_MARGIN`, not behind the rectangle's front extent (``l_veh + e_x +
+    front_margin``): from closer than that extent the EV could never follow, only plan through."""
     escape_while_learning: int = 0
     """Keep the way back (as ``keep_escape``) behind an opponent only while its GP holds fewer than
     this many points (0: never): the door that closes while the GP is still empty."""
@@ -140,6 +148,7 @@ class ConstraintTuning:
         check_bool("lock_while_closing", self.lock_while_closing)
         check_bool("keep_escape", self.keep_escape)
         check_int("escape_while_learning", self.escape_while_learning, low=0)
+        check_bool("follow_from_body", self.follow_from_body)
         check_real("escape_lateral_accel", self.escape_lateral_accel, low=0.0)
         for name in ("eps_safe", "c_a", "front_margin", "slope_margin", "block_margin", "lock_gap"):
             check_real(name, getattr(self, name), low=0.0)
@@ -342,7 +351,7 @@ class ConstraintGenerator:
         side = self.side
         here = room_left if side == "left" else room_right
         closing = max(v0 - float(tv_mean[0, 1]), 0.0)
-        can_follow = gap - float(rect.front[0]) >= closing * closing / geo.brake_decel
+        can_follow = self.can_follow(gap, float(rect.front[0]), closing)
         if road_at_tv is not None and here < st.block_margin and can_follow:
             # Circuits: the pass side is blocked and no switch is open (a narrow stretch — the 12 m
             # straight road always leaves one — or a blocker closing the door): follow, the
@@ -387,6 +396,13 @@ class ConstraintGenerator:
         that the EV's current ``(s0, d0)`` satisfies it with ``slope_margin``."""
         st = self.tuning
         return max(st.c_sd, (sign * (corner_d - d0) + st.slope_margin) / (through_s - s0))
+
+    def can_follow(self, gap: float, front: float, closing: float) -> bool:
+        """Can the EV still fall in behind the TV ``gap`` m ahead (centres), closing at ``closing``
+        m/s, braking at half its limit? Behind the rectangle's ``front`` extent, or with
+        ``follow_from_body`` behind its body plus :data:`FOLLOW_BODY_MARGIN`."""
+        behind = self.geometry.veh_length + FOLLOW_BODY_MARGIN if self.tuning.follow_from_body else front
+        return gap - behind >= closing * closing / self.geometry.brake_decel
 
     def side_reachable(
         self, side: str, ev_state: np.ndarray, ev_s_pred: np.ndarray, rect: SafetyRectangle

@@ -249,7 +249,7 @@ class OpponentModel:
             x=x0, vx=float(mean[0, 1]), left_target=float(np.max(y_left + half_width)),
             right_target=float(np.min(y_right - half_width)),
             rear=gen.geometry.veh_length, front=float(rect.front[0]), room=room, held=gen.side, locked=gen.locked,
-            can_follow=x0 - s0 - float(rect.front[0]) >= closing * closing / gen.geometry.brake_decel,
+            can_follow=gen.can_follow(x0 - s0, float(rect.front[0]), closing),
         )  # fmt: skip
 
     def _until_past(

@@ -2,6 +2,7 @@
 
     gp-overtake paper  [...]   reproduce the paper's overtake      (experiments.paper)
     gp-overtake bench  [...]   benchmark the controllers           (experiments.benchmark.cli)
+    gp-overtake compare A B    two runs of the same episodes, paired (experiments.benchmark.compare)
     gp-overtake calibrate [...]  calibration study of the TV prediction (experiments.calibration)
     gp-overtake difficulty [...] sweep speed advantage x lateral authority (experiments.difficulty)
     gp-overtake train  [...]   train / evaluate the RL baselines   (experiments.train_cli)
@@ -25,6 +26,7 @@ from experiments.headless import headless_defaults
 COMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("experiments.paper", "reproduce the paper's overtake (GP-SMPC on the paper scenario)"),
     "bench": ("experiments.benchmark.cli", "benchmark the controllers over the scenario families"),
+    "compare": ("experiments.benchmark.compare", "compare two benchmark runs of the same episodes, paired"),
     "calibrate": (
         "experiments.calibration",
         "calibration study of the TV prediction per family and horizon step",

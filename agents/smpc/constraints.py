@@ -130,8 +130,8 @@ class ConstraintTuning:
     """Falling in behind an opponent (``can_follow``) asks for braking room behind its body plus
     :data:`FOLLOW_BODY_MARGIN`, not behind the rectangle's front extent (``l_veh + e_x +
     front_margin``): from closer than that extent the EV could never follow, only plan through.
-    Off: measured on GP-SMPC (0.12.4), traffic seeds 23–28 collisions + off-road 21 → 16 of 720 (a wash,
-    7 → 7, on the two never run before), circuit seeds 0, 25, 39–42 collisions 3 → 5 (README, traffic)."""
+    Off: measured on GP-SMPC (0.12.4), traffic seeds 23–26 collisions + off-road 14 → 9 of 480 but 17 → 16,
+    with 6 more time limits, on the never-run 27–32 (720); circuit seeds 3 → 5 (README, traffic)."""
     escape_while_learning: int = 0
     """Keep the way back (as ``keep_escape``) behind an opponent only while its GP holds fewer than
     this many points (0: never): the door that closes while the GP is still empty. Off: at 20, on circuit

@@ -14,6 +14,7 @@ little; this pairs the two runs' records by ``(agent, family, seed)`` and report
 
     gp-overtake compare outputs/bench_base outputs/bench_candidate
     gp-overtake compare base/ cand/ --agents gp_smpc --markdown   # a Markdown table
+    gp-overtake compare run/ run/ --versus mpc                    # every agent of one run vs mpc
 
 The runs are read with :func:`~experiments.benchmark.store.read_records` (errors are no trials and
 are left out of the pairs); an agent label in only one run, or no common episode, is an error.
@@ -32,8 +33,8 @@ from experiments.benchmark.rollout import EpisodeRecord
 from experiments.benchmark.store import read_records
 
 SHOWN_OUTCOMES = ("overtaken", "collision", "off_road", "timeout")
-CANDIDATE = " [candidate]"
-"""Suffix of the candidate run's agent labels while the two runs are paired."""
+CANDIDATE, BASE = "candidate", "base"
+"""The labels of the two sides while a pair is tested."""
 
 
 def is_safe(record: EpisodeRecord) -> bool:
@@ -62,27 +63,40 @@ class RunComparison:
 
 
 def compare_runs(
-    base: Sequence[EpisodeRecord], candidate: Sequence[EpisodeRecord], agents: Sequence[str] | None = None
+    base: Sequence[EpisodeRecord],
+    candidate: Sequence[EpisodeRecord],
+    agents: Sequence[str] | None = None,
+    versus: str | None = None,
 ) -> list[RunComparison]:
-    """Pair the two runs' records per agent label (``agents``: those only; default every label of both)."""
+    """Pair the two runs' records per agent label (``agents``: those only; default every label of
+    both). ``versus``: pair each agent of the candidate run with *that* agent of the base run instead
+    (the same run twice compares agents: ``versus="mpc"``, ``agents=["gp_smpc"]``)."""
     base_agents = {r.agent for r in base}
     cand_agents = {r.agent for r in candidate}
-    chosen = list(agents) if agents else sorted(base_agents & cand_agents)
-    missing = [a for a in chosen if a not in base_agents or a not in cand_agents]
+    if versus is not None:
+        chosen = list(agents) if agents else sorted(cand_agents - {versus})
+        missing = [a for a in chosen if a not in cand_agents] + (
+            [versus] if versus not in base_agents else []
+        )
+        pairs = [(versus, a) for a in chosen]
+    else:
+        chosen = list(agents) if agents else sorted(base_agents & cand_agents)
+        missing = [a for a in chosen if a not in base_agents or a not in cand_agents]
+        pairs = [(a, a) for a in chosen]
     if missing or not chosen:
         raise ValueError(
-            f"agents {missing or chosen} are not in both runs (base: {sorted(base_agents)}, "
+            f"agents {missing or chosen} are not in the runs (base: {sorted(base_agents)}, "
             f"candidate: {sorted(cand_agents)})"
         )
     out = []
-    for agent in chosen:
-        mine = {(r.family, r.seed): r for r in base if r.agent == agent and r.outcome != "error"}
+    for base_agent, agent in pairs:
+        mine = {(r.family, r.seed): r for r in base if r.agent == base_agent and r.outcome != "error"}
         theirs = {(r.family, r.seed): r for r in candidate if r.agent == agent and r.outcome != "error"}
         keys = sorted(set(mine) & set(theirs))
         if not keys:
             raise ValueError(f"agent {agent!r}: no episode (family, seed) ran without error in both runs")
         a, b = [mine[k] for k in keys], [theirs[k] for k in keys]
-        pooled = [*(replace(r, agent=agent + CANDIDATE) for r in b), *a]
+        pooled = [*(replace(r, agent=CANDIDATE) for r in b), *(replace(r, agent=BASE) for r in a)]
         both = [
             (x.time_to_overtake, y.time_to_overtake)
             for x, y in zip(a, b, strict=True)
@@ -90,13 +104,13 @@ def compare_runs(
         ]
         out.append(
             RunComparison(
-                agent=agent, n=len(keys), base=Counter(r.outcome for r in a), candidate=Counter(r.outcome for r in b),
+                agent=agent if agent == base_agent else f"{agent} vs {base_agent}", n=len(keys), base=Counter(r.outcome for r in a), candidate=Counter(r.outcome for r in b),
                 alike=sum(x.outcome == y.outcome and x.steps == y.steps for x, y in zip(a, b, strict=True)),
                 changed=tuple(
                     (x.family, x.seed, x.outcome, y.outcome) for x, y in zip(a, b, strict=True) if x.outcome != y.outcome
                 ),
-                safe=paired_comparison(pooled, agent + CANDIDATE, agent, outcome=is_safe),
-                overtaken=paired_comparison(pooled, agent + CANDIDATE, agent),
+                safe=paired_comparison(pooled, CANDIDATE, BASE, outcome=is_safe),
+                overtaken=paired_comparison(pooled, CANDIDATE, BASE),
                 tto=(sum(x for x, _ in both) / len(both), sum(y for _, y in both) / len(both)) if both else None,
                 planned_violations=(sum(r.planned_violation for r in a), sum(r.planned_violation for r in b)),
                 near_misses=(sum(r.near_miss for r in a), sum(r.near_miss for r in b)),
@@ -155,6 +169,10 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     parser.add_argument(
         "--agents", default=None, help="comma-separated agent labels (default: those in both)"
     )
+    parser.add_argument(
+        "--versus", default=None, metavar="AGENT",
+        help="pair each agent of CANDIDATE with this agent of BASE (BASE = CANDIDATE compares agents of one run)",
+    )  # fmt: skip
     parser.add_argument("--markdown", action="store_true", help="one Markdown table row per agent")
     args = parser.parse_args(argv)
     runs = []
@@ -164,7 +182,9 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
             parser.exit(2, f"{parser.prog}: error: no benchmark records in {path}\n")
         runs.append(records)
     try:
-        comparisons = compare_runs(runs[0], runs[1], args.agents.split(",") if args.agents else None)
+        comparisons = compare_runs(
+            runs[0], runs[1], args.agents.split(",") if args.agents else None, args.versus
+        )
     except ValueError as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
     print(comparison_markdown(comparisons) if args.markdown else comparison_text(comparisons))

@@ -47,7 +47,7 @@ def test_the_pairs_count_what_changed_and_test_it():
 
 def test_runs_that_cannot_be_paired_are_an_error(tmp_path, capsys):
     base, cand = _runs()
-    with pytest.raises(ValueError, match="not in both runs"):
+    with pytest.raises(ValueError, match="not in the runs"):
         compare_runs(base, [_record(0, "overtaken", agent="mpc")])
     with pytest.raises(ValueError, match="no episode"):
         compare_runs(base, [_record(99, "overtaken")])
@@ -61,3 +61,18 @@ def test_runs_that_cannot_be_paired_are_an_error(tmp_path, capsys):
     assert exit_info.value.code == 2
     with pytest.raises(SystemExit):
         main([str(tmp_path / "base"), str(tmp_path / "cand"), "--agents", "sac"])
+
+
+def test_versus_pairs_the_agents_of_one_run():
+    base, cand = _runs()
+    one_run = base + [
+        EpisodeRecord(
+            agent="mpc", family=r.family, seed=r.seed, outcome=r.outcome, steps=r.steps, time_to_overtake=r.time_to_overtake
+        )
+        for r in cand
+    ]  # fmt: skip
+    (c,) = compare_runs(one_run, one_run, agents=["mpc"], versus="gp_smpc")
+    assert c.agent == "mpc vs gp_smpc" and c.n == 12
+    assert (c.safe.wins, c.safe.losses) == (2, 1), "the same pairs as the two runs above"
+    with pytest.raises(ValueError, match="not in the runs"):
+        compare_runs(one_run, one_run, versus="sac")

@@ -161,7 +161,7 @@ def comparison_markdown(comparisons: Sequence[RunComparison]) -> str:
 def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     """``gp-overtake compare``; the exit status (2 for runs that cannot be paired)."""
     parser = argparse.ArgumentParser(
-        prog=prog, description=__doc__.split("\n\n")[0] if __doc__ else None,
+        prog=prog, description="Two benchmark runs of the same episodes, compared episode by episode.",
         epilog="Pairs the records by (agent, family, seed); see experiments/benchmark/compare.py.",
     )  # fmt: skip
     parser.add_argument("base", type=Path, help="the base run's output directory (gp-overtake bench --out)")

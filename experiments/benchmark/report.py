@@ -6,7 +6,7 @@
   sorted (:mod:`experiments.benchmark.store`, which also appends to them during a run);
 * ``episodes.csv`` — one row per episode, a column per :class:`EpisodeRecord` field except the
   timings (:data:`CSV_COLUMNS`; ``coverage`` as ``"c1/t1 c2/t2 ..."`` per horizon step,
-  ``agent_options`` and ``calibration`` as JSON): identical between two runs of the same parameters;
+  ``agent_options``, ``calibration`` and ``calibration_ahead`` as JSON): identical between two runs of the same parameters;
 * ``timings.csv`` — ``agent, family, seed`` and the timing fields (:data:`TIMING_COLUMNS`);
 * ``summary.md`` — a Markdown table per family (agents as rows) with the metrics of
   :mod:`experiments.benchmark.metrics`, and
@@ -61,7 +61,7 @@ def _cell(name: str, value: Any) -> str:
         return ""
     if name == "coverage":
         return " ".join(f"{c}/{t}" for c, t in value)
-    if name in ("agent_options", "calibration"):
+    if name in ("agent_options", "calibration", "calibration_ahead"):
         return json.dumps(value, sort_keys=True, default=repr)
     return repr(value) if isinstance(value, float) else str(value)
 

@@ -28,18 +28,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from experiments.benchmark.paired import PairedResult, paired_comparison
-from experiments.benchmark.rollout import EpisodeRecord
+from experiments.benchmark.paired import PairedResult, is_safe, paired_comparison
+from experiments.benchmark.rollout import OUTCOMES, EpisodeRecord
 from experiments.benchmark.store import read_records
 
-SHOWN_OUTCOMES = ("overtaken", "collision", "off_road", "timeout")
+SHOWN_OUTCOMES = tuple(o for o in OUTCOMES if o != "error")
+"""The outcomes counted per run (an error is no trial)."""
 CANDIDATE, BASE = "candidate", "base"
 """The labels of the two sides while a pair is tested."""
-
-
-def is_safe(record: EpisodeRecord) -> bool:
-    """Neither a collision nor an off-road exit."""
-    return record.outcome not in ("collision", "off_road")
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,11 @@ def succeeded(record: EpisodeRecord) -> bool:
     return record.outcome == "overtaken"
 
 
+def is_safe(record: EpisodeRecord) -> bool:
+    """Neither a collision nor an off-road exit (a time limit is safe)."""
+    return record.outcome not in ("collision", "off_road")
+
+
 @dataclass(frozen=True)
 class PairedResult:
     """``a`` against ``b`` over ``n`` paired episodes (see the module doc)."""

@@ -64,6 +64,7 @@ from agents.smpc.predictors import (
     TVPredictor,
     predict_together,
 )
+from agents.smpc.pressure import FollowPressure
 from agents.smpc.qp import OvertakeQP, VehicleLimits
 from agents.smpc.recovery import FALLBACKS, PlanRecovery, reachable
 from agents.spec import ControllerSpec
@@ -104,6 +105,10 @@ class SMPCAgent(PlanRecovery, Agent):
         )  # fmt: skip
         chosen = opt.constraints.gap_choice
         self._uses_gap_choice = (spec.opponent_count > 1 or self.road.circuit) if chosen is None else chosen
+        pressing = opt.pressure.follow_pressure
+        one_on_circuit = spec.opponent_count == 1 and self.road.circuit
+        self._uses_pressure = one_on_circuit if pressing is None else pressing
+        self._pressure = FollowPressure(opt.pressure, opt.constraints.block_margin)
         # One estimator, predictor and constraint generator per opponent (one: the paper's agent).
         self.opponent_models = [
             OpponentModel(opt, spec, self._make_predictor(spec), self.road)
@@ -151,6 +156,7 @@ class SMPCAgent(PlanRecovery, Agent):
         self._plan_inputs: np.ndarray | None = None
         self._plan_age = 0
         self._stages: CircuitStages | None = None
+        self._pressure.reset()
         self._step = 0
         self._last_fallback = "none"
         # OSQP is set up here, once per episode, so that no control step pays for it; the
@@ -238,6 +244,14 @@ class SMPCAgent(PlanRecovery, Agent):
             if self.road.circuit
             else None
         )
+        self._pressing = self._uses_pressure and len(sets) == 1 and cons.case == "F"
+        self.qp.lateral_reference = None
+        if self._pressing and self._stages is not None:
+            self.qp.lateral_reference = self._pressure.lateral_reference(
+                cons, self._stages.d_lo, self._stages.d_hi
+            )
+        else:
+            self._pressure.reset()
         self._speed_cap = self._follow_cap(rows, tracked, ev, ev_expected)
         result = self.qp.solve(
             ev,

@@ -202,6 +202,8 @@ class ConstraintSet:
     rectangles: SafetyRectangle
     levelled: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     """``(N,)`` whether step ``k``'s row is horizontal."""
+    rooms: tuple[float, float] = (math.inf, math.inf)
+    """Case F: the room ``(left, right)`` [m] the rectangles leave the EV's centre beside it."""
 
 
 def tighten_constraints(var_x: np.ndarray, var_y: np.ndarray, eta: float) -> tuple[np.ndarray, np.ndarray]:
@@ -322,15 +324,6 @@ class ConstraintGenerator:
             lo, hi = road_at_tv
             room_left = float(np.min(hi - (rect.center_y + rect.half_width)))
             room_right = float(np.min((rect.center_y - rect.half_width) - lo))
-        if side == FOLLOW:  # the gap choice: no gap now, fall in behind it (as case F)
-            rows[:, 1], rows[:, 2] = 1.0, -(rect.center_x - rect.front)
-            return ConstraintSet(rows, "F", self.side, rect, levelled)
-        if side is not None:
-            if side != self.side and self.side is not None:
-                self.steps_since_switch = 0
-            self.side = side
-        elif self.side is None or not st.side_memory:
-            self.side = "left" if ev_left else "right"
         # Locked once close, or once inside the rectangle's rear extent: switching sides there
         # means crossing right behind the TV.
         inside = s0 >= float(rect.center_x[0] - rect.rear[0])
@@ -339,6 +332,16 @@ class ConstraintGenerator:
             st.lock_while_closing and self.locked and v0 > float(tv_mean[0, 1]) and gap < 2.0 * st.lock_gap
         )
         self.locked = st.side_memory and (gap < st.lock_gap or inside or holding)
+        if side == FOLLOW:  # the gap choice: no gap now, fall in behind it (as case F); the lock
+            # above stays current, or the side locked while passing would outlive the pass
+            rows[:, 1], rows[:, 2] = 1.0, -(rect.center_x - rect.front)
+            return ConstraintSet(rows, "F", self.side, rect, levelled, (room_left, room_right))
+        if side is not None:
+            if side != self.side and self.side is not None:
+                self.steps_since_switch = 0
+            self.side = side
+        elif self.side is None or not st.side_memory:
+            self.side = "left" if ev_left else "right"
         self.steps_since_switch += 1
         if side is None and not self.locked and self.steps_since_switch > st.switch_dwell:
             here, there = (room_left, room_right) if self.side == "left" else (room_right, room_left)
@@ -361,7 +364,7 @@ class ConstraintGenerator:
             # rectangle's front extent behind the TV, until a side opens — if the EV can still
             # fall in behind braking at half its limit; else it keeps to its side (rows B–E).
             rows[:, 1], rows[:, 2] = 1.0, -(rect.center_x - rect.front)
-            return ConstraintSet(rows, "F", side, rect, levelled)
+            return ConstraintSet(rows, "F", side, rect, levelled, (room_left, room_right))
         case = {("left", True): "B", ("right", False): "C", ("right", True): "D", ("left", False): "E"}[
             (side, ev_left)
         ]

@@ -18,6 +18,8 @@ group              class                                 names
 ``estimator``      :class:`EstimatorOptions`             state_estimator, filter_accel_std,
                                                          sensor_noise, sensor_noise_prior,
                                                          noise_prior_weight, noise_floor
+``pressure``       :class:`~agents.smpc.pressure.         follow_pressure, probe_offset,
+                   PressureTuning`                       approach_decel
 ``gp``             :class:`GPOptions` (``gp_smpc``)       n_samples, capacity, prior_mean, sampler,
                                                          fit_every, fit_iters, ev_input,
                                                          hyperparameters, paired_draws,
@@ -32,6 +34,7 @@ from typing import Literal, get_args
 
 from agents.gp.kernels import GPHyperparameters
 from agents.smpc.constraints import ConstraintTuning
+from agents.smpc.pressure import PressureTuning
 from agents.smpc.qp import QPTuning
 from agents.validation import check_bool, check_int, check_pair, check_real
 
@@ -144,6 +147,7 @@ class SMPCOptions:
     qp: QPTuning = field(default_factory=QPTuning)
     constraints: ConstraintTuning = field(default_factory=ConstraintTuning)
     estimator: EstimatorOptions = field(default_factory=EstimatorOptions)
+    pressure: PressureTuning = field(default_factory=PressureTuning)
     threads: int | None = 1
     """BLAS/OpenMP and torch threads *during each control step* (restored after it; None: leave
     them alone). At these sizes threads only cost."""

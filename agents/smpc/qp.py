@@ -11,7 +11,8 @@ bounds, input-rate bounds, the road ``|d_k| <= d_max``, ``v_k >= 0`` and one col
 step ``q_y d_k + q_x s_k + q_t <= eps_k`` (a block per opponent). With hard rows (``soft_collision=False``,
 and by default against several opponents) the slack is fixed at 0 (the paper's hard constraint);
 otherwise it is an exact penalty (``rho_1`` larger than any multiplier the hard problem needs, so the
-soft QP returns the hard solution whenever that is feasible). ``first_accel_cap`` bounds ``a_0``.
+soft QP returns the hard solution whenever that is feasible). ``first_accel_cap`` bounds ``a_0``;
+``lateral_reference`` (``(N,)``, or None) replaces the reference offset ``d_ref`` of ``xi_1..xi_N``.
 
 OSQP is set up once (:meth:`OvertakeQP.reset`) and then only updated: the sparsity pattern
 is fixed, with every entry that can ever be non-zero stored explicitly (an entry that is 0
@@ -25,7 +26,6 @@ by DAQP (``QPTuning.exact_rescue``, :mod:`agents.smpc.exact_qp`; OSQP keeps its 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
 
 import numpy as np
 import osqp
@@ -34,7 +34,7 @@ import scipy.sparse as sp
 from agents.smpc.circuit_stages import CircuitStages
 from agents.smpc.exact_qp import EXACT_SOLVER, UNFINISHED, dense_hessian, solve_exactly
 from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
-from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPTuning, VehicleLimits
+from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPResult, QPTuning, VehicleLimits
 from agents.smpc.sparsity import SparsityPattern
 
 MIN_VIOLATION_PENALTY = 1e4
@@ -42,22 +42,6 @@ MIN_VIOLATION_PENALTY = 1e4
 cost can produce, so the plan gives up everything else before a centimetre of clearance."""
 
 __all__ = ["MAX_HORIZON", "NU", "NX", "CostWeights", "OvertakeQP", "QPResult", "QPTuning", "VehicleLimits"]
-
-
-@dataclass
-class QPResult:
-    """Outcome of one solve. ``inputs``/``states`` are only meaningful when ``solved``."""
-
-    solved: bool
-    status: str
-    inputs: np.ndarray = field(default_factory=lambda: np.zeros((0, NU)))
-    """``(N, 2)`` optimal ``u_0 .. u_{N-1}``."""
-    states: np.ndarray = field(default_factory=lambda: np.zeros((0, NX)))
-    """``(N+1, 4)`` predicted ``xi_0 .. xi_N`` (linearised model)."""
-    slack: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    """``(N,)`` collision-row slack (0 in hard mode)."""
-    iterations: int = 0
-    objective: float = float("nan")
 
 
 class OvertakeQP:
@@ -91,6 +75,8 @@ class OvertakeQP:
         self.solve_count = 0
         self.rescue_count = 0
         self.first_accel_cap = np.inf  # on a_0 in every solve (agents.smpc.escape)
+        #: ``(N,)`` lateral reference of ``xi_1..xi_N`` in place of ``ev_d_ref`` (agents.smpc.pressure)
+        self.lateral_reference: np.ndarray | None = None
 
     # --- indices ---------------------------------------------------------------------------
     def ix(self, k: int) -> int:
@@ -158,6 +144,8 @@ class OvertakeQP:
                 q[self.ix(k) : self.ix(k) + NX] = -2.0 * w_q * ref
             for k in range(n):
                 q[self.iu(k) : self.iu(k) + NU] = -2.0 * w_r * stages.u_ref[k]
+        if self.lateral_reference is not None:  # in place of d_ref (agents.smpc.pressure)
+            q[self.ix(1) + 1 : self.ix(n) + 2 : NX] = -2.0 * float(self.weights.q[1]) * self.lateral_reference
         q[self.iu(0) : self.iu(0) + NU] += -2.0 * (self._s_matrix @ u_prev)
         if min_violation:
             q[self.n_x + self.n_u :] = MIN_VIOLATION_PENALTY

@@ -1,9 +1,12 @@
 """The settings of the MPC QP (:mod:`agents.smpc.qp`): its tuning, the paper's cost weights and the
-EV's model limits, each a frozen dataclass (the agent options' ``qp`` group is :class:`QPTuning`)."""
+EV's model limits, each a frozen dataclass (the agent options' ``qp`` group is :class:`QPTuning`),
+and what one solve returns (:class:`QPResult`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+import numpy as np
 
 from agents.validation import check_bool, check_int, check_real
 
@@ -160,3 +163,19 @@ class VehicleLimits:
     l_r: float = 2.0
     grip_rows: bool = False
     """Circuits with grip: rows ``|delta_k| <= g_k + g'_k (v_k - v_bar_k)``, ``k >= 1`` (braking buys steering)."""
+
+
+@dataclass
+class QPResult:
+    """Outcome of one solve. ``inputs``/``states`` are only meaningful when ``solved``."""
+
+    solved: bool
+    status: str
+    inputs: np.ndarray = field(default_factory=lambda: np.zeros((0, NU)))
+    """``(N, 2)`` optimal ``u_0 .. u_{N-1}``."""
+    states: np.ndarray = field(default_factory=lambda: np.zeros((0, NX)))
+    """``(N+1, 4)`` predicted ``xi_0 .. xi_N`` (linearised model)."""
+    slack: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """``(N,)`` collision-row slack (0 in hard mode)."""
+    iterations: int = 0
+    objective: float = float("nan")

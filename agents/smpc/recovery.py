@@ -135,6 +135,8 @@ class PlanRecovery:
     _u_prev: np.ndarray
     _stages: CircuitStages | None
     _speed_cap: np.ndarray | None
+    _pressing: bool
+    """This step follows one opponent on a circuit with pressure (:mod:`agents.smpc.pressure`)."""
     _mattering: list[tuple[int, OpponentGap]]
     _plan_states: np.ndarray | None
     _plan_inputs: np.ndarray | None
@@ -180,6 +182,7 @@ class PlanRecovery:
         ``(result, rows, recovery)``; the failed solve itself when nothing solves (the fallback
         chain takes over). Each recovery counts as a QP failure and as a fallback.
         """
+        self._pressing, self.qp.lateral_reference = False, None  # a recovery is no time to probe
         candidates = [rows]
         followed = follow_instead(self._mattering)
         if followed is not None:
@@ -255,18 +258,19 @@ class PlanRecovery:
         may close on each follow bound at :data:`APPROACH_BRAKING_SHARE` of the EV's braking from
         its expected progress (the car followed may be beyond one the EV passes); with one it is
         the followed car's speed (measured: closing on the bound, one-opponent circuits ran off the
-        road braking into corners, ``circuit_monza`` 459389182 and 524118925 of seed 3)."""
+        road braking into corners, ``circuit_monza`` 459389182 and 524118925 of seed 3), or with
+        pressure (:mod:`agents.smpc.pressure`) closing at only ``approach_decel`` of braking."""
         if not np.any(follow_rows(rows)):  # most steps: nothing followed, no braking profile to compute
             return None
         speeds = [prediction.mean[1:, 1] for _, prediction, _ in tracked]
         braking = (
             braking_profile(ev, self._u_prev, self.spec, self.horizon) if self._stages is not None else None
         )
-        approach = (
-            (ev_expected[1:, 0], -APPROACH_BRAKING_SHARE * self.spec.ev_u_min[0])
-            if len(self.opponent_models) > 1
-            else None
-        )
+        approach = None
+        if len(self.opponent_models) > 1:
+            approach = (ev_expected[1:, 0], -APPROACH_BRAKING_SHARE * self.spec.ev_u_min[0])
+        elif self._pressing and self.options.pressure.approach_decel > 0.0:
+            approach = (ev_expected[1:, 0], self.options.pressure.approach_decel)
         return follow_speed(rows, speeds, braking, approach)
 
     def _recovered(self, result: QPResult, rows: np.ndarray, how: str) -> tuple[QPResult, np.ndarray, str]:
@@ -381,6 +385,7 @@ class PlanRecovery:
         The failed solve is counted by the caller, each fallback here by its counter.
         """
         n = self.horizon
+        self._pressing, self.qp.lateral_reference = False, None
         self._plan_age += 1
         if self._plan_inputs is not None and self._plan_age < n:
             shifted = self._plan_inputs[self._plan_age :]

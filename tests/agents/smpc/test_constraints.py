@@ -7,6 +7,7 @@ import pytest
 from scipy.stats import chi2
 
 from agents.smpc.constraints import (
+    FOLLOW,
     ConstraintGenerator,
     ConstraintGeometry,
     ConstraintTuning,
@@ -209,3 +210,19 @@ def test_with_the_option_a_lock_holds_while_the_ev_still_closes():
 def test_the_lock_hold_is_a_validated_option():
     with pytest.raises(ValueError, match="lock_while_closing"):
         ConstraintTuning(lock_while_closing="yes")  # type: ignore[arg-type]
+
+
+def test_following_releases_the_lock_it_held_while_passing():
+    # The gap choice says "no gap now" (FOLLOW) after the side was locked close behind the TV: the
+    # lock must follow the geometry, or the side locked while passing outlives the pass and the gap
+    # choice keeps it (and follows) for the rest of the race (circuit_spa 946156424 of seed 39).
+    gen, _ = _generate(
+        [0.0, 1.0, 0.0, 55.0], _tv(6.0, -1.0, vx=50.0), settings=ConstraintTuning(lock_gap=7.0)
+    )
+    assert gen.locked
+    ev = np.array([0.0, 0.0, 0.0, 50.0])
+    cs = gen.generate(ev, 50.0 * DT * np.arange(1, N + 1), _tv(25.0, 2.0), np.zeros((N + 1, 4)), side=FOLLOW)
+    assert cs.case == "F"
+    assert not gen.locked
+    gen.generate(ev, 50.0 * DT * np.arange(1, N + 1), _tv(5.0, 2.0), np.zeros((N + 1, 4)), side=FOLLOW)
+    assert gen.locked, "close behind it, following keeps the lock"

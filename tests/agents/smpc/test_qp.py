@@ -34,6 +34,15 @@ def test_at_reference_it_holds_still():
     np.testing.assert_allclose(res.inputs, 0.0, atol=1e-6)
 
 
+def test_a_lateral_reference_replaces_d_ref_for_the_solve():
+    qp, held = _solve(QPTuning(), [0.0, 0.0, 0.0, 60.0])
+    qp.lateral_reference = np.full(N, 2.0)  # pressure while following shows a wheel this way
+    moved = qp.solve(np.array([0.0, 0.0, 0.0, 60.0]), np.zeros(2), np.zeros((N, 3)))
+    assert held.solved and moved.solved
+    assert abs(held.states[-1, 1]) < 1e-6
+    assert moved.states[-1, 1] > 0.5 and moved.inputs[0, 1] > 0.0
+
+
 def test_bounds_and_rates_hold_at_the_solution():
     st = VehicleLimits()
     _, res = _solve(QPTuning(), [0.0, 4.0, 0.1, 20.0], u_prev=(0.0, 0.05))

@@ -16,10 +16,11 @@ What a racing driver does there, and what this does (one opponent, on a circuit)
   or the EV weaves and the blocker just stays in the middle). The follow rows keep the EV behind
   the rectangle wherever it is sideways, so this costs no safety margin. A blocker that follows
   the EV to that side opens the other one, and the gap choice takes it;
-* **close up**, in every case F — the speed reference may close on the follow bound, as the
-  several-opponent case does, with ``approach_decel`` of braking to spare (gentle: the one-opponent follow was
-  kept at the followed car's speed because closing at half the EV's braking ran it off the road
-  braking into corners, ``circuit_monza`` 459389182 and 524118925 of seed 3).
+* **close up**, in every case F — the speed reference may close on the follow bound as fast as
+  braking at ``approach_decel`` can take back before it (the several-opponent case closes so at
+  half the EV's braking; gentle here: the one-opponent follow was kept at the followed car's speed
+  because closing that fast ran it off the road braking into corners, ``circuit_monza`` 459389182
+  and 524118925 of seed 3).
 
 An opponent that really leaves no room (a wide car on a narrow stretch) is unaffected: the EV
 drives a little to one side behind it, closer than before.
@@ -48,7 +49,7 @@ class PressureTuning:
     probe_offset: float = 2.0
     """[m] How far to the side of the opponent's predicted line the lateral reference moves."""
     approach_decel: float = 1.5
-    """[m/s²] Braking kept to spare while closing on the follow bound (0: hold the gap)."""
+    """[m/s²] Close on the follow bound no faster than braking at this can take back (0: hold the gap)."""
 
     def __post_init__(self) -> None:
         if self.follow_pressure is not None:

@@ -248,7 +248,7 @@ class SMPCAgent(PlanRecovery, Agent):
         self.qp.lateral_reference = None
         if self._pressing and self._stages is not None:
             self.qp.lateral_reference = self._pressure.lateral_reference(
-                cons, self._stages.d_lo, self._stages.d_hi
+                cons, self._stages.d_lo, self._stages.d_hi, float(tv[0] - ev[0])
             )
         else:
             self._pressure.reset()

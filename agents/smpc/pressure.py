@@ -48,6 +48,9 @@ class PressureTuning:
     ``None``: on circuits with one opponent (the straight road has no case F with one)."""
     probe_offset: float = 2.0
     """[m] How far to the side of the opponent's predicted line the lateral reference moves."""
+    probe_gap: float = 25.0
+    """[m] Show a wheel only this close behind the opponent (``x - s``): from further back a door it opens
+    closes again before the EV gets there (measured: a mirror drawn aside 53 m ahead squeezed the EV)."""
     approach_decel: float = 1.5
     """[m/s²] Close on the follow bound no faster than braking at this can take back (0: hold the gap)."""
 
@@ -55,6 +58,7 @@ class PressureTuning:
         if self.follow_pressure is not None:
             check_bool("follow_pressure", self.follow_pressure)
         check_real("probe_offset", self.probe_offset, low=0.0)
+        check_real("probe_gap", self.probe_gap, low=0.0)
         check_real("approach_decel", self.approach_decel, low=0.0)
 
 
@@ -74,12 +78,14 @@ class FollowPressure:
         """Case F with neither side ``block_margin`` of room: the deadlock this breaks."""
         return cons.case == "F" and max(cons.rooms) < self.block_margin
 
-    def lateral_reference(self, cons: ConstraintSet, d_lo: np.ndarray, d_hi: np.ndarray) -> np.ndarray | None:
+    def lateral_reference(
+        self, cons: ConstraintSet, d_lo: np.ndarray, d_hi: np.ndarray, gap: float = 0.0
+    ) -> np.ndarray | None:
         """``(N,)`` the plan's lateral reference at steps ``1..N``, or ``None`` (the spec's).
 
         ``d_lo, d_hi (N,)``: the stages' road bounds of the EV's centre.
         """
-        if not self.shut(cons) or self.tuning.probe_offset <= 0.0:
+        if not self.shut(cons) or self.tuning.probe_offset <= 0.0 or gap > self.tuning.probe_gap:
             self.sign = 0.0
             return None
         if self.sign == 0.0:

@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 from collections import Counter
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -152,9 +153,18 @@ class Moody:
         return [ux, _pd(target, obs[6], obs[7], 0.63, 1.15, self.uy)]
 
 
-TUNING = {"speed_changer": SpeedChanger, "brake_blocker": BrakeBlocker, "surger": Surger, "swerver_probe": Swerver}
+TUNING: dict[str, Callable[[], policies.OpponentPolicy]] = {
+    "speed_changer": SpeedChanger,
+    "brake_blocker": BrakeBlocker,
+    "surger": Surger,
+    "swerver_probe": Swerver,
+}
 """Written to find and tune 0.12.5's pressure while following."""
-HELD_OUT = {"delayed_mirror": DelayedMirror, "late_mirror": LateMirror, "moody": Moody}
+HELD_OUT: dict[str, Callable[[], policies.OpponentPolicy]] = {
+    "delayed_mirror": DelayedMirror,
+    "late_mirror": LateMirror,
+    "moody": Moody,
+}
 """Written after it was fixed: the report set."""
 
 
@@ -192,13 +202,17 @@ def main(argv: list[str] | None = None) -> int:
     for opponent in [o for o in args.opponents.split(",") if o]:
         cells = []
         for name in agent_names:
-            r = results.setdefault(opponent, {})[name] = race(opponent, name, args.episodes, args.seed, options)
+            r = results.setdefault(opponent, {})[name] = race(
+                opponent, name, args.episodes, args.seed, options
+            )
             o = r["outcomes"]
             counts = " / ".join(str(o.get(k, 0)) for k in ("overtaken", "collision", "off_road", "timeout"))
             cells.append(f"{counts} ({r['time_to_overtake']:.1f} s)")
         kind = "tuning" if opponent in TUNING else "held out"
         print(f"| `{opponent}` | {kind} | " + " | ".join(cells) + " |", flush=True)
-    print(f"\nPer cell: overtaken / collisions / off-road / time limits of {args.episodes}, mean time to overtake.")
+    print(
+        f"\nPer cell: overtaken / collisions / off-road / time limits of {args.episodes}, mean time to overtake."
+    )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1)

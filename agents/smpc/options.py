@@ -19,7 +19,7 @@ group              class                                 names
                                                          sensor_noise, sensor_noise_prior,
                                                          noise_prior_weight, noise_floor
 ``pressure``       :class:`~agents.smpc.pressure.         follow_pressure, probe_offset,
-                   PressureTuning`                       approach_decel
+                   PressureTuning`                       probe_gap, approach_decel
 ``gp``             :class:`GPOptions` (``gp_smpc``)       n_samples, capacity, prior_mean, sampler,
                                                          fit_every, fit_iters, ev_input,
                                                          hyperparameters, paired_draws,

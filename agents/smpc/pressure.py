@@ -11,11 +11,13 @@ against each of three such blockers, while ``rule``, which feints, passed 36–3
 
 What a racing driver does there, and what this does (one opponent, on a circuit):
 
-* **show a wheel**, only while both sides are shut — the lateral reference of the plan moves ``probe_offset`` to one side of the
-  opponent's predicted line (the side with more room when the case begins; kept until it ends,
-  or the EV weaves and the blocker just stays in the middle). The follow rows keep the EV behind
-  the rectangle wherever it is sideways, so this costs no safety margin. A blocker that follows
-  the EV to that side opens the other one, and the gap choice takes it;
+* **show a wheel**, only while both sides are shut and the EV is within ``probe_gap`` of it (from
+  further back a door it opens closes again before the EV gets there) — the plan's lateral
+  reference moves ``probe_offset`` to one side of the opponent's predicted line (the side with
+  more room when the case begins; kept until it ends, or the EV weaves and the blocker just stays
+  in the middle). The follow rows keep the EV behind the rectangle wherever it is sideways, so
+  this costs no safety margin. A blocker that follows the EV to that side opens the other one,
+  and the gap choice takes it;
 * **close up**, in every case F — the speed reference may close on the follow bound as fast as
   braking at ``approach_decel`` can take back before it (the several-opponent case closes so at
   half the EV's braking; gentle here: the one-opponent follow was kept at the followed car's speed

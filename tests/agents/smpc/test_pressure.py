@@ -59,6 +59,8 @@ def test_the_probe_shows_a_wheel_only_while_both_sides_are_shut():
     wide, (lo_w, hi_w) = _shut_case_f(half_width=6.0)
     assert pressure.lateral_reference(wide, lo_w, hi_w) is None and pressure.sign == 0.0
     assert FollowPressure(PressureTuning(probe_offset=0.0), 1.0).lateral_reference(cons, lo, hi) is None
+    # Not from far back: a door opened 50 m ahead closes again before the EV gets there.
+    assert FollowPressure(PressureTuning(), 1.0).lateral_reference(cons, lo, hi, gap=26.0) is None
 
 
 def test_the_options_resolve_per_race_and_are_validated():
@@ -67,7 +69,13 @@ def test_the_options_resolve_per_race_and_are_validated():
     assert agents.make("mpc", straight)._uses_pressure is False
     assert agents.make("mpc", circuit)._uses_pressure is True
     assert agents.make("gp_smpc", circuit, follow_pressure=False)._uses_pressure is False
-    for bad in ({"probe_offset": -1.0}, {"approach_decel": float("nan")}, {"follow_pressure": "yes"}):
+    bad_options = (
+        {"probe_offset": -1.0},
+        {"probe_gap": -1.0},
+        {"approach_decel": float("nan")},
+        {"follow_pressure": "yes"},
+    )
+    for bad in bad_options:
         with pytest.raises(ValueError):
             agents.make("mpc", circuit, **bad)
 

@@ -157,6 +157,7 @@ class SMPCAgent(PlanRecovery, Agent):
         self._plan_age = 0
         self._stages: CircuitStages | None = None
         self._pressure.reset()
+        self._pressing = False
         self._step = 0
         self._last_fallback = "none"
         # OSQP is set up here, once per episode, so that no control step pays for it; the

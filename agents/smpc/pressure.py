@@ -11,13 +11,12 @@ against each of three such blockers, while ``rule``, which feints, passed 36–3
 
 What a racing driver does there, and what this does (one opponent, on a circuit):
 
-* **show a wheel**, only while both sides are shut and the EV is within ``probe_gap`` of it (from
-  further back a door it opens closes again before the EV gets there) — the plan's lateral
-  reference moves ``probe_offset`` to one side of the opponent's predicted line (the side with
-  more room when the case begins; kept until it ends, or the EV weaves and the blocker just stays
-  in the middle). The follow rows keep the EV behind the rectangle wherever it is sideways, so
-  this costs no safety margin. A blocker that follows the EV to that side opens the other one,
-  and the gap choice takes it;
+* **show a wheel**, only while both sides are shut (and, with ``probe_gap``, the EV is within that
+  of the opponent) — the plan's lateral reference moves ``probe_offset`` to one side of the
+  opponent's predicted line (the side with more room when the case begins; kept until it ends, or
+  the EV weaves and the blocker just stays in the middle). The follow rows keep the EV behind the
+  rectangle wherever it is sideways, so this costs no safety margin. A blocker that follows the EV
+  to that side opens the other one, and the gap choice takes it;
 * **close up**, in every case F — the speed reference may close on the follow bound as fast as
   braking at ``approach_decel`` can take back before it (the several-opponent case closes so at
   half the EV's braking; gentle here: the one-opponent follow was kept at the followed car's speed
@@ -50,9 +49,9 @@ class PressureTuning:
     ``None``: on circuits with one opponent (the straight road has no case F with one)."""
     probe_offset: float = 2.0
     """[m] How far to the side of the opponent's predicted line the lateral reference moves."""
-    probe_gap: float = 25.0
-    """[m] Show a wheel only this close behind the opponent (``x - s``): from further back a door it opens
-    closes again before the EV gets there (measured: a mirror drawn aside 53 m ahead squeezed the EV)."""
+    probe_gap: float | None = None
+    """[m] Show a wheel only this close behind the opponent (``x - s``); ``None``: wherever case F
+    holds. Measured at 25 m (0.12.5, README): fewer time limits passed, and no fewer collisions."""
     approach_decel: float = 1.5
     """[m/s²] Close on the follow bound no faster than braking at this can take back (0: hold the gap)."""
 
@@ -60,7 +59,8 @@ class PressureTuning:
         if self.follow_pressure is not None:
             check_bool("follow_pressure", self.follow_pressure)
         check_real("probe_offset", self.probe_offset, low=0.0)
-        check_real("probe_gap", self.probe_gap, low=0.0)
+        if self.probe_gap is not None:
+            check_real("probe_gap", self.probe_gap, low=0.0)
         check_real("approach_decel", self.approach_decel, low=0.0)
 
 
@@ -87,7 +87,8 @@ class FollowPressure:
 
         ``d_lo, d_hi (N,)``: the stages' road bounds of the EV's centre.
         """
-        if not self.shut(cons) or self.tuning.probe_offset <= 0.0 or gap > self.tuning.probe_gap:
+        limit = self.tuning.probe_gap
+        if not self.shut(cons) or self.tuning.probe_offset <= 0.0 or (limit is not None and gap > limit):
             self.sign = 0.0
             return None
         if self.sign == 0.0:

@@ -59,8 +59,11 @@ def test_the_probe_shows_a_wheel_only_while_both_sides_are_shut():
     wide, (lo_w, hi_w) = _shut_case_f(half_width=6.0)
     assert pressure.lateral_reference(wide, lo_w, hi_w) is None and pressure.sign == 0.0
     assert FollowPressure(PressureTuning(probe_offset=0.0), 1.0).lateral_reference(cons, lo, hi) is None
-    # Not from far back: a door opened 50 m ahead closes again before the EV gets there.
-    assert FollowPressure(PressureTuning(), 1.0).lateral_reference(cons, lo, hi, gap=26.0) is None
+    # With probe_gap, not from further back than that.
+    assert FollowPressure(PressureTuning(), 1.0).lateral_reference(cons, lo, hi, gap=50.0) is not None
+    assert (
+        FollowPressure(PressureTuning(probe_gap=25.0), 1.0).lateral_reference(cons, lo, hi, gap=26.0) is None
+    )
 
 
 def test_the_options_resolve_per_race_and_are_validated():

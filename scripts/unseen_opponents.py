@@ -168,9 +168,16 @@ HELD_OUT: dict[str, Callable[[], policies.OpponentPolicy]] = {
 """Written after it was fixed: the report set."""
 
 
-def race(opponent: str, agent_name: str, episodes: int, seed: int, options: dict[str, Any]) -> dict[str, Any]:
-    """Outcome counts and the mean time to overtake of ``episodes`` seeded ``circuit`` episodes."""
-    env = gym.make("Overtake-v0", scenario="circuit", config={"tv_behavior": opponent})
+def race(
+    opponent: str,
+    agent_name: str,
+    episodes: int,
+    seed: int,
+    options: dict[str, Any],
+    scenario: str = "circuit",
+) -> dict[str, Any]:
+    """Outcome counts and the mean time to overtake of ``episodes`` seeded ``scenario`` episodes."""
+    env = gym.make("Overtake-v0", scenario=scenario, config={"tv_behavior": opponent})
     agent = agents.make(agent_name, env, **(options if agent_name != "rule" else {}))
     outcomes: Counter[str] = Counter()
     times = []
@@ -189,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--opponents", default=",".join([*TUNING, *HELD_OUT]))
     p.add_argument("--episodes", type=int, default=40)
     p.add_argument("--seed", type=int, default=2000, help="episode i starts from seed + i (default 2000)")
+    p.add_argument("--scenario", default="circuit", help="the starts to race from (default circuit)")
     p.add_argument("--option", action="append", default=[], help="KEY=JSON agent option for the MPC agents")
     p.add_argument("--json", default=None, help="also write the results here")
     args = p.parse_args(argv)
@@ -203,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         cells = []
         for name in agent_names:
             r = results.setdefault(opponent, {})[name] = race(
-                opponent, name, args.episodes, args.seed, options
+                opponent, name, args.episodes, args.seed, options, args.scenario
             )
             o = r["outcomes"]
             counts = " / ".join(str(o.get(k, 0)) for k in ("overtaken", "collision", "off_road", "timeout"))

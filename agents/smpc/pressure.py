@@ -85,7 +85,8 @@ class FollowPressure:
     ) -> np.ndarray | None:
         """``(N,)`` the plan's lateral reference at steps ``1..N``, or ``None`` (the spec's).
 
-        ``d_lo, d_hi (N,)``: the stages' road bounds of the EV's centre.
+        ``d_lo, d_hi (N,)``: the stages' road bounds of the EV's centre; ``gap``: the opponent's lead
+        ``x - s`` [m] (only ``probe_gap`` reads it).
         """
         limit = self.tuning.probe_gap
         if not self.shut(cons) or self.tuning.probe_offset <= 0.0 or (limit is not None and gap > limit):

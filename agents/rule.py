@@ -75,8 +75,10 @@ on the straight road none of this runs (bit for bit the controllers above).
   ``alpha = alpha_ff + k_phi (phi_cmd - alpha_ff - phi)``, and ``|delta| <= road.grip_steering(v)``.
 * *Sides and targets*: the free road beside the TV is read at its position,
   ``left = d_hi(x) - (y + w)``, ``right = (y - w) - d_lo(x)``; targets stay within
-  ``[d_lo + edge_margin, d_hi - edge_margin]`` of the narrowest limits at ``s``, ``x`` and
-  ``x + veh_length``. The side is also locked once the EV would close the gap to ``lock_gap``
+  ``[d_lo + edge_margin, d_hi - edge_margin]`` of the narrowest limits at ``s``, ``x``,
+  ``x + veh_length`` and over the road the EV covers in the next ``edge_preview`` seconds (the
+  road narrows on its way; until 0.12.6 a target beside a TV far ahead held a lap's worth of
+  narrowings it could not take: a flying lap left the road on 13 of the 25 circuits). The side is also locked once the EV would close the gap to ``lock_gap``
   within ``lock_time`` (the free road changes along a circuit; a late switch cuts across the TV).
 """
 
@@ -128,6 +130,9 @@ class IDMOptions:
     """Circuit: ``a <= speed_gain * (cap - v)`` (brakes down to the cap) [1/s]."""
     inside_scale: float = 0.5
     """Circuit: on the inside of a corner the cap scales by ``sqrt(1 - κ d)``, at least by this."""
+    edge_preview: float = 2.0
+    """Circuit: lateral targets also keep within the road over the next ``edge_preview`` s [s]
+    (at ``speed_samples`` points)."""
 
     def __post_init__(self) -> None:
         for name in ("time_gap", "min_gap", "overlap_margin", "lateral_lookahead", "edge_margin"):
@@ -136,6 +141,7 @@ class IDMOptions:
             check_real(name, getattr(self, name), low=0.0, low_open=True)
         check_real("pole", self.pole, low=0.0, high=1.0, low_open=True, high_open=True)
         check_real("speed_preview", self.speed_preview, low=0.0)
+        check_real("edge_preview", self.edge_preview, low=0.0)
         check_int("speed_samples", self.speed_samples, low=1)
         check_real("inside_scale", self.inside_scale, low=0.0, high=1.0, low_open=True)
 
@@ -348,7 +354,9 @@ class RuleAgent(_IDMLaneAgent):
         else:  # the local limits beside the TV, and the narrowest between here and there
             d_lo, d_hi = self._road.limits(x)
             room = {"left": d_hi - (y + w), "right": (y - w) - d_lo}
-            d_lo, d_hi = local_limits(self._road, (s, x, max(s, x) + cfg.veh_length))
+            reach = max(float(obs[3]), 0.0) * opt.edge_preview
+            on_the_way = tuple(s + reach * i / opt.speed_samples for i in range(1, opt.speed_samples + 1))
+            d_lo, d_hi = local_limits(self._road, (s, x, max(s, x) + cfg.veh_length, *on_the_way))
             lo, hi = d_lo + opt.edge_margin, d_hi - opt.edge_margin
         if self._side is None:
             self._side = "left" if room["left"] >= room["right"] else "right"

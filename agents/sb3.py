@@ -11,11 +11,17 @@ to the physical ``[a, delta]`` with Gymnasium's own ``RescaleAction`` transform
 wrapper applies). Options (:class:`RLOptions`): ``model_path`` (default: the shipped
 ``agents/models/<algo>.zip`` on the straight road, ``<algo>_circuit.zip`` — trained on the
 ``circuit`` scenario with the road features of ``RelativeObservation(track_preview=12)`` — on a
-circuit, chosen at every ``reset`` from the episode's road) and ``deterministic`` (the policy's mean action; with ``False`` the
-action is sampled from torch's global generator, seeded by ``agent.reset(seed)``). A model is
-loaded once per agent, on its first ``act``. The observation follows the model: 8 inputs are the
-plain features, ``11 + K`` add the road features with ``K`` curvature points
-(:func:`~gp_overtake_env.wrappers.track_features`, computed on the agent's own known track).
+circuit, ``<algo>_traffic.zip`` — trained on three blockers with ``opponent_slots=4`` — against
+several opponents on the straight road (``<algo>_circuit_traffic.zip`` on a circuit, not shipped),
+chosen at every ``reset`` from the episode's road and opponents) and ``deterministic`` (the policy's
+mean action; with ``False`` the action is sampled from torch's global generator, seeded by
+``agent.reset(seed)``). A model is loaded once per agent, on its first use. The observation
+follows the model: its JSON record next to the ``.zip`` (``<stem>.json``, written by the training)
+names ``track_preview`` and ``opponent_slots``; without one the size decides between the
+one-opponent layouts: 8 inputs are the plain features, ``11 + K`` add the road features with ``K``
+curvature points (:func:`~gp_overtake_env.wrappers.track_features`, computed on the agent's own
+known track). A one-opponent model refuses a race with several opponents (``ValueError`` at
+``reset``).
 
 Loading a model file unpickles objects it carries, which can run code: load only the shipped
 models and files you trust. Training lives in :mod:`experiments.rl_training`.
@@ -23,6 +29,7 @@ models and files you trust. Training lives in :mod:`experiments.rl_training`.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +42,17 @@ from gymnasium.wrappers.utils import rescale_box
 from agents.base import Agent
 from agents.validation import check_bool
 from gp_overtake_env.policies import load_for_inference
-from gp_overtake_env.wrappers import FEATURE_NAMES, TRACK_FEATURE_NAMES, relative_observation, track_features
+from gp_overtake_env.wrappers import (
+    FEATURE_NAMES,
+    MAX_OPPONENT_SLOTS,
+    TRACK_FEATURE_NAMES,
+    check_opponent_slots,
+    check_track_preview,
+    observation_size,
+    relative_observation,
+    track_features,
+    traffic_observation,
+)
 
 ALGOS = ("ppo", "sac")
 SB3_CLASSES = {"ppo": "PPO", "sac": "SAC"}
@@ -45,6 +62,14 @@ INSTALL_HINT = "pip install 'gp-overtake[rl]'"
 TRAIN_HINT = "gp-overtake train --algo {algo}"
 CIRCUIT_SUFFIX = "_circuit"
 """The circuit policies are ``<algo>_circuit.zip`` (``gp-overtake train --circuit``)."""
+TRAFFIC_SUFFIX = "_traffic"
+"""The traffic policies are ``<algo>_traffic.zip`` (``gp-overtake train --traffic``)."""
+
+
+def model_suffix(circuit: bool = False, traffic: bool = False) -> str:
+    """The file-stem suffix of a model trained for that road and opponents (``""``, ``_circuit``,
+    ``_traffic`` or ``_circuit_traffic``)."""
+    return (CIRCUIT_SUFFIX if circuit else "") + (TRAFFIC_SUFFIX if traffic else "")
 
 
 def import_sb3() -> Any:
@@ -58,31 +83,56 @@ def import_sb3() -> Any:
     return stable_baselines3
 
 
-def default_model_path(algo: str, circuit: bool = False) -> Path:
-    """The shipped model of ``algo``: ``agents/models/<algo>.zip``, or ``<algo>_circuit.zip`` for a circuit."""
+def default_model_path(algo: str, circuit: bool = False, traffic: bool = False) -> Path:
+    """The shipped model of ``algo``: ``agents/models/<algo><suffix>.zip`` (:func:`model_suffix`)."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGOS)}")
-    return MODELS_DIR / f"{algo}{CIRCUIT_SUFFIX if circuit else ''}.zip"
+    return MODELS_DIR / f"{algo}{model_suffix(circuit, traffic)}.zip"
 
 
 def _missing_model(algo: str, path: Path) -> FileNotFoundError:
-    hint = TRAIN_HINT.format(algo=algo) + (" --circuit" if path.stem.endswith(CIRCUIT_SUFFIX) else "")
+    kinds = sorted(((c, t) for c in (False, True) for t in (False, True) if c or t), key=sum, reverse=True)
+    circuit, traffic = next((k for k in kinds if path.stem.endswith(model_suffix(*k))), (False, False))
+    hint = TRAIN_HINT.format(algo=algo) + " --circuit" * circuit + " --traffic" * traffic
     return FileNotFoundError(
         f"no {algo.upper()} model at {path}; train one with `{hint}` (or pass model_path=...)"
     )
 
 
 def track_preview_of(observation_size: int) -> int:
-    """How many curvature points a policy with this many inputs reads (0: the plain 8 features)."""
+    """How many curvature points a one-opponent policy with this many inputs reads (0: the plain 8 features)."""
     plain, road = len(FEATURE_NAMES), len(FEATURE_NAMES) + len(TRACK_FEATURE_NAMES)
     if observation_size == plain:
         return 0
     if observation_size > road:
         return observation_size - road
     raise ValueError(
-        f"a policy input of {observation_size} features is no RelativeObservation: {plain} (plain) "
-        f"or {road} + K (with K >= 1 curvature points)"
+        f"a policy input of {observation_size} features is no one-opponent RelativeObservation: {plain} "
+        f"(plain) or {road} + K (with K >= 1 curvature points); a several-opponent model needs its JSON record"
     )
+
+
+def observation_layout(path: Path, size: int) -> tuple[int, int]:
+    """``(track_preview, opponent_slots)`` of the model at ``path`` with ``size`` inputs: from its JSON
+    record (``<stem>.json``) if it has one that names them, else the one-opponent layout of that size."""
+    record = path.with_suffix(".json")
+    meta: dict[str, Any] = {}
+    if record.is_file():
+        try:
+            loaded = json.loads(record.read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"the model record {record} is not readable JSON: {exc}") from exc
+        meta = loaded if isinstance(loaded, dict) else {}
+    if "opponent_slots" not in meta:
+        return track_preview_of(size), 0
+    preview = check_track_preview(int(meta.get("track_preview", 0)))
+    slots = check_opponent_slots(int(meta["opponent_slots"]))
+    if observation_size(preview, slots) != size:
+        raise ValueError(
+            f"{record} says track_preview={preview}, opponent_slots={slots} "
+            f"({observation_size(preview, slots)} inputs), but the model takes {size}"
+        )
+    return preview, slots
 
 
 def load_model(algo: str, path: str | Path) -> Any:
@@ -114,11 +164,12 @@ class SB3Agent(Agent):
 
     algo: ClassVar[str] = ""
     Options: ClassVar[type] = RLOptions
+    max_opponents: ClassVar[int] = MAX_OPPONENT_SLOTS  # a model with that many slots; checked at reset
 
     def __init__(self, env: gym.Env, **options: Any) -> None:
         super().__init__(env, **options)
         import_sb3()  # fail at construction, with the install hint
-        self._models: dict[Path, tuple[Any, int]] = {}  # path -> (model, its curvature points)
+        self._models: dict[Path, tuple[Any, int, int]] = {}  # path -> (model, curvature points, slots)
         self.model_path = self._model_path()
         space = env.unwrapped.action_space
         if not isinstance(space, gym.spaces.Box) or space.shape != (2,):
@@ -131,17 +182,20 @@ class SB3Agent(Agent):
         path = (
             Path(self.options.model_path)
             if self.options.model_path
-            else default_model_path(self.algo, circuit=self.spec.on_circuit)
+            else default_model_path(
+                self.algo, circuit=self.spec.on_circuit, traffic=self.spec.opponent_count > 1
+            )
         )
         if not path.is_file():
             raise _missing_model(self.algo, path)
         return path
 
-    def _loaded(self) -> tuple[Any, int]:
-        """The model of :attr:`model_path` and its :func:`track_preview_of`, loaded once and cached."""
+    def _loaded(self) -> tuple[Any, int, int]:
+        """The model of :attr:`model_path` and its :func:`observation_layout`, loaded once and cached."""
         if self.model_path not in self._models:
             model = load_model(self.algo, self.model_path)
-            self._models[self.model_path] = (model, track_preview_of(int(model.observation_space.shape[0])))
+            size = int(model.observation_space.shape[0])
+            self._models[self.model_path] = (model, *observation_layout(self.model_path, size))
         return self._models[self.model_path]
 
     @property
@@ -152,6 +206,12 @@ class SB3Agent(Agent):
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
         self.model_path = self._model_path()
+        count = self.spec.opponent_count
+        if count > 1 and not self._loaded()[2]:  # (loads the model: with one opponent it waits for act)
+            raise ValueError(
+                f"{self.name}: the model {self.model_path.name} sees one opponent and this episode has {count}; "
+                f"use a several-opponent model (`{TRAIN_HINT.format(algo=self.algo)} --traffic`)"
+            )
         if not self.options.deterministic and seed is not None:
             import torch
 
@@ -160,8 +220,11 @@ class SB3Agent(Agent):
     def observation(self, obs: np.ndarray) -> np.ndarray:
         """The policy's input: :class:`RelativeObservation` of the physical observation (with the
         road features when the model was trained with them)."""
-        features = relative_observation(obs, self.spec)
-        preview = self._loaded()[1]
+        _, preview, slots = self._loaded()
+        if slots:
+            features = traffic_observation(obs, self.spec, self.spec.opponent_count, slots)
+        else:
+            features = relative_observation(obs, self.spec)
         if not preview:
             return features
         return np.concatenate([features, track_features(obs, self.spec, preview)])
@@ -177,7 +240,7 @@ class SB3Agent(Agent):
 
 
 class PPOAgent(SB3Agent):
-    """PPO (stable-baselines3), shipped as ``agents/models/ppo.zip`` and ``ppo_circuit.zip``."""
+    """PPO (stable-baselines3), shipped as ``agents/models/ppo.zip``, ``ppo_circuit.zip`` and ``ppo_traffic.zip``."""
 
     name: ClassVar[str] = "ppo"
     algo: ClassVar[str] = "ppo"

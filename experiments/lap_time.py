@@ -2,6 +2,8 @@
 
     python -m experiments.lap_time [--agents gp_smpc,mpc,rule] [--tracks Monza,Spa,...] [--readme README.md]
 
+(by default every shipped circuit and four procedural laps: ~6 min on one core)
+
 For each circuit and agent: one flying lap from ``track_start = 0`` at the car's grip-limited
 speed there, the TV parked far ahead in the unwrapped arc length (``x = 10^6`` m: it never comes
 near, so no constraint is ever active), the ``circuit`` preset's car. The env reports
@@ -32,7 +34,8 @@ from gp_overtake_env.scenarios import CIRCUIT_OVERRIDES
 from gp_overtake_env.tracks import load
 
 REGION = "lap-times"
-DEFAULT_TRACKS = ("Monza", "Spa", "Silverstone", "Shanghai", "Norisring", "procedural:1")
+PROCEDURAL_TRACKS = tuple(f"procedural:{seed}" for seed in range(1, 5))
+"""The procedural laps of the table (the benchmark races 1 and 2)."""
 DEFAULT_AGENTS = ("gp_smpc", "mpc", "rule")
 FAR = 1.0e6
 """[m] Where the TV is parked, ahead in the unwrapped arc length."""
@@ -95,6 +98,14 @@ def solo_lap_config(track_name: str) -> dict[str, object]:
     }
 
 
+def default_tracks() -> list[str]:
+    """Every shipped circuit (:func:`gp_overtake_env.tracks.available`, the straight road aside) and
+    :data:`PROCEDURAL_TRACKS`."""
+    from gp_overtake_env.tracks import available
+
+    return [name for name in available() if name != "straight"] + list(PROCEDURAL_TRACKS)
+
+
 def lap_table(agent_names: Sequence[str], track_names: Sequence[str]) -> str:
     """Markdown: per track ``T_grip`` and each agent's lap time and ratio."""
     head = (
@@ -123,14 +134,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m experiments.lap_time", description=__doc__.split("\n\n")[0]
     )
     parser.add_argument("--agents", default=",".join(DEFAULT_AGENTS), help="comma-separated agents")
-    parser.add_argument("--tracks", default=",".join(DEFAULT_TRACKS), help="comma-separated tracks")
+    parser.add_argument(
+        "--tracks",
+        default=None,
+        help="comma-separated tracks (default: every shipped circuit and procedural:1-4)",
+    )
     parser.add_argument("--readme", type=Path, default=None, help="also write the table into README's region")
     args = parser.parse_args(argv)
     from experiments.benchmark.cli import csv_list
     from experiments.headless import headless_defaults
 
     headless_defaults()
-    table = lap_table(csv_list(args.agents), csv_list(args.tracks))
+    tracks = csv_list(args.tracks) if args.tracks else default_tracks()
+    table = lap_table(csv_list(args.agents), tracks)
     print(table)
     if args.readme is not None:
         from experiments.readme import write_region

@@ -51,7 +51,12 @@ from experiments.benchmark.metrics import Summary
 from experiments.learning_curves import plot_learning_curve, read_evaluations
 from experiments.scenario_mixture import ScenarioMixture, scenario_weights
 from gp_overtake_env.config import OvertakeConfig
-from gp_overtake_env.wrappers import check_track_preview
+from gp_overtake_env.wrappers import (
+    MAX_OPPONENT_SLOTS,
+    check_opponent_slots,
+    check_track_preview,
+    observation_size,
+)
 
 __all__ = [
     "ALGOS", "DEFAULTS", "DEFAULT_EVAL_FREQ", "DEFAULT_N_ENVS", "DEFAULT_TIMESTEPS", "EVAL_FAMILIES",
@@ -91,6 +96,10 @@ DEFAULT_N_ENVS = {"ppo": 8, "sac": 4}
 DEFAULT_EVAL_FREQ = {"ppo": 50_000, "sac": 10_000}
 CIRCUIT_TRACK_PREVIEW = 12
 """Curvature points of the circuit policies' observation (every 15 m: 180 m ahead)."""
+TRAFFIC_SCENARIOS = "train,mixed_traffic"
+"""The traffic policies' training mixture (three blockers on the straight road, SPEC §10)."""
+TRAFFIC_OPPONENT_SLOTS = MAX_OPPONENT_SLOTS
+"""Opponent slots of the traffic policies' observation: every race the env allows fits."""
 
 
 @dataclass
@@ -120,6 +129,9 @@ class TrainConfig:
     track_preview: int = 0
     """Road features of :class:`~gp_overtake_env.wrappers.RelativeObservation` (0: the 8 features;
     the circuit policies use :data:`CIRCUIT_TRACK_PREVIEW`)."""
+    opponent_slots: int = 0
+    """Opponent slots of :class:`~gp_overtake_env.wrappers.RelativeObservation` (0: the one-opponent
+    view; the traffic policies use :data:`TRAFFIC_OPPONENT_SLOTS`)."""
     max_episode_steps: int | None = None
     """Step limit of the training and evaluation episodes (``None``: the env's registered 150)."""
     name: str | None = None
@@ -141,6 +153,7 @@ class TrainConfig:
         if not self.name or not self.name.replace("_", "").isalnum():
             raise ValueError(f"name must be letters, digits and '_' (a file stem), got {self.name!r}")
         check_track_preview(self.track_preview)
+        check_opponent_slots(self.opponent_slots)
         if self.max_episode_steps is not None and (
             isinstance(self.max_episode_steps, bool) or int(self.max_episode_steps) < 1
         ):
@@ -258,7 +271,7 @@ def _train(
     hp = cfg.resolved_hyperparams()
     env_kwargs = {
         "weights": weights, "config": dict(cfg.env_config), "track_preview": cfg.track_preview,
-        "max_episode_steps": cfg.max_episode_steps,
+        "max_episode_steps": cfg.max_episode_steps, "opponent_slots": cfg.opponent_slots,
     }  # fmt: skip
     monitor_kwargs = {"info_keywords": ("is_success", "scenario")}
 
@@ -328,12 +341,10 @@ def _train(
         "env_config": dict(cfg.env_config),
         "reward_weights": dataclasses.asdict(OvertakeConfig.from_dict(cfg.env_config).reward),
         "observation": "gp_overtake_env.wrappers.RelativeObservation (float32, "
-        + (
-            f"8 + 3 + {cfg.track_preview} features, track_preview={cfg.track_preview})"
-            if cfg.track_preview
-            else "8 features)"
-        ),
+        f"{observation_size(cfg.track_preview, cfg.opponent_slots)} features: "
+        f"track_preview={cfg.track_preview}, opponent_slots={cfg.opponent_slots})",
         "track_preview": cfg.track_preview,
+        "opponent_slots": cfg.opponent_slots,
         "max_episode_steps": cfg.max_episode_steps,
         "action": "gymnasium.wrappers.RescaleAction(env, -1.0, 1.0) of the physical [a, delta]",
         "eval": {"freq_steps": eval_freq, "episodes": cfg.eval_episodes, "deterministic": True},

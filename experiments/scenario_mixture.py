@@ -22,8 +22,9 @@ class ScenarioMixture(gym.Env):
     follows from the seed alone. ``info["scenario"]`` names it; ``info["is_success"]`` is
     ``info["overtaken"]`` (what SB3's loggers and ``EvalCallback`` count as a success).
     ``reset(options=...)`` is handed to the drawn env, which accepts only ``None`` or ``{}``.
-    ``track_preview`` and ``max_episode_steps`` go to every member's :func:`make_rl_env` (``None``:
-    the registered step limit).
+    ``track_preview``, ``opponent_slots`` and ``max_episode_steps`` go to every member's
+    :func:`make_rl_env` (``None``: the registered step limit); with ``opponent_slots`` the members
+    may race different numbers of opponents (up to the slots).
     """
 
     metadata = {"render_modes": []}
@@ -34,6 +35,7 @@ class ScenarioMixture(gym.Env):
         config: Mapping[str, Any] | None = None,
         track_preview: int = 0,
         max_episode_steps: int | None = None,
+        opponent_slots: int = 0,
     ) -> None:
         if not weights:
             raise ValueError("a scenario mixture needs at least one scenario")
@@ -48,7 +50,9 @@ class ScenarioMixture(gym.Env):
         self.names = list(weights)
         self.probs = np.array([weights[n] / total for n in self.names])
         self.envs = {
-            n: make_rl_env(n, dict(config or {}), track_preview, max_episode_steps=max_episode_steps)
+            n: make_rl_env(
+                n, dict(config or {}), track_preview, opponent_slots, max_episode_steps=max_episode_steps
+            )
             for n in self.names
         }  # gym.make: max_episode_steps=None keeps the registered limit
         first = self.envs[self.names[0]]
@@ -82,11 +86,17 @@ class ScenarioMixture(gym.Env):
 
 
 def scenario_weights(scenario: str = "blocking", passive_fraction: float = 0.25) -> dict[str, float]:
-    """The training mixture: ``scenario`` with a share ``passive_fraction`` of ``passive`` episodes."""
+    """The training mixture: ``scenario`` (one preset, or several comma-separated ones in equal shares)
+    with a share ``passive_fraction`` of ``passive`` episodes."""
     if not 0.0 <= passive_fraction <= 1.0:
         raise ValueError(f"passive_fraction must be in [0, 1], got {passive_fraction}")
-    if scenario == "passive" or passive_fraction == 0.0:
-        return {scenario: 1.0}
+    names = [name.strip() for name in scenario.split(",")]
+    if not all(names) or len(set(names)) != len(names):
+        raise ValueError(f"scenario must name distinct presets, comma-separated, got {scenario!r}")
+    if names == ["passive"] or passive_fraction == 0.0:
+        return dict.fromkeys(names, 1.0 / len(names))
     if passive_fraction == 1.0:
         return {"passive": 1.0}
-    return {scenario: 1.0 - passive_fraction, "passive": passive_fraction}
+    if "passive" in names:
+        raise ValueError("name 'passive' either in scenario or through passive_fraction, not both")
+    return {**dict.fromkeys(names, (1.0 - passive_fraction) / len(names)), "passive": passive_fraction}

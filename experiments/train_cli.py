@@ -8,19 +8,24 @@ Train the RL baselines (stable-baselines3 PPO / SAC) on ``Overtake-v0`` and ship
 
     gp-overtake train --algo ppo sac --docs-dir docs/rl   # also refresh the model card's files
     gp-overtake train --algo ppo sac --circuit --docs-dir docs/rl   # the circuit policies
+    gp-overtake train --algo ppo sac --traffic --docs-dir docs/rl   # the traffic policies
 
 Per algorithm this writes ``<out>/<algo>.zip`` (the policy, no replay buffer) and
 ``<out>/<algo>.json``; with ``--circuit`` (the ``circuit`` scenario, no passive share, the road
 features of ``--track-preview`` points, 300-step episodes like the circuit families)
-``<algo>_circuit.zip`` / ``.json`` (hyperparameters, steps, wall time, seeds, versions, evaluations). SB3's
+``<algo>_circuit.zip`` / ``.json``; with ``--traffic`` (the ``train`` and ``mixed_traffic`` scenarios,
+three blockers on the straight road, the observation's ``--opponent-slots`` (4), 300-step episodes
+like the traffic families) ``<algo>_traffic.zip`` / ``.json``; both: ``circuit_train`` and
+``<algo>_circuit_traffic`` (hyperparameters, steps, wall time, seeds, versions, evaluations). SB3's
 logs (``progress.csv``, monitor files, ``evaluations.npz``, checkpoints) and the learning curve
 ``learning_curve.png`` go to ``--log-dir/<algo>`` (default: a new temporary directory). Only
 with ``--docs-dir`` are the learning curve and ``progress.csv`` copied there
 (``<algo>_learning_curve.png``, ``<algo>_progress.csv``). ``--timesteps`` env steps are taken,
 no more (PPO's last partial rollout is not learned from; see ``timesteps_learned_from``).
 With ``--evaluate`` (or ``--evaluate-only``) the models in ``--out`` are run on the benchmark
-families (``--episodes`` seeded episodes each; with ``--circuit`` the circuit families) and the
-table is written to ``evaluation.md`` and ``evaluation.json`` (``evaluation_circuit.*``) in
+families (``--episodes`` seeded episodes each; with ``--circuit`` the circuit families, with
+``--traffic`` the traffic ones) and the table is written to ``evaluation.md`` and
+``evaluation.json`` (``evaluation<suffix>.*``, the model's suffix) in
 ``--docs-dir`` (default: ``--out``). The work is in
 :mod:`experiments.rl_training`.
 """
@@ -33,9 +38,9 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.sb3 import ALGOS, CIRCUIT_SUFFIX, MODELS_DIR
+from agents.sb3 import ALGOS, MODELS_DIR, model_suffix
 from experiments import rl_training as rl
-from experiments.benchmark.families import CIRCUIT_FAMILIES, CIRCUIT_STEPS
+from experiments.benchmark.families import CIRCUIT_FAMILIES, CIRCUIT_STEPS, TRAFFIC_FAMILIES, TRAFFIC_STEPS
 from experiments.benchmark.metrics import Summary
 from experiments.benchmark.report import summary_markdown
 
@@ -85,8 +90,18 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
         f"--track-preview {rl.CIRCUIT_TRACK_PREVIEW}, --max-episode-steps {CIRCUIT_STEPS} (each still overridable)",
     )  # fmt: skip
     p.add_argument(
+        "--traffic", action="store_true",
+        help=f"train the traffic policies <algo>_traffic: scenarios {rl.TRAFFIC_SCENARIOS!r} (with --circuit: "
+        f"'circuit_train'), --passive-fraction 0, --opponent-slots {rl.TRAFFIC_OPPONENT_SLOTS}, "
+        f"--max-episode-steps {TRAFFIC_STEPS} (each still overridable)",
+    )  # fmt: skip
+    p.add_argument(
         "--track-preview", type=int, default=None, help="road features (curvature points) of the observation"
     )
+    p.add_argument(
+        "--opponent-slots", type=int, default=None,
+        help="opponent slots of the observation (0: the one-opponent view; default 0, 4 with --traffic)",
+    )  # fmt: skip
     p.add_argument(
         "--max-episode-steps", type=int, default=None, help="episode step limit (default: the env's 150)"
     )
@@ -120,21 +135,37 @@ def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> ar
         p.error("--track-preview must be >= 0")
     if args.max_episode_steps is not None and args.max_episode_steps < 1:
         p.error("--max-episode-steps must be >= 1")
+    if args.opponent_slots is not None and not 0 <= args.opponent_slots <= rl.TRAFFIC_OPPONENT_SLOTS:
+        p.error(f"--opponent-slots must be in 0..{rl.TRAFFIC_OPPONENT_SLOTS}")
     if args.families is None:
-        args.families = list(CIRCUIT_FAMILIES if args.circuit else rl.EVAL_FAMILIES)
+        if args.traffic:
+            args.families = (
+                ["circuit_train"] if args.circuit else [f for f in TRAFFIC_FAMILIES if f != "circuit_train"]
+            )
+        else:
+            args.families = list(CIRCUIT_FAMILIES if args.circuit else rl.EVAL_FAMILIES)
     if args.scenario is None:
-        args.scenario = "circuit" if args.circuit else "blocking"
+        if args.traffic:
+            args.scenario = "circuit_train" if args.circuit else rl.TRAFFIC_SCENARIOS
+        else:
+            args.scenario = "circuit" if args.circuit else "blocking"
     if args.passive_fraction is None:
-        args.passive_fraction = 0.0 if args.circuit else 0.5
+        args.passive_fraction = 0.0 if args.circuit or args.traffic else 0.5
     if args.circuit:
         args.track_preview = rl.CIRCUIT_TRACK_PREVIEW if args.track_preview is None else args.track_preview
         args.max_episode_steps = CIRCUIT_STEPS if args.max_episode_steps is None else args.max_episode_steps
+    if args.traffic:
+        args.opponent_slots = (
+            rl.TRAFFIC_OPPONENT_SLOTS if args.opponent_slots is None else args.opponent_slots
+        )
+        args.max_episode_steps = TRAFFIC_STEPS if args.max_episode_steps is None else args.max_episode_steps
     return args
 
 
 def model_name(args: argparse.Namespace, algo: str) -> str:
-    """``<algo>`` or, with ``--circuit``, ``<algo>_circuit``."""
-    return f"{algo}{CIRCUIT_SUFFIX}" if args.circuit else algo
+    """``<algo>``, with ``--circuit`` ``<algo>_circuit``, with ``--traffic`` ``<algo>_traffic``
+    (both: ``<algo>_circuit_traffic``)."""
+    return f"{algo}{model_suffix(args.circuit, args.traffic)}"
 
 
 def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
@@ -150,6 +181,7 @@ def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
             passive_fraction=args.passive_fraction, hyperparams=hp, eval_freq=args.eval_freq,
             eval_episodes=args.eval_episodes, ship=args.ship, verbose=not args.quiet,
             track_preview=args.track_preview or 0, max_episode_steps=args.max_episode_steps,
+            opponent_slots=args.opponent_slots or 0,
             name=model_name(args, algo),
             **({} if args.env_config is None else {"env_config": args.env_config}),
         )  # fmt: skip
@@ -173,7 +205,7 @@ def evaluate_all(args: argparse.Namespace) -> list[Summary]:
     table = summary_markdown(summaries, meta)
     target: Path = args.docs_dir if args.docs_dir is not None else args.out
     target.mkdir(parents=True, exist_ok=True)
-    stem = f"evaluation{CIRCUIT_SUFFIX if args.circuit else ''}"
+    stem = f"evaluation{model_suffix(args.circuit, args.traffic)}"
     (target / f"{stem}.md").write_text(table)
     payload = {"meta": meta, "summaries": [s.to_dict() for s in summaries]}
     (target / f"{stem}.json").write_text(json.dumps(payload, indent=1, default=repr) + "\n")

@@ -30,6 +30,25 @@ the straight road gives the constants of a ``road_width`` road with no corners):
 acceleration ``ev_u_max[0]``, capped at ``ev_v_ref``; ``ev_v_ref`` everywhere without a grip
 limit). The default (``track_preview=0``) is the 8 features above, unchanged.
 
+**Several opponents** (``opponent_slots=J``, ``1 <= J <= 4``; for traffic, SPEC §10): the 8
+features above are replaced by ``3 + 6 J``: the EV's own ``speed_error``, ``d / d_max`` and
+``phi / 0.2``, then ``J`` slots of one opponent each:
+
+| idx (slot j)   | feature                    | formula                         |
+|----------------|----------------------------|---------------------------------|
+| 3 + 6 j        | gap                        | ``(x - s) / 50``                |
+| 4 + 6 j        | speed relative to the EV   | ``(vx - v) / 10``               |
+| 5 + 6 j        | its lateral position       | ``y / d_max``                   |
+| 6 + 6 j        | lateral offset to the EV   | ``(y - d) / d_max``             |
+| 7 + 6 j        | its lateral speed          | ``vy / 2``                      |
+| 8 + 6 j        | present                    | 1 (0 for an empty slot)         |
+
+The slots hold the ``J`` opponents nearest to the EV along the road (smallest ``|x - s|``), in
+road order (the furthest behind first), so a slot keeps its car while the order holds; slots
+beyond the race's opponents are empty: ``present = 0``, gap :data:`FEATURE_LIMIT` (far ahead),
+the rest 0. The road features (``track_preview``) follow as above. ``opponent_slots=0`` (the
+default) is the one-opponent view above, bit for bit, and needs exactly one opponent.
+
 For the action use Gymnasium's own wrapper: ``RescaleAction(env, -1.0, 1.0)``.
 :func:`make_rl_env` applies both.
 """
@@ -52,6 +71,12 @@ PREVIEW_SPACING = 15.0
 """[m] Between the curvature preview points: ``K = 12`` sees 180 m, a braking zone at 60 m/s."""
 KAPPA_SCALE = 50.0
 """[m] The curvature features are ``KAPPA_SCALE κ``: a 50 m radius corner is 1."""
+EGO_FEATURE_NAMES = ("speed_error", "d", "phi")
+"""The EV's own features of ``opponent_slots > 0``, before the slots."""
+OPPONENT_FEATURE_NAMES = ("gap", "rel_speed", "y", "lateral_offset", "vy", "present")
+"""One opponent slot's features (``opponent_slots > 0``)."""
+MAX_OPPONENT_SLOTS = 4
+"""The most opponents a race has (``config["opponents"]``), so the most slots."""
 
 
 class ObservationScales(Protocol):
@@ -107,6 +132,50 @@ def relative_observation(obs: np.ndarray, config: ObservationScales) -> np.ndarr
     return np.clip(features, -FEATURE_LIMIT, FEATURE_LIMIT)
 
 
+def check_opponent_slots(value: object) -> int:
+    """``value`` if it is an int in ``0..MAX_OPPONENT_SLOTS``, else a ``ValueError`` naming ``opponent_slots``."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_OPPONENT_SLOTS:
+        raise ValueError(f"opponent_slots must be an int in 0..{MAX_OPPONENT_SLOTS}, got {value!r}")
+    return value
+
+
+def observation_size(track_preview: int = 0, opponent_slots: int = 0) -> int:
+    """How many features :class:`RelativeObservation` gives with these arguments."""
+    base = (
+        len(EGO_FEATURE_NAMES) + len(OPPONENT_FEATURE_NAMES) * opponent_slots
+        if opponent_slots
+        else len(FEATURE_NAMES)
+    )
+    return base + (len(TRACK_FEATURE_NAMES) + track_preview if track_preview else 0)
+
+
+def traffic_observation(obs: np.ndarray, config: ObservationScales, opponents: int, slots: int) -> np.ndarray:
+    """The ``3 + 6 slots`` features of ``opponent_slots=slots`` (module table) of one physical
+    observation of a race with ``opponents`` opponents (pure function)."""
+    check_opponent_slots(slots)
+    if slots < 1:
+        raise ValueError("traffic_observation needs opponent_slots >= 1")
+    if opponents < 1 or len(obs) < 4 + 4 * opponents:
+        raise ValueError(
+            f"a race with {opponents} opponent(s) has {4 + 4 * opponents} entries, got {len(obs)}"
+        )
+    s, d, phi, v = (float(z) for z in obs[:4])
+    d_max = config.d_max
+    cars = [tuple(float(z) for z in obs[4 + 4 * i : 8 + 4 * i]) for i in range(opponents)]
+    nearest = sorted(range(opponents), key=lambda i: (abs(cars[i][0] - s), i))[:slots]
+    out = np.zeros(len(EGO_FEATURE_NAMES) + len(OPPONENT_FEATURE_NAMES) * slots, dtype=np.float32)
+    out[:3] = ((v - config.ev_v_ref) / 10.0, d / d_max, phi / 0.2)
+    width = len(OPPONENT_FEATURE_NAMES)
+    for j, i in enumerate(sorted(nearest, key=lambda i: (cars[i][0], i))):
+        x, vx, y, vy = cars[i]
+        out[3 + width * j : 3 + width * (j + 1)] = (
+            (x - s) / 50.0, (vx - v) / 10.0, y / d_max, (y - d) / d_max, vy / 2.0, 1.0,
+        )  # fmt: skip
+    for j in range(len(nearest), slots):
+        out[3 + width * j] = FEATURE_LIMIT  # an empty slot: nobody, far ahead
+    return np.clip(out, -FEATURE_LIMIT, FEATURE_LIMIT)
+
+
 def check_track_preview(value: object, minimum: int = 0) -> int:
     """``value`` if it is an int ``>= minimum``, else a ``ValueError`` naming ``track_preview``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
@@ -140,35 +209,57 @@ def track_features(obs: np.ndarray, config: TrackScales, count: int) -> np.ndarr
 
 
 class RelativeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
-    """Float32, translation-invariant, normalised observation (see the module table)."""
+    """Float32, translation-invariant, normalised observation (see the module table).
 
-    def __init__(self, env: gym.Env, track_preview: int = 0) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, track_preview=track_preview)
+    ``track_preview``: the road features with that many curvature points (0: none).
+    ``opponent_slots``: the several-opponent layout with that many slots (0: the one-opponent one).
+    """
+
+    def __init__(self, env: gym.Env, track_preview: int = 0, opponent_slots: int = 0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, track_preview=track_preview, opponent_slots=opponent_slots
+        )
         gym.ObservationWrapper.__init__(self, env)
         if not isinstance(env.unwrapped, OvertakeEnv):
             raise TypeError(f"RelativeObservation wraps Overtake-v0, got {type(env.unwrapped).__name__}")
         check_track_preview(track_preview)
+        check_opponent_slots(opponent_slots)
         self._overtake = env.unwrapped  # its config changes at each reset: read it per observation
+        count = self._overtake.opponent_count
+        if not opponent_slots and count != 1:
+            raise ValueError(
+                f"this env races {count} opponents: the one-opponent view cannot show them; "
+                f"pass opponent_slots={min(count, MAX_OPPONENT_SLOTS)}"
+            )
         self.track_preview = track_preview
-        size = len(FEATURE_NAMES) + (len(TRACK_FEATURE_NAMES) + track_preview if track_preview else 0)
+        self.opponent_slots = opponent_slots
+        size = observation_size(track_preview, opponent_slots)
         self.observation_space = spaces.Box(
             low=-FEATURE_LIMIT, high=FEATURE_LIMIT, shape=(size,), dtype=np.float32
         )
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
         config = self._overtake.config
-        features = relative_observation(observation, config)
+        if self.opponent_slots:
+            count = self._overtake.opponent_count
+            features = traffic_observation(observation, config, count, self.opponent_slots)
+        else:
+            features = relative_observation(observation, config)
         if not self.track_preview:
             return features
         return np.concatenate([features, track_features(observation, config, self.track_preview)])
 
 
 def make_rl_env(
-    scenario: str = "random", config: dict[str, Any] | None = None, track_preview: int = 0, **kwargs: Any
+    scenario: str = "random",
+    config: dict[str, Any] | None = None,
+    track_preview: int = 0,
+    opponent_slots: int = 0,
+    **kwargs: Any,
 ) -> gym.Env:
-    """``Overtake-v0`` with :class:`RelativeObservation` (``track_preview``) and ``RescaleAction`` to
-    ``[-1, 1]``; ``kwargs`` go to ``gym.make`` (e.g. ``max_episode_steps``)."""
+    """``Overtake-v0`` with :class:`RelativeObservation` (``track_preview``, ``opponent_slots``) and
+    ``RescaleAction`` to ``[-1, 1]``; ``kwargs`` go to ``gym.make`` (e.g. ``max_episode_steps``)."""
     env = gym.make("Overtake-v0", scenario=scenario, config=config, **kwargs)
-    env = RelativeObservation(env, track_preview=track_preview)
+    env = RelativeObservation(env, track_preview=track_preview, opponent_slots=opponent_slots)
     # Gymnasium documents (and accepts) Python floats here; its annotation lists only numpy types.
     return gym.wrappers.RescaleAction(env, min_action=-1.0, max_action=1.0)  # type: ignore[arg-type]

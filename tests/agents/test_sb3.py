@@ -207,3 +207,78 @@ def test_shipped_circuit_model_is_documented_and_races_a_circuit(algo):
     outcomes = [run_episode(env, agent, seed).outcome for seed in range(10)]
     # a broken road mapping (a flipped curvature, a wrong edge) sends it off the road in nearly every episode
     assert outcomes.count("overtaken") >= 5 and outcomes.count("off_road") <= 3, outcomes
+
+
+# --- several opponents: the traffic models ---------------------------------------------------------
+def _untrained_traffic_model(
+    tmp_path, algo: str, slots: int, name: str, scenario: str = "train", preview: int = 0
+):
+    """An untrained SB3 model of the several-opponent observation, with the JSON record training writes."""
+    sb3_lib = sb3.import_sb3()
+    env = make_rl_env(scenario, track_preview=preview, opponent_slots=slots)
+    model = getattr(sb3_lib, sb3.SB3_CLASSES[algo])("MlpPolicy", env, seed=0, device="cpu", **(
+        {"n_steps": 8, "batch_size": 8} if algo == "ppo" else {"buffer_size": 10, "learning_starts": 1}
+    ))  # fmt: skip
+    path = tmp_path / f"{name}.zip"
+    model.save(path)
+    path.with_suffix(".json").write_text(json.dumps({"track_preview": preview, "opponent_slots": slots}))
+    return path
+
+
+@pytest.mark.parametrize("algo", sb3.ALGOS)
+def test_adapter_matches_the_traffic_wrapper_along_an_episode(tmp_path, algo):
+    path = _untrained_traffic_model(tmp_path, algo, slots=4, name=f"{algo}_traffic")
+    raw = gym.make("Overtake-v0", scenario="train", max_episode_steps=300)
+    wrapped = make_rl_env("train", opponent_slots=4, max_episode_steps=300)
+    agent = agents.make(algo, raw, model_path=str(path))
+    rng = np.random.default_rng(0)
+    for seed in range(3):
+        obs, _ = raw.reset(seed=seed)
+        wobs, _ = wrapped.reset(seed=seed)
+        agent.reset(seed=seed)
+        assert wobs.shape == (27,)
+        for _ in range(30):
+            np.testing.assert_array_equal(agent.observation(obs), wobs)
+            u = rng.uniform(-1, 1, 2).astype(np.float32)
+            obs, _, term, trunc, _ = raw.step(agent.to_physical(u))
+            wobs, _, wterm, wtrunc, _ = wrapped.step(u)
+            assert (term, trunc) == (wterm, wtrunc)
+            if term or trunc:
+                break
+    # the same slots model races one opponent too
+    one = gym.make("Overtake-v0", scenario="blocking")
+    assert run_episode(one, agents.make(algo, one, model_path=str(path)), seed=0).outcome
+
+
+def test_the_default_model_follows_the_opponents_and_a_one_opponent_model_refuses_traffic(
+    tmp_path, monkeypatch
+):
+    assert sb3.default_model_path("ppo", traffic=True).name == "ppo_traffic.zip"
+    assert sb3.default_model_path("sac", circuit=True, traffic=True).name == "sac_circuit_traffic.zip"
+    monkeypatch.setattr(sb3, "MODELS_DIR", tmp_path)
+    traffic = gym.make("Overtake-v0", scenario="train")
+    with pytest.raises(FileNotFoundError, match=r"ppo_traffic\.zip.*--algo ppo --traffic`"):
+        agents.make("ppo", traffic)
+    circuit_traffic = gym.make("Overtake-v0", scenario="circuit_train")
+    circuit_traffic.reset(seed=0)
+    with pytest.raises(FileNotFoundError, match=r"ppo_circuit_traffic\.zip.*--algo ppo --circuit --traffic`"):
+        agents.make("ppo", circuit_traffic)
+    _untrained_traffic_model(tmp_path, "ppo", slots=3, name="ppo_traffic")
+    agent = agents.make("ppo", traffic)
+    assert agent.model_path == tmp_path / "ppo_traffic.zip"
+    assert run_episode(traffic, agent, seed=0).outcome
+    # a one-opponent model (no slots in its record) refuses a race with three, naming the fix
+    plain = _untrained_model(tmp_path, "ppo", track_preview=0)
+    with pytest.raises(ValueError, match=r"sees one opponent.*has 3.*--traffic"):
+        run_episode(traffic, agents.make("ppo", traffic, model_path=str(plain)), seed=0)
+
+
+def test_a_model_record_that_contradicts_the_model_is_refused(tmp_path):
+    path = _untrained_traffic_model(tmp_path, "ppo", slots=4, name="ppo_traffic")
+    path.with_suffix(".json").write_text(json.dumps({"track_preview": 0, "opponent_slots": 2}))
+    env = gym.make("Overtake-v0", scenario="train")
+    with pytest.raises(ValueError, match=r"opponent_slots=2 \(15 inputs\), but the model takes 27"):
+        run_episode(env, agents.make("ppo", env, model_path=str(path)), seed=0)
+    path.with_suffix(".json").write_text("{not json")
+    with pytest.raises(ValueError, match="not readable JSON"):
+        run_episode(env, agents.make("ppo", env, model_path=str(path)), seed=0)

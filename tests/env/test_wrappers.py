@@ -9,7 +9,15 @@ from gymnasium.utils.env_checker import check_env
 
 import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
 from gp_overtake_env.config import OvertakeConfig
-from gp_overtake_env.wrappers import FEATURE_NAMES, RelativeObservation, make_rl_env, relative_observation
+from gp_overtake_env.wrappers import (
+    FEATURE_LIMIT,
+    FEATURE_NAMES,
+    RelativeObservation,
+    make_rl_env,
+    observation_size,
+    relative_observation,
+    traffic_observation,
+)
 
 
 def test_relative_observation_is_float32_and_in_its_space():
@@ -161,3 +169,61 @@ def test_track_preview_env_passes_the_checkers_and_recreates_from_its_spec():
         sb3_check_env(env)
     again = gym.make(env.spec)
     assert again.observation_space == env.observation_space and again.spec.max_episode_steps == 300
+
+
+# --- several opponents: the slots ---------------------------------------------------------------
+def test_opponent_slots_formula_order_and_empty_slots():
+    cfg = OvertakeConfig()
+    # EV at s = 100; opponents at x = 160 (ahead), 85 (passed) and 110 (ahead): nearest first would be
+    # 110, 85, 160; road order is 85, 110, 160
+    obs = np.array(
+        [100.0, 1.0, 0.1, 58.0, 160.0, 50.0, -2.5, 0.4, 85.0, 55.0, 2.0, 0.0, 110.0, 52.0, 0.5, -0.2]
+    )
+    out = traffic_observation(obs, cfg, 3, 4)
+    assert out.dtype == np.float32 and out.shape == (3 + 6 * 4,)
+    np.testing.assert_allclose(out[:3], [-2.0 / 10, 1.0 / 5, 0.1 / 0.2], rtol=1e-6)
+    slots = out[3:].reshape(4, 6)
+    np.testing.assert_allclose(slots[0], [-15 / 50, -3 / 10, 2 / 5, 1 / 5, 0.0, 1.0], rtol=1e-6)
+    np.testing.assert_allclose(slots[1], [10 / 50, -6 / 10, 0.5 / 5, -0.5 / 5, -0.1, 1.0], rtol=1e-6)
+    np.testing.assert_allclose(slots[2], [60 / 50, -8 / 10, -2.5 / 5, -3.5 / 5, 0.2, 1.0], rtol=1e-6)
+    np.testing.assert_array_equal(slots[3], [FEATURE_LIMIT, 0, 0, 0, 0, 0])  # empty: far ahead, absent
+    # fewer slots than opponents: the nearest along the road (|x - s|: 110 and 85), in road order
+    two = traffic_observation(obs, cfg, 3, 2)[3:].reshape(2, 6)
+    np.testing.assert_array_equal(two, slots[:2])
+    np.testing.assert_array_equal(traffic_observation(obs, cfg, 3, 1)[3:], slots[1])  # 110 is the nearest
+    # translation along the road changes nothing
+    moved = obs.copy()
+    moved[[0, 4, 8, 12]] += 1234.5
+    np.testing.assert_allclose(traffic_observation(moved, cfg, 3, 4), out, atol=1e-5)
+
+
+def test_opponent_slots_env_shows_every_car_and_passes_the_checkers():
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = make_rl_env("train", opponent_slots=4, max_episode_steps=300)
+    assert env.observation_space.shape == (27,)
+    obs, _ = env.reset(seed=5)
+    raw = env.unwrapped._observe()
+    np.testing.assert_array_equal(obs, traffic_observation(raw, env.unwrapped.config, 3, 4))
+    present = obs[3:].reshape(4, 6)[:, 5]
+    np.testing.assert_array_equal(present, [1, 1, 1, 0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env.unwrapped)
+        sb3_check_env(env)
+    again = gym.make(env.spec)
+    assert again.observation_space == env.observation_space
+    # one opponent in slots, with the road features after them
+    circuit = make_rl_env("circuit", track_preview=3, opponent_slots=1)
+    assert circuit.observation_space.shape == (3 + 6 + 3 + 3,) == (observation_size(3, 1),)
+    assert circuit.reset(seed=0)[0].shape == (15,)
+
+
+def test_the_one_opponent_view_refuses_several_and_bad_slot_counts_are_rejected():
+    with pytest.raises(ValueError, match="3 opponents.*opponent_slots=3"):
+        make_rl_env("train")
+    for bad in (-1, 5, 1.0, True, "2"):
+        with pytest.raises(ValueError, match="opponent_slots"):
+            RelativeObservation(gym.make("Overtake-v0"), opponent_slots=bad)
+    with pytest.raises(ValueError, match="2 opponent"):
+        traffic_observation(np.zeros(8), OvertakeConfig(), 2, 4)

@@ -28,3 +28,22 @@ def test_mpc_laps_a_procedural_circuit_near_the_grip_limit():
     lap, outcome, _ = solo_lap("mpc", "procedural:1")
     assert outcome == "lap" and math.isfinite(lap)
     assert 1.0 <= lap / grip_lap_time("procedural:1") <= 1.06
+
+
+@pytest.mark.parametrize("track", ["BrandsHatch", "Monza"])
+def test_the_rule_keeps_its_target_on_the_road_that_narrows_ahead(track):
+    # With the TV far ahead the rule holds its passing line beside it; until 0.12.6 that line was
+    # clipped to the road at the EV and at the TV only, and the road narrowing on the way sent the
+    # car off it (Brands Hatch at 568 m, Monza at 942 m).
+    lap, outcome, _ = solo_lap("rule", track)
+    assert outcome == "lap", outcome
+    assert 1.0 <= lap / grip_lap_time(track) <= 1.12
+
+
+def test_the_table_covers_every_shipped_circuit():
+    from experiments.lap_time import default_tracks
+    from gp_overtake_env.tracks import available
+
+    names = default_tracks()
+    assert set(available()) - {"straight"} <= set(names) and "straight" not in names
+    assert any(name.startswith("procedural:") for name in names)

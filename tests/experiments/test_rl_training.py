@@ -51,6 +51,11 @@ def test_scenario_weights_and_bad_mixtures():
     assert rl.scenario_weights("weaver", 0.25) == {"weaver": 0.75, "passive": 0.25}
     with pytest.raises(ValueError):
         rl.scenario_weights("blocking", 1.5)
+    assert rl.scenario_weights("train,mixed_traffic", 0.0) == {"train": 0.5, "mixed_traffic": 0.5}
+    assert rl.scenario_weights("train, blocking", 0.5) == {"train": 0.25, "blocking": 0.25, "passive": 0.5}
+    for bad in ("train,train", "train,", "blocking,passive"):
+        with pytest.raises(ValueError, match="scenario|passive"):
+            rl.scenario_weights(bad, 0.5)
     with pytest.raises(ValueError, match="unknown scenario"):
         rl.ScenarioMixture({"nope": 1.0})
     with pytest.raises(ValueError, match="all be 0"):
@@ -154,12 +159,30 @@ def test_tiny_circuit_training_ships_a_circuit_policy_the_agent_drives(tmp_path)
     assert train_cli.main(argv) == 0
     meta = json.loads((out / "ppo_circuit.json").read_text())
     assert meta["scenario_mix"] == {"circuit": 1.0} and meta["track_preview"] == 3
-    assert meta["max_episode_steps"] == 300 and "8 + 3 + 3 features" in meta["observation"]
+    assert meta["max_episode_steps"] == 300 and "14 features: track_preview=3" in meta["observation"]
     env = gym.make("Overtake-v0", scenario="circuit", config={"track": "Norisring"})
     agent = agents.make("ppo", env, model_path=str(out / "ppo_circuit.zip"))
     assert agent.model.observation_space.shape == (14,)
     episode = run_episode(env, agent, seed=0, max_steps=20)
     assert len(episode.actions) >= 1
+
+
+@pytest.mark.slow
+def test_tiny_traffic_training_ships_a_traffic_policy_the_agent_drives(tmp_path):
+    out = tmp_path / "models"
+    argv = [
+        "--algo", "ppo", "--traffic", "--timesteps", "256", "--n-envs", "2",
+        "--out", str(out), "--log-dir", str(tmp_path / "logs"), "--eval-freq", "128", "--eval-episodes", "1",
+        "--hyperparams", json.dumps(TINY), "--quiet",
+    ]  # fmt: skip
+    assert train_cli.main(argv) == 0
+    meta = json.loads((out / "ppo_traffic.json").read_text())
+    assert meta["scenario_mix"] == {"train": 0.5, "mixed_traffic": 0.5} and meta["opponent_slots"] == 4
+    assert meta["max_episode_steps"] == 300 and "27 features" in meta["observation"]
+    env = gym.make("Overtake-v0", scenario="mixed_traffic")
+    agent = agents.make("ppo", env, model_path=str(out / "ppo_traffic.zip"))
+    episode = run_episode(env, agent, seed=0, max_steps=20)
+    assert len(episode.actions) >= 1 and agent.model.observation_space.shape == (27,)
 
 
 @pytest.mark.slow

@@ -125,8 +125,8 @@ def observation_layout(path: Path, size: int) -> tuple[int, int]:
         meta = loaded if isinstance(loaded, dict) else {}
     if "opponent_slots" not in meta:
         return track_preview_of(size), 0
-    preview = check_track_preview(int(meta.get("track_preview", 0)))
-    slots = check_opponent_slots(int(meta["opponent_slots"]))
+    preview = check_track_preview(meta.get("track_preview", 0))
+    slots = check_opponent_slots(meta["opponent_slots"])
     if observation_size(preview, slots) != size:
         raise ValueError(
             f"{record} says track_preview={preview}, opponent_slots={slots} "

@@ -136,6 +136,9 @@ class TrainConfig:
     """Step limit of the training and evaluation episodes (``None``: the env's registered 150)."""
     name: str | None = None
     """File stem of the shipped model: ``<name>.zip`` / ``<name>.json`` (default: ``algo``)."""
+    start_from: str | None = None
+    """An SB3 ``.zip`` of this algorithm and observation to continue training from (its learned
+    weights and optimiser state; this run's hyperparameters other than the schedules are its own)."""
     verbose: bool = True
 
     def __post_init__(self) -> None:
@@ -283,7 +286,10 @@ def _train(
         ScenarioMixture, n_envs=1, seed=eval_seed, env_kwargs=env_kwargs, vec_env_cls=DummyVecEnv
     )
     cls = getattr(sb3, SB3_CLASSES[cfg.algo])
-    model = cls("MlpPolicy", env, seed=cfg.seed, device="cpu", verbose=0, **_sb3_kwargs(hp))
+    if cfg.start_from is None:
+        model = cls("MlpPolicy", env, seed=cfg.seed, device="cpu", verbose=0, **_sb3_kwargs(hp))
+    else:
+        model = _continued(cls, Path(cfg.start_from), env, cfg.seed, hp)
     formats = ["csv", "stdout"] if cfg.verbose else ["csv"]
     model.set_logger(configure(str(log_dir), formats))
     callback = _make_eval_callback_class()(
@@ -348,6 +354,7 @@ def _train(
         "max_episode_steps": cfg.max_episode_steps,
         "action": "gymnasium.wrappers.RescaleAction(env, -1.0, 1.0) of the physical [a, delta]",
         "eval": {"freq_steps": eval_freq, "episodes": cfg.eval_episodes, "deterministic": True},
+        "start_from": None if cfg.start_from is None else Path(cfg.start_from).name,
         "shipped": shipped,
         "shipped_eval": best if shipped == "best" else (evaluations[-1] if evaluations else None),
         "evaluations": evaluations,
@@ -368,6 +375,29 @@ def _train(
         shutil.copyfile(log_dir / "progress.csv", docs_dir / f"{name}_progress.csv")
         curve_path = Path(shutil.copyfile(curve_path, docs_dir / f"{name}_learning_curve.png"))
     return TrainResult(model_path, metadata_path, curve_path, log_dir, metadata)
+
+
+def _continued(cls: Any, path: Path, env: Any, seed: int, hp: Mapping[str, Any]) -> Any:
+    """The model at ``path`` set up to learn on ``env`` (constant schedules from ``hp``, re-seeded);
+    a ``ValueError`` if its observation is not the env's."""
+    if not path.is_file():
+        raise FileNotFoundError(f"start_from: no model at {path}")
+    schedules: dict[str, Any] = {}
+    if "learning_rate" in hp:
+        lr = float(hp["learning_rate"])
+        schedules.update(learning_rate=lr, lr_schedule=lambda _: lr)
+    if "clip_range" in hp:
+        clip = float(hp["clip_range"])
+        schedules["clip_range"] = lambda _: clip
+    model = cls.load(path, env=None, device="cpu", custom_objects=schedules)
+    if model.observation_space.shape != env.observation_space.shape:
+        raise ValueError(
+            f"start_from {path.name} takes {model.observation_space.shape} inputs, the training env gives "
+            f"{env.observation_space.shape} (track_preview / opponent_slots must match)"
+        )
+    model.set_env(env)
+    model.set_random_seed(seed)
+    return model
 
 
 def _sb3_kwargs(hp: Mapping[str, Any]) -> dict[str, Any]:

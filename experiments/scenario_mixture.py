@@ -9,8 +9,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from gp_overtake_env.errors import UnknownScenarioError
-from gp_overtake_env.scenarios import SCENARIOS
+from gp_overtake_env.scenarios import get_scenario
 from gp_overtake_env.wrappers import make_rl_env
 
 
@@ -40,8 +39,7 @@ class ScenarioMixture(gym.Env):
         if not weights:
             raise ValueError("a scenario mixture needs at least one scenario")
         for name, w in weights.items():
-            if name not in SCENARIOS:
-                raise UnknownScenarioError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
+            get_scenario(name)  # UnknownScenarioError, naming the valid ones; parametrised ones too
             if not (math.isfinite(w) and w >= 0):
                 raise ValueError(f"scenario weight must be >= 0, got {name}={w}")
         total = float(sum(weights.values()))

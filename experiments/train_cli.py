@@ -105,6 +105,10 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p.add_argument(
         "--max-episode-steps", type=int, default=None, help="episode step limit (default: the env's 150)"
     )
+    p.add_argument(
+        "--start-from", type=Path, default=None,
+        help="continue training this SB3 .zip (one --algo; same observation) instead of a fresh policy",
+    )  # fmt: skip
     p.add_argument("--log-dir", type=Path, default=None, help="SB3 logs (default: a temporary directory)")
     p.add_argument(
         "--docs-dir", type=Path, default=None,
@@ -135,6 +139,8 @@ def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> ar
         p.error("--track-preview must be >= 0")
     if args.max_episode_steps is not None and args.max_episode_steps < 1:
         p.error("--max-episode-steps must be >= 1")
+    if args.start_from is not None and len(args.algo) != 1:
+        p.error("--start-from continues one model: pass one --algo")
     if args.opponent_slots is not None and not 0 <= args.opponent_slots <= rl.TRAFFIC_OPPONENT_SLOTS:
         p.error(f"--opponent-slots must be in 0..{rl.TRAFFIC_OPPONENT_SLOTS}")
     if args.families is None:
@@ -182,6 +188,7 @@ def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
             eval_episodes=args.eval_episodes, ship=args.ship, verbose=not args.quiet,
             track_preview=args.track_preview or 0, max_episode_steps=args.max_episode_steps,
             opponent_slots=args.opponent_slots or 0,
+            start_from=None if args.start_from is None else str(args.start_from),
             name=model_name(args, algo),
             **({} if args.env_config is None else {"env_config": args.env_config}),
         )  # fmt: skip

@@ -282,3 +282,25 @@ def test_a_model_record_that_contradicts_the_model_is_refused(tmp_path):
     path.with_suffix(".json").write_text("{not json")
     with pytest.raises(ValueError, match="not readable JSON"):
         run_episode(env, agents.make("ppo", env, model_path=str(path)), seed=0)
+
+
+@pytest.mark.parametrize("algo", [a for a in sb3.ALGOS if sb3.default_model_path(a, traffic=True).is_file()])
+def test_shipped_traffic_model_is_documented_and_races_one_to_three_opponents(algo):
+    path = sb3.default_model_path(algo, traffic=True)
+    assert path.stat().st_size < 5e6 and "replay_buffer" not in zipfile.ZipFile(path).namelist()
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert (
+        meta["algo"] == algo
+        and meta["opponent_slots"] == 4
+        and {"train", "mixed_traffic"} <= set(meta["scenario_mix"])
+    )
+    traffic = gym.make("Overtake-v0", scenario="train", max_episode_steps=300)
+    agent = agents.make(algo, traffic)
+    assert agent.model_path == path and agent.model.observation_space.shape == (27,)
+    outcomes = [run_episode(traffic, agent, seed).outcome for seed in range(3)]
+    assert "off_road" not in outcomes, outcomes
+    # one opponent, through the slots: a broken slot mapping (a gap in the wrong slot, a flag lost)
+    # leaves it blind to the car it must pass
+    one = gym.make("Overtake-v0", scenario="passive")
+    solo = agents.make(algo, one, model_path=str(path))
+    assert [run_episode(one, solo, seed).outcome for seed in range(10)].count("overtaken") >= 6

@@ -186,6 +186,51 @@ def test_tiny_traffic_training_ships_a_traffic_policy_the_agent_drives(tmp_path)
 
 
 @pytest.mark.slow
+def test_training_continues_from_a_model_and_refuses_one_of_another_observation(tmp_path):
+    base = ["--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "128", "--eval-episodes", "1",
+            "--hyperparams", json.dumps(TINY), "--quiet"]  # fmt: skip
+    assert (
+        train_cli.main([*base, "--traffic", "--out", str(tmp_path / "a"), "--log-dir", str(tmp_path / "la")])
+        == 0
+    )
+    first = tmp_path / "a" / "ppo_traffic.zip"
+    argv = [*base, "--traffic", "--start-from", str(first), "--scenario", "train[opponents=2],blocking",
+            "--out", str(tmp_path / "b"), "--log-dir", str(tmp_path / "lb"), "--ship", "final"]  # fmt: skip
+    assert train_cli.main(argv) == 0
+    meta = json.loads((tmp_path / "b" / "ppo_traffic.json").read_text())
+    assert meta["start_from"] == "ppo_traffic.zip"
+    assert meta["scenario_mix"] == {"train[opponents=2]": 0.5, "blocking": 0.5}
+    # the continued weights are the first run's, trained on: not a fresh policy
+    sb3_lib = pytest.importorskip("stable_baselines3")
+    before, after = (
+        sb3_lib.PPO.load(p, device="cpu").policy.state_dict()
+        for p in (first, tmp_path / "b" / "ppo_traffic.zip")
+    )
+    fresh = sb3_lib.PPO(
+        "MlpPolicy", rl.ScenarioMixture({"train": 1.0}, opponent_slots=4), seed=0, device="cpu",
+        policy_kwargs=meta["hyperparameters"]["policy_kwargs"],
+    )  # fmt: skip
+    key = "mlp_extractor.policy_net.0.weight"
+    assert not np.allclose(before[key].numpy(), after[key].numpy())
+    assert (
+        np.abs(after[key].numpy() - before[key].numpy()).max()
+        < np.abs(after[key].numpy() - fresh.policy.state_dict()[key].numpy()).max()
+    )
+    with pytest.raises(ValueError, match="start_from ppo_traffic.zip takes"):
+        train_cli.main(
+            [
+                *base,
+                "--start-from",
+                str(first),
+                "--out",
+                str(tmp_path / "c"),
+                "--log-dir",
+                str(tmp_path / "lc"),
+            ]
+        )
+
+
+@pytest.mark.slow
 def test_training_is_seeded(tmp_path):
     import torch
 

@@ -253,6 +253,7 @@ def test_a_planned_violation_is_recorded_even_without_a_collision():
 
 def test_traffic_families_measure_every_opponent():
     """The least clearance is over all opponents; an agent that races one opponent is an error record."""
+    from agents.sb3 import default_model_path
     from experiments.benchmark.families import TRAFFIC_FAMILIES
     from experiments.benchmark.rollout import min_clearance, record_episode
 
@@ -266,8 +267,9 @@ def test_traffic_families_measure_every_opponent():
     first_only = dataclasses.replace(episode, opponent_states=None)
     assert min_clearance(episode, 5.0, 2.0) <= min_clearance(first_only, 5.0, 2.0)
     assert record.min_clearance == pytest.approx(min_clearance(episode, 5.0, 2.0))
-    error = record_episode("ppo", None, "train", 3)
-    assert error.outcome == "error" and "races at most 1 opponent" in error.error
+    one_opponent_model = {"model_path": str(default_model_path("ppo"))}  # no opponent slots
+    error = record_episode("ppo", one_opponent_model, "train", 3)
+    assert error.outcome == "error" and "sees one opponent" in error.error
 
 
 def test_with_several_opponents_every_opponent_is_calibrated_against_its_own_path():

@@ -78,8 +78,8 @@ on the straight road none of this runs (bit for bit the controllers above).
   ``[d_lo + edge_margin, d_hi - edge_margin]`` of the narrowest limits at ``s``, ``x``,
   ``x + veh_length`` and over the road the EV covers in the next ``edge_preview`` seconds (the
   road narrows on its way; until 0.12.6 a target beside a TV far ahead held a lap's worth of
-  narrowings it could not take: a flying lap left the road on 13 of the 25 circuits). The side is also locked once the EV would close the gap to ``lock_gap``
-  within ``lock_time`` (the free road changes along a circuit; a late switch cuts across the TV).
+  narrowings it could not take: a flying lap left the road on 13 of the 25 circuits). The side is
+  also locked once the EV would close the gap to ``lock_gap`` within ``lock_time`` (the free road changes along a circuit; a late switch cuts across the TV).
 """
 
 from __future__ import annotations

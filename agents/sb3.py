@@ -91,8 +91,8 @@ def default_model_path(algo: str, circuit: bool = False, traffic: bool = False) 
 
 
 def _missing_model(algo: str, path: Path) -> FileNotFoundError:
-    kinds = sorted(((c, t) for c in (False, True) for t in (False, True) if c or t), key=sum, reverse=True)
-    circuit, traffic = next((k for k in kinds if path.stem.endswith(model_suffix(*k))), (False, False))
+    traffic = path.stem.endswith(TRAFFIC_SUFFIX)
+    circuit = path.stem.removesuffix(TRAFFIC_SUFFIX).endswith(CIRCUIT_SUFFIX)
     hint = TRAIN_HINT.format(algo=algo) + " --circuit" * circuit + " --traffic" * traffic
     return FileNotFoundError(
         f"no {algo.upper()} model at {path}; train one with `{hint}` (or pass model_path=...)"

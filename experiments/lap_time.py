@@ -31,7 +31,7 @@ import numpy as np
 
 from gp_overtake_env.circuit import car_speed_profile
 from gp_overtake_env.scenarios import CIRCUIT_OVERRIDES
-from gp_overtake_env.tracks import load
+from gp_overtake_env.tracks import available, load
 
 REGION = "lap-times"
 PROCEDURAL_TRACKS = tuple(f"procedural:{seed}" for seed in range(1, 5))
@@ -101,8 +101,6 @@ def solo_lap_config(track_name: str) -> dict[str, object]:
 def default_tracks() -> list[str]:
     """Every shipped circuit (:func:`gp_overtake_env.tracks.available`, the straight road aside) and
     :data:`PROCEDURAL_TRACKS`."""
-    from gp_overtake_env.tracks import available
-
     return [name for name in available() if name != "straight"] + list(PROCEDURAL_TRACKS)
 
 

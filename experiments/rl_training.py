@@ -96,8 +96,11 @@ DEFAULT_N_ENVS = {"ppo": 8, "sac": 4}
 DEFAULT_EVAL_FREQ = {"ppo": 50_000, "sac": 10_000}
 CIRCUIT_TRACK_PREVIEW = 12
 """Curvature points of the circuit policies' observation (every 15 m: 180 m ahead)."""
-TRAFFIC_SCENARIOS = "train,mixed_traffic"
-"""The traffic policies' training mixture (three blockers on the straight road, SPEC §10)."""
+TRAFFIC_SCENARIOS = "train,mixed_traffic,blocking"
+"""The traffic policies' training presets, in equal shares: three blockers on the straight road
+(SPEC §10) and one (without it the policies learned to follow: model card, "Traffic policies")."""
+TRAFFIC_PASSIVE_FRACTION = 0.2
+"""The traffic policies' share of ``passive`` episodes."""
 TRAFFIC_OPPONENT_SLOTS = MAX_OPPONENT_SLOTS
 """Opponent slots of the traffic policies' observation: every race the env allows fits."""
 

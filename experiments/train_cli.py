@@ -13,9 +13,9 @@ Train the RL baselines (stable-baselines3 PPO / SAC) on ``Overtake-v0`` and ship
 Per algorithm this writes ``<out>/<algo>.zip`` (the policy, no replay buffer) and
 ``<out>/<algo>.json``; with ``--circuit`` (the ``circuit`` scenario, no passive share, the road
 features of ``--track-preview`` points, 300-step episodes like the circuit families)
-``<algo>_circuit.zip`` / ``.json``; with ``--traffic`` (the ``train`` and ``mixed_traffic`` scenarios,
-three blockers on the straight road, the observation's ``--opponent-slots`` (4), 300-step episodes
-like the traffic families) ``<algo>_traffic.zip`` / ``.json``; both: ``circuit_train`` and
+``<algo>_circuit.zip`` / ``.json``; with ``--traffic`` (the ``train``, ``mixed_traffic`` and
+``blocking`` scenarios in equal shares and 20 % ``passive``: three blockers on the straight road and
+one, the observation's ``--opponent-slots`` (4), 300-step episodes like the traffic families) ``<algo>_traffic.zip`` / ``.json``; both: ``circuit_train`` and
 ``<algo>_circuit_traffic`` (hyperparameters, steps, wall time, seeds, versions, evaluations). SB3's
 logs (``progress.csv``, monitor files, ``evaluations.npz``, checkpoints) and the learning curve
 ``learning_curve.png`` go to ``--log-dir/<algo>`` (default: a new temporary directory). Only
@@ -91,8 +91,8 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument(
         "--traffic", action="store_true",
-        help=f"train the traffic policies <algo>_traffic: scenarios {rl.TRAFFIC_SCENARIOS!r} (with --circuit: "
-        f"'circuit_train'), --passive-fraction 0, --opponent-slots {rl.TRAFFIC_OPPONENT_SLOTS}, "
+        help=f"train the traffic policies <algo>_traffic: scenarios {rl.TRAFFIC_SCENARIOS!r} with --passive-fraction "
+        f"{rl.TRAFFIC_PASSIVE_FRACTION} (with --circuit: 'circuit_train', 0), --opponent-slots {rl.TRAFFIC_OPPONENT_SLOTS}, "
         f"--max-episode-steps {TRAFFIC_STEPS} (each still overridable)",
     )  # fmt: skip
     p.add_argument(
@@ -156,7 +156,10 @@ def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> ar
         else:
             args.scenario = "circuit" if args.circuit else "blocking"
     if args.passive_fraction is None:
-        args.passive_fraction = 0.0 if args.circuit or args.traffic else 0.5
+        if args.traffic and not args.circuit:
+            args.passive_fraction = rl.TRAFFIC_PASSIVE_FRACTION
+        else:
+            args.passive_fraction = 0.0 if args.circuit else 0.5
     if args.circuit:
         args.track_preview = rl.CIRCUIT_TRACK_PREVIEW if args.track_preview is None else args.track_preview
         args.max_episode_steps = CIRCUIT_STEPS if args.max_episode_steps is None else args.max_episode_steps

@@ -177,7 +177,9 @@ def test_tiny_traffic_training_ships_a_traffic_policy_the_agent_drives(tmp_path)
     ]  # fmt: skip
     assert train_cli.main(argv) == 0
     meta = json.loads((out / "ppo_traffic.json").read_text())
-    assert meta["scenario_mix"] == {"train": 0.5, "mixed_traffic": 0.5} and meta["opponent_slots"] == 4
+    third = 0.8 / 3  # the shipped models' mix is the default
+    assert meta["scenario_mix"] == {"train": third, "mixed_traffic": third, "blocking": third, "passive": 0.2}
+    assert meta["opponent_slots"] == 4
     assert meta["max_episode_steps"] == 300 and "27 features" in meta["observation"]
     env = gym.make("Overtake-v0", scenario="mixed_traffic")
     agent = agents.make("ppo", env, model_path=str(out / "ppo_traffic.zip"))
@@ -194,7 +196,7 @@ def test_training_continues_from_a_model_and_refuses_one_of_another_observation(
         == 0
     )
     first = tmp_path / "a" / "ppo_traffic.zip"
-    argv = [*base, "--traffic", "--start-from", str(first), "--scenario", "train[opponents=2],blocking",
+    argv = [*base, "--traffic", "--start-from", str(first), "--scenario", "train[opponents=2],blocking", "--passive-fraction", "0",
             "--out", str(tmp_path / "b"), "--log-dir", str(tmp_path / "lb"), "--ship", "final"]  # fmt: skip
     assert train_cli.main(argv) == 0
     meta = json.loads((tmp_path / "b" / "ppo_traffic.json").read_text())

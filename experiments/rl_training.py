@@ -140,8 +140,9 @@ class TrainConfig:
     name: str | None = None
     """File stem of the shipped model: ``<name>.zip`` / ``<name>.json`` (default: ``algo``)."""
     start_from: str | None = None
-    """An SB3 ``.zip`` of this algorithm and observation to continue training from (its learned
-    weights and optimiser state; this run's hyperparameters other than the schedules are its own)."""
+    """An SB3 ``.zip`` of this algorithm and observation to continue training from: its weights,
+    optimiser state and hyperparameters go on; only the learning-rate and clip schedules are set
+    (constant) from ``hyperparams``. The record's ``hyperparameters`` are this run's, not the model's."""
     verbose: bool = True
 
     def __post_init__(self) -> None:

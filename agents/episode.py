@@ -114,6 +114,10 @@ def run_episode(
     ``max_steps``: a step limit of its own (default: the env's registered limit). Exceptions of
     the agent or env propagate.
     """
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
+    ):
+        raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
     obs, info = env.reset(seed=seed)
     agent.reset(seed=seed)
     spec = getattr(env, "spec", None)

@@ -253,7 +253,9 @@ class _IDMLaneAgent(Agent):
         # fully past (s - x = veh_length), at most lateral_lookahead ahead: the least |offset|.
         offset, rate = y - d, vy - v * math.sin(phi)
         horizon = min(max(cfg.veh_length - rel, 0.0) / max(v - vx, 1e-3), opt.lateral_lookahead)
-        t_min = min(max(-offset * rate / (rate * rate), 0.0), horizon) if rate != 0.0 else 0.0
+        # rate * rate, not rate: below ~1e-154 m/s the square underflows to 0 (a ZeroDivisionError)
+        rate2 = rate * rate
+        t_min = min(max(-offset * rate / rate2, 0.0), horizon) if rate2 > 0.0 else 0.0
         overlap = abs(offset + rate * t_min) < cfg.veh_width + opt.overlap_margin
         if overlap and 0.0 <= rel < cfg.veh_length and not follow_any_lane:
             return "squeezed", 0.0

@@ -29,7 +29,9 @@ models and files you trust. Training lives in :mod:`experiments.rl_training`.
 
 from __future__ import annotations
 
+import inspect
 import json
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -135,6 +137,44 @@ def observation_layout(path: Path, size: int) -> tuple[int, int]:
     return preview, slots
 
 
+POLICY_MODULES = {"ppo": "stable_baselines3.common.policies", "sac": "stable_baselines3.sac.policies"}
+"""Where each algorithm's built-in policy class lives (what a model's ``data`` record names)."""
+
+
+def sb3_parameters(algo: str) -> set[str]:
+    """The keyword arguments the SB3 class of ``algo`` takes besides its policy and env (empty
+    without stable-baselines3: then nothing can be checked, and training will say what is missing)."""
+    try:
+        import stable_baselines3 as sb3
+    except ImportError:
+        return set()
+    parameters = inspect.signature(getattr(sb3, SB3_CLASSES[algo]).__init__).parameters
+    return set(parameters) - {"self", "policy", "env"}
+
+
+def check_model_file(algo: str, path: Path) -> None:
+    """``ValueError`` unless ``path`` looks like an SB3 model of ``algo``: a zip with its ``data`` record
+    and ``policy.pth``, whose policy is not another algorithm's built-in one. Cheap (no torch, no
+    unpickling), so a wrong file fails at ``agents.make``, not deep inside SB3 at the first ``act``."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+            data = json.loads(archive.read("data")) if "data" in names else None
+    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+        raise ValueError(f"{algo}: model_path {path} is not a stable-baselines3 model (.zip): {exc}") from exc
+    if not isinstance(data, dict) or "policy.pth" not in names:
+        raise ValueError(
+            f"{algo}: model_path {path} is not a stable-baselines3 model (no data record or policy.pth)"
+        )
+    policy = data.get("policy_class")
+    module = policy.get("__module__") if isinstance(policy, dict) else None
+    for other, other_module in POLICY_MODULES.items():
+        if other != algo and module == other_module and module != POLICY_MODULES.get(algo):
+            raise ValueError(
+                f"{algo}: model_path {path} holds a {other.upper()} model; use agents.make({other!r}, env, ...)"
+            )
+
+
 def load_model(algo: str, path: str | Path) -> Any:
     """Load an SB3 model for inference (CPU; schedules replaced, so other SB3 versions load it too)."""
     sb3 = import_sb3()
@@ -188,6 +228,8 @@ class SB3Agent(Agent):
         )
         if not path.is_file():
             raise _missing_model(self.algo, path)
+        if path not in self._models:
+            check_model_file(self.algo, path)
         return path
 
     def _loaded(self) -> tuple[Any, int, int]:

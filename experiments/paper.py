@@ -189,10 +189,26 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--shots", default="auto", help="comma-separated steps for the shots figure, or 'auto'"
+        "--shots",
+        type=_shot_steps,
+        default="auto",
+        help="comma-separated steps for the shots figure, or 'auto'",
     )
     parser.add_argument("--no-video", action="store_true", help="skip the mp4 even if moviepy is installed")
     return parser
+
+
+def _shot_steps(text: str) -> str | list[int]:
+    """``--shots``: ``auto`` or comma-separated step numbers >= 0 (argparse reports anything else)."""
+    if text == "auto":
+        return text
+    try:
+        steps = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"comma-separated step numbers or 'auto', got {text!r}") from None
+    if not steps or min(steps) < 0:
+        raise argparse.ArgumentTypeError(f"step numbers must be >= 0, got {text!r}")
+    return steps
 
 
 def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
@@ -218,11 +234,9 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     summary = summarize(episode, config)
     where = f"the {args.family} family" if args.family else f"the {args.scenario} scenario"
     summary["agent"], summary["where"], summary["seed"] = args.agent, where, args.seed
-    shots = (
-        pick_shot_steps(summary, episode.steps)
-        if args.shots == "auto"
-        else [int(s) for s in args.shots.split(",")]
-    )
+    shots = pick_shot_steps(summary, episode.steps) if args.shots == "auto" else args.shots
+    if max(shots) > episode.steps:
+        parser.error(f"--shots: the episode ended at step {episode.steps}, got step {max(shots)}")
     plot_shots(episode, config, shots, args.out / "shots.png")
     plot_states(episode, config, shots, args.out / "states.png")
     video = save_video(episode.frames, config, args.out) if render else None

@@ -45,7 +45,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.sb3 import ALGOS, MODELS_DIR, SB3_CLASSES, import_sb3
+from agents.sb3 import ALGOS, MODELS_DIR, SB3_CLASSES, import_sb3, sb3_parameters
 from agents.threads import limit_threads
 from experiments.benchmark.metrics import Summary
 from experiments.learning_curves import plot_learning_curve, read_evaluations
@@ -161,6 +161,13 @@ class TrainConfig:
             raise ValueError(f"name must be letters, digits and '_' (a file stem), got {self.name!r}")
         check_track_preview(self.track_preview)
         check_opponent_slots(self.opponent_slots)
+        OvertakeConfig.from_dict(self.env_config)  # a ConfigError naming a bad key, before any training
+        accepted = sb3_parameters(self.algo)
+        unknown = sorted(set(self.hyperparams) - accepted) if accepted else []
+        if unknown:
+            raise ValueError(
+                f"{self.algo}: unknown hyperparameter(s) {unknown}; {SB3_CLASSES[self.algo]} takes {sorted(accepted)}"
+            )
         if self.max_episode_steps is not None and (
             isinstance(self.max_episode_steps, bool) or int(self.max_episode_steps) < 1
         ):

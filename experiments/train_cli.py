@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -177,24 +178,44 @@ def model_name(args: argparse.Namespace, algo: str) -> str:
     return f"{algo}{model_suffix(args.circuit, args.traffic)}"
 
 
-def train_all(args: argparse.Namespace) -> list[rl.TrainResult]:
-    log_root = args.log_dir or Path(tempfile.mkdtemp(prefix="train_rl_"))
-    results = []
+def train_configs(args: argparse.Namespace) -> list[rl.TrainConfig]:
+    """One :class:`~experiments.rl_training.TrainConfig` per ``--algo``, validated (``ValueError`` naming
+    the bad option: checked before any training starts)."""
+    configs = []
     for i, algo in enumerate(args.algo):
         timesteps = None
         if args.timesteps is not None:
             timesteps = args.timesteps[0] if len(args.timesteps) == 1 else args.timesteps[i]
         hp = args.hyperparams.get(algo, {}) if set(args.hyperparams) <= set(ALGOS) else args.hyperparams
-        cfg = rl.TrainConfig(
-            algo=algo, timesteps=timesteps, seed=args.seed, n_envs=args.n_envs, scenario=args.scenario,
-            passive_fraction=args.passive_fraction, hyperparams=hp, eval_freq=args.eval_freq,
-            eval_episodes=args.eval_episodes, ship=args.ship, verbose=not args.quiet,
-            track_preview=args.track_preview or 0, max_episode_steps=args.max_episode_steps,
-            opponent_slots=args.opponent_slots or 0,
-            start_from=None if args.start_from is None else str(args.start_from),
-            name=model_name(args, algo),
-            **({} if args.env_config is None else {"env_config": args.env_config}),
-        )  # fmt: skip
+        configs.append(
+            rl.TrainConfig(
+                algo=algo,
+                timesteps=timesteps,
+                seed=args.seed,
+                n_envs=args.n_envs,
+                scenario=args.scenario,
+                passive_fraction=args.passive_fraction,
+                hyperparams=hp,
+                eval_freq=args.eval_freq,
+                eval_episodes=args.eval_episodes,
+                ship=args.ship,
+                verbose=not args.quiet,
+                track_preview=args.track_preview or 0,
+                max_episode_steps=args.max_episode_steps,
+                opponent_slots=args.opponent_slots or 0,
+                start_from=None if args.start_from is None else str(args.start_from),
+                name=model_name(args, algo),
+                **({} if args.env_config is None else {"env_config": args.env_config}),
+            )  # fmt: skip
+        )
+    return configs
+
+
+def train_all(args: argparse.Namespace, configs: list[rl.TrainConfig] | None = None) -> list[rl.TrainResult]:
+    log_root = args.log_dir or Path(tempfile.mkdtemp(prefix="train_rl_"))
+    results = []
+    for cfg in train_configs(args) if configs is None else configs:
+        algo = cfg.algo
         result = rl.train(cfg, out_dir=args.out, log_dir=log_root / algo, docs_dir=args.docs_dir)
         m = result.metadata
         print(
@@ -226,7 +247,12 @@ def evaluate_all(args: argparse.Namespace) -> list[Summary]:
 def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     args = parse_args(argv, prog)
     if not args.evaluate_only:
-        train_all(args)
+        try:
+            configs = train_configs(args)
+        except ValueError as exc:  # a bad --hyperparams, --env-config, ...: a usage error, before training
+            print(f"{prog or 'gp-overtake train'}: error: {exc}", file=sys.stderr)
+            return 2
+        train_all(args, configs)
     if args.evaluate or args.evaluate_only:
         evaluate_all(args)
     return 0

@@ -18,7 +18,7 @@ from gp_overtake_env.dynamics import ev_advance, tv_advance, wrap_angle
 from gp_overtake_env.frenet import ev_advance_frenet, steering_limit_for_grip
 from gp_overtake_env.overlay import Overlay
 from gp_overtake_env.rewards import mean_x, reward_terms
-from gp_overtake_env.scenarios import Scenario, get_scenario
+from gp_overtake_env.scenarios import Scenario, check_not_drawn, get_scenario
 from gp_overtake_env.step_io import check_drawn_start, ev_hits_tv, step_info, validate_action
 from gp_overtake_env.traffic import Traffic
 
@@ -189,6 +189,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         # The preset's randomiser; off for an OvertakeConfig object.
         self._randomizer = None if isinstance(config, OvertakeConfig) else self.scenario.randomizer
+        check_not_drawn(self._randomizer, self.base_config, self._user_keys, self.scenario.name)
         fixed_start = self._randomizer is None or {"ev_init", "tv_init"} <= self._user_keys
         if fixed_start and not self.base_config.on_circuit:
             self.base_config.check_start()  # a fixed start: checked once, here; drawn ones at reset

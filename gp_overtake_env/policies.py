@@ -206,15 +206,29 @@ def _card_observation(path: Path) -> str:
     return str(value)
 
 
+def _no_schedule(_progress: float) -> float:
+    """The schedules of a model loaded for inference (a function, not a lambda: the model pickles)."""
+    return 0.0
+
+
 def load_for_inference(cls: Any, path: str | os.PathLike[str]) -> Any:
     """``cls.load(path)`` for inference: CPU, schedules replaced (so other SB3 versions load it too),
-    torch's global generator left untouched (building the policy draws initial weights from it,
-    then the saved ones replace them). Shared by the opponents and :func:`agents.sb3.load_model`."""
+    every global generator left untouched — torch's (building the policy draws initial weights from
+    it, then the saved ones replace them), numpy's and Python's (SB3 reseeds them with the model's
+    training seed). Shared by the opponents and :func:`agents.sb3.load_model`."""
+    import random
+
+    import numpy as np
     import torch
 
-    custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
-    with torch.random.fork_rng(devices=[]):
-        return cls.load(path, device="cpu", custom_objects=custom_objects, print_system_info=False)
+    custom_objects = {"learning_rate": 0.0, "lr_schedule": _no_schedule, "clip_range": _no_schedule}
+    python_state, numpy_state = random.getstate(), np.random.get_state()
+    try:
+        with torch.random.fork_rng(devices=[]):
+            return cls.load(path, device="cpu", custom_objects=custom_objects, print_system_info=False)
+    finally:
+        random.setstate(python_state)
+        np.random.set_state(numpy_state)
 
 
 def load_sb3_model(path: Path) -> Any:

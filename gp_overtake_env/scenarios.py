@@ -332,11 +332,11 @@ def with_speed_advantage(base: Scenario, speed_advantage: float) -> Scenario:
         )
     if not math.isfinite(speed_advantage):
         raise UnknownScenarioError(f"speed_advantage must be finite, got {speed_advantage!r}")
-    return Scenario(
-        f"{base.name}[speed_advantage={speed_advantage:g}]",
-        f"{base.description}; TV speed ``ev_v_ref − {speed_advantage:g}``",
-        base.overrides,
-        partial(_speed_advantage_start, base.randomizer, float(speed_advantage)),
+    return replace(  # keeps the preset's opponent count (a fresh Scenario raced one: a traffic preset broke)
+        base,
+        name=f"{base.name}[speed_advantage={speed_advantage:g}]",
+        description=f"{base.description}; TV speed ``ev_v_ref − {speed_advantage:g}``",
+        randomizer=partial(_speed_advantage_start, base.randomizer, float(speed_advantage)),
     )
 
 
@@ -385,9 +385,33 @@ def _parametrised(name: str) -> Scenario:
     return replace(scenario, name=name)  # as asked for (``blocking``'s own preset is called ``random``)
 
 
+def check_not_drawn(
+    randomizer: Randomizer | None, config: OvertakeConfig, user_keys: frozenset[str], name: str
+) -> None:
+    """ConfigError if the preset draws ``opponents`` and every drawn opponent sets a ``tv_*`` field the
+    user set flat: the draw would override it, and a key the user sets is never re-drawn. Checked
+    with one draw of a throwaway generator (the preset's keys do not depend on the numbers)."""
+    if randomizer is None or "opponents" in user_keys:
+        return
+    drawn = randomizer(np.random.default_rng(0), config).get("opponents")
+    if not drawn:
+        return
+    per_opponent = set.intersection(*(set(entry) for entry in drawn))
+    overridden = sorted(k for k in (f"tv_{key}" for key in per_opponent) if k in user_keys)
+    if overridden:
+        raise ConfigError(
+            f"scenario {name!r} draws every opponent's {', '.join(overridden)}: the flat tv_* keys are "
+            "the one-opponent shortcut; set config['opponents'] to choose them"
+        )
+
+
 def get_scenario(name: str) -> Scenario:
     """The preset called ``name``, or a parametrised one (``blocking[speed_advantage=4]``, see the
     module doc); :class:`UnknownScenarioError` (listing the valid ones) otherwise."""
+    if not isinstance(name, str):
+        raise UnknownScenarioError(
+            f"scenario must be a preset's name (a str), got {name!r}; valid: {', '.join(SCENARIOS)}"
+        )
     if name in SCENARIOS:
         return SCENARIOS[name]
     return _parametrised(name)

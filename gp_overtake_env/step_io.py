@@ -17,6 +17,8 @@ State = tuple[float, float, float, float]
 
 def validate_action(action: object) -> np.ndarray:
     """The EV action as a fresh float64 ``[a, delta]``; ``ValueError`` if non-numeric, misshaped or non-finite."""
+    if isinstance(action, np.ndarray) and action.dtype.kind == "c":  # numpy would drop the imaginary part
+        raise ValueError(f"action must be real [a, delta], got complex {action!r}")
     try:
         arr = np.array(action, dtype=np.float64)  # a copy: info["action_raw"] is ours
     except (TypeError, ValueError) as exc:

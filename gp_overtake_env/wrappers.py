@@ -225,6 +225,12 @@ class RelativeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArg
         check_track_preview(track_preview)
         check_opponent_slots(opponent_slots)
         self._overtake = env.unwrapped  # its config changes at each reset: read it per observation
+        preview = self._overtake.config.obs_curvature_preview
+        if preview:  # the view has its own road features; dropping the env's unseen would mislead
+            raise ValueError(
+                f"RelativeObservation builds its own road preview: pass track_preview={preview} "
+                f"and leave the env's obs_curvature_preview at 0 (got obs_curvature_preview={preview})"
+            )
         count = self._overtake.opponent_count
         if not opponent_slots and count != 1:
             raise ValueError(

@@ -4,7 +4,8 @@
 * :mod:`~agents.gp.kernels`: SE-ARD kernel and :class:`GPHyperparameters`;
 * :mod:`~agents.gp.online_gp`: :class:`OnlineGP`, bounded FIFO data with O(n^2) updates;
 * :mod:`~agents.gp.hyperparams`: marginal-likelihood fitting (torch);
-* :mod:`~agents.gp.sampling`: sequential posterior sampling of TV trajectories.
+* :mod:`~agents.gp.sampling`: sequential posterior sampling of TV trajectories;
+* :mod:`~agents.gp.pathwise`: pathwise (decoupled) posterior function draws, an approximation.
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ _LAZY = {
     "log_marginal_likelihood": "agents.gp.hyperparams",
     "GPCache": "agents.gp.online_gp",
     "OnlineGP": "agents.gp.online_gp",
-    "PathwiseFunctions": "agents.gp.sampling",
-    "draw_pathwise_functions": "agents.gp.sampling",
+    "PathwiseFunctions": "agents.gp.pathwise",
+    "draw_pathwise_functions": "agents.gp.pathwise",
     "sample_tv_trajectories": "agents.gp.sampling",
     "trajectory_statistics": "agents.gp.sampling",
 }

@@ -56,7 +56,7 @@ def solve_lower(L: np.ndarray, B: np.ndarray, transpose: bool = False) -> np.nda
     return torch.linalg.solve_triangular(Lt, Bt, upper=False).numpy()
 
 
-def _drop_first_into(L: torch.Tensor, out: torch.Tensor) -> bool:
+def _drop_first_into(L: torch.Tensor, out: torch.Tensor, scratch: np.ndarray) -> bool:
     """Factor of ``K[1:, 1:]`` from the factor ``L (G, n, n)`` of K, written into ``out (G, n-1, n-1)``.
 
     ``K[1:, 1:] = L22 L22^T + l21 l21^T = L22 (I + p p^T) L22^T`` with ``p = L22^{-1} l21``, so
@@ -64,26 +64,37 @@ def _drop_first_into(L: torch.Tensor, out: torch.Tensor) -> bool:
     docstring). Column j of ``L22 Gm`` is ``L22[:, j] g_j + beta_j sum_{k > j} L22[:, k] p_k``;
     the sum is ``total_i - cumsum_j`` of ``Q = L22 * p`` along rows, which is *exactly* 0 on
     and above the diagonal (the cumsum adds exact zeros there), so ``out`` stays lower
-    triangular. Five elementwise passes over the matrix; O(n^2). Returns False if a pivot
-    is not positive and finite.
+    triangular. Five elementwise passes over the matrix; O(n^2). ``scratch`` is a ``(G, n-1, n-1)``
+    work array. Returns False if a pivot is not positive and finite.
+
+    The elementwise steps run in numpy (each torch call costs several µs more at these sizes); the
+    triangular solve, the cumulative sum (about 3x faster in torch), the square roots and the fused
+    multiply-add stay in torch, whose rounding of the last two differs from numpy's (the factor
+    is bit for bit the one of 0.12.6).
     """
     G, n = L.shape[0], L.shape[1]
-    rhs = torch.zeros(G, n, 1, dtype=torch.float64)
-    rhs[:, 0, 0] = L[:, 0, 0]
-    p = -torch.linalg.solve_triangular(L, rhs, upper=False)[:, 1:, 0]  # L x = l11 e_0 => x = [1, -p]
-    t = 1.0 + torch.cumsum(p * p, 1)
-    t_prev = torch.cat([torch.ones(G, 1, dtype=torch.float64), t[:, :-1]], 1)
-    g = torch.sqrt(t / t_prev)[:, None, :]
-    beta = (p / torch.sqrt(t * t_prev))[:, None, :]
-    L22 = L[:, 1:, 1:]
-    C = L22 * p[:, None, :]
-    C.cumsum_(2)
-    total = C[:, :, -1:].clone()
-    torch.sub(total, C, out=C)  # C_ij = sum_{k > j} L_ik p_k
-    torch.mul(L22, g, out=out)
-    out.addcmul_(C, beta)
-    diag = torch.diagonal(out, dim1=1, dim2=2)
-    return bool(torch.all(diag > 0.0)) and bool(torch.isfinite(diag).all())
+    L_np = L.numpy()
+    rhs = np.zeros((G, n, 1))
+    rhs[:, 0, 0] = L_np[:, 0, 0]
+    x = torch.linalg.solve_triangular(L, torch.from_numpy(rhs), upper=False).numpy()  # L x = l11 e_0
+    p = -x[:, 1:, 0]  # x = [1, -p]
+    t = 1.0 + torch.cumsum(torch.from_numpy(p * p), 1).numpy()
+    t_prev = np.empty_like(t)
+    t_prev[:, :1] = 1.0  # (a slice: with capacity 1 there is nothing left)
+    t_prev[:, 1:] = t[:, :-1]
+    sqrt = torch.sqrt  # torch's, not numpy's: the two round ~1 % of square roots differently
+    g = sqrt(torch.from_numpy(t / t_prev)).numpy()[:, None, :]
+    beta = (p / sqrt(torch.from_numpy(t * t_prev)).numpy())[:, None, :]
+    L22 = L_np[:, 1:, 1:]
+    np.multiply(L22, p[:, None, :], out=scratch)
+    torch.from_numpy(scratch).cumsum_(2)
+    total = scratch[:, :, -1:].copy()
+    np.subtract(total, scratch, out=scratch)  # C_ij = sum_{k > j} L_ik p_k
+    out_np = out.numpy()
+    np.multiply(L22, g, out=out_np)
+    out.addcmul_(torch.from_numpy(scratch), torch.from_numpy(beta))
+    diag = np.diagonal(out_np, axis1=1, axis2=2)
+    return bool((diag > 0.0).all()) and bool(np.isfinite(diag).all())
 
 
 @dataclass(frozen=True)
@@ -282,15 +293,15 @@ class OnlineGP:
         y = np.asarray(y, dtype=np.float64).reshape(-1)
         if x.shape != (self.input_dim,) or y.shape != (OUTPUT_DIM,):
             raise ValueError(f"expected x ({self.input_dim},), y ({OUTPUT_DIM},); got {x.shape}, {y.shape}")
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        if not (np.isfinite(x).all() and np.isfinite(y).all()):
             raise ValueError("x and y must be finite")
         L = torch.from_numpy(self._L)
         G, n = L.shape[0], self._n
         ok = True
         if n == self.capacity:
             m = n - 1
-            out = self._next_buffer(G, n)
-            ok = _drop_first_into(L, out[:, :m, :m])
+            out, scratch = self._next_buffer(G, n)
+            ok = _drop_first_into(L, out[:, :m, :m], scratch)
             self._X[:m] = self._X[1:n].copy()
             self._Y[:m] = self._Y[1:n].copy()
         else:
@@ -299,19 +310,21 @@ class OnlineGP:
             out[:, :n, :n] = L
         # New last row [c^T, sqrt(1 + r - c.c)], c = L'^{-1} k. Solving with the full buffer
         # (last row set to e_m for now) keeps the solve on a contiguous matrix.
-        out[:, :m, m] = 0.0
-        out[:, m, :] = 0.0
-        out[:, m, m] = 1.0
+        out_np = out.numpy()
+        out_np[:, :m, m] = 0.0
+        out_np[:, m, :] = 0.0
+        out_np[:, m, m] = 1.0
         diff = (self._X[:m] - x)[None] * self._inv_ell[:, None, :]  # (G, m, D), direct: exact
-        rhs = torch.zeros(G, m + 1, 1, dtype=torch.float64)
+        rhs = np.zeros((G, m + 1, 1))
         half_d2 = np.minimum(0.5 * (diff * diff).sum(-1), HALF_SQDIST_MAX)
-        rhs[:, :m, 0] = torch.from_numpy(np.exp(-half_d2))
-        c = torch.linalg.solve_triangular(out, rhs, upper=False)[:, :m, 0]
-        piv2 = 1.0 + torch.from_numpy(self._ratio()) - (c * c).sum(1)
-        out[:, m, :m] = c
-        out[:, m, m] = piv2.clamp_min(0.0).sqrt()
+        rhs[:, :m, 0] = np.exp(-half_d2)
+        c = torch.linalg.solve_triangular(out, torch.from_numpy(rhs), upper=False)[:, :m, 0]
+        piv2 = 1.0 + self._ratio() - (c * c).sum(1).numpy()  # torch's sum: its rounding, as always
+        c_np = c.numpy()
+        out_np[:, m, :m] = c_np
+        out_np[:, m, m] = torch.from_numpy(np.maximum(piv2, 0.0)).sqrt().numpy()  # torch's sqrt, as before
         # NaNs anywhere in a row reach its diagonal through the cumulative sums / the solve
-        ok = ok and bool(torch.all(piv2 > 0.0)) and bool(torch.isfinite(c).all())
+        ok = ok and bool((piv2 > 0.0).all()) and bool(np.isfinite(c_np).all())
         self._L = out.numpy()
         self._X[m] = x
         self._Y[m] = y
@@ -323,14 +336,16 @@ class OnlineGP:
             self._jitter_eff = max(10.0 * self._jitter_eff, 1e-12)
             self.rebuild()
 
-    def _next_buffer(self, G: int, n: int) -> torch.Tensor:
-        """One of two persistent ``(G, n, n)`` buffers, never the one holding the current factor."""
+    def _next_buffer(self, G: int, n: int) -> tuple[torch.Tensor, np.ndarray]:
+        """One of two persistent ``(G, n, n)`` buffers, never the one holding the current factor,
+        and a persistent ``(G, n - 1, n - 1)`` work array for the eviction."""
         bufs = self._buffers
         if not bufs or bufs[0].shape != (G, n, n):
             bufs[:] = [torch.empty(G, n, n, dtype=torch.float64) for _ in range(2)]
+            self._scratch = np.empty((G, n - 1, n - 1))
         cur = self._L.__array_interface__["data"][0]
         out = bufs[0] if bufs[0].data_ptr() != cur else bufs[1]
-        return out
+        return out, self._scratch
 
     # ------------------------------------------------------------------ queries
     def cache(self) -> GPCache:

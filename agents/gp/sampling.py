@@ -40,15 +40,17 @@ would lose every digit of the posterior variance.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
 
-from agents.gp.features import OUTPUT_DIM, PriorMean, gp_features
+from agents.gp.features import INPUT_DIM, OUTPUT_DIM, PriorMean, constant_velocity_prior, gp_features
 from agents.gp.features import prior_mean as make_prior
 from agents.gp.kernels import HALF_SQDIST_MAX, se_ard
-from agents.gp.online_gp import GPCache, OnlineGP, solve_lower
+from agents.gp.online_gp import GPCache, OnlineGP
+from agents.gp.pathwise import draw_pathwise_functions
 
 Features = Callable[[np.ndarray, np.ndarray], np.ndarray]
 OWN_POINT_NUGGET = 1e-6
@@ -120,16 +122,42 @@ def _rollout(
     draw: Callable[[int, np.ndarray], np.ndarray],
 ) -> np.ndarray:
     """Shared trajectory loop from ``tv0 (..., 4)`` to ``(..., M, N + 1, 4)``: ``draw(k, z (..., M, D))
-    -> f (..., M, 4)`` gives the residual at step k (``...``: no axis, or the opponents)."""
+    -> f (..., M, 4)`` gives the residual at step k (``...``: no axis, or the opponents).
+
+    With the default features and the constant-velocity prior the two are written into buffers
+    kept over the horizon (the same operations, so the same numbers: their generic versions'
+    argument checks and allocations cost ~30 µs per step, ~1/10 of the step's sampling)."""
     N = ev_plan.shape[0]
     tv = np.repeat(tv0[..., None, :], M, axis=-2)
     out = np.empty((*tv.shape[:-1], N + 1, 4))
     out[..., 0, :] = tv
+    dt = _constant_velocity_dt(prior)
+    if features is not gp_features or dt is None:
+        for k in range(N):
+            z = features(ev_plan[k], tv)
+            tv = tv + prior(ev_plan[k], tv) + draw(k, z)
+            out[..., k + 1, :] = tv
+        return out
+    z = np.empty((*tv.shape[:-1], INPUT_DIM))
+    step = np.zeros(tv.shape)  # the prior's deltas [vx dt, 0, vy dt, 0]
     for k in range(N):
-        z = features(ev_plan[k], tv)
-        tv = tv + prior(ev_plan[k], tv) + draw(k, z)
+        ev = ev_plan[k]
+        np.subtract(tv[..., 0], ev[0], out=z[..., 0])  # gp_features: [x - s, d, phi, v, vx, y, vy]
+        z[..., 1:4] = ev[1:4]
+        z[..., 4:7] = tv[..., 1:4]
+        np.multiply(tv[..., 1], dt, out=step[..., 0])
+        np.multiply(tv[..., 3], dt, out=step[..., 2])
+        tv = tv + step + draw(k, z)
         out[..., k + 1, :] = tv
     return out
+
+
+def _constant_velocity_dt(prior: PriorMean) -> float | None:
+    """``dt`` if ``prior`` is :func:`~agents.gp.features.prior_mean`'s constant-velocity prior, else None."""
+    if isinstance(prior, functools.partial) and prior.func is constant_velocity_prior and not prior.args:
+        dt = prior.keywords.get("dt")
+        return float(dt) if isinstance(dt, (int, float)) and len(prior.keywords) == 1 else None
+    return None
 
 
 # --------------------------------------------------------------------------- naive reference
@@ -339,71 +367,6 @@ def _sample_batched(
         return fbuf.reshape(n_opp, G, M, P).transpose(0, 2, 1, 3).reshape(n_opp, M, OUTPUT_DIM)
 
     return _rollout(tv0, ev_plan, M, prior, features, draw)
-
-
-# --------------------------------------------------------------------------- pathwise (Wilson 2020)
-class PathwiseFunctions:
-    """M approximate posterior function draws ``f^m(z) = f_prior^m(z) + k(z, X) v^m``, all outputs.
-
-    ``f_prior^m`` is a random-Fourier-feature draw of the SE-ARD prior,
-    ``sf sqrt(2/F) cos(Omega z + b) . w^m`` with ``Omega ~ N(0, diag(1/ell^2))``,
-    ``b ~ U(0, 2 pi)``, ``w^m ~ N(0, I_F)`` (one basis per output group shared by the samples,
-    weights per sample and output), and ``v^m = K^{-1} (y - f_prior^m(X) - e^m)`` with
-    ``e^m ~ N(0, noise)``: the exact pathwise (Matheron) update of Wilson et al. 2020.
-    Computed in the GP's unit space (targets divided by sf, noise ratio r). Only the prior
-    part is approximate (RFF error ~ 1/sqrt(F) in the prior covariance); the mean is exact
-    in expectation. Evaluating a draw costs O(F + n) per point with no conditioning.
-    """
-
-    def __init__(self, c: GPCache, n_samples: int, rng: np.random.Generator, n_features: int = 512) -> None:
-        G, P = c.outputs.shape
-        F, M, n = int(n_features), int(n_samples), c.n
-        D = c.inv_ell.shape[1]
-        self._c, self._M = c, M
-        self._omegaT = (rng.standard_normal((G, F, D)) * c.inv_ell[:, None, :]).transpose(0, 2, 1)  # (G,D,F)
-        self._b = rng.uniform(0.0, 2.0 * np.pi, (G, 1, F))
-        self._scale = np.sqrt(2.0 / F)
-        w = rng.standard_normal((G, M, P, F))  # unit-space prior weights
-        self._w = w
-        self._v = None
-        if n:
-            phi_x = self._phi(c.X - c.centre)  # (G, n, F)
-            wmat = w.reshape(G, M * P, F).transpose(0, 2, 1)  # (G, F, M*P)
-            # (G, n, M*P): prior draws at the data
-            f_x = (torch.from_numpy(phi_x) @ torch.from_numpy(wmat)).numpy()
-            e = rng.standard_normal((G, n, M * P)) * np.sqrt(c.ratio)[:, None, None]
-            y = (c.Y / np.sqrt(c.signal_var))[:, c.outputs]  # (n, G, P) unit-space targets
-            rhs = np.tile(y.transpose(1, 0, 2), (1, 1, M)) - f_x - e  # columns ordered (m, p)
-            v = solve_lower(c.L, solve_lower(c.L, rhs), transpose=True)  # (G, n, M*P)
-            self._v = np.ascontiguousarray(v.reshape(G, n, M, P).transpose(0, 2, 3, 1))  # (G, M, P, n)
-
-    def _phi(self, z: np.ndarray) -> np.ndarray:
-        """Centred inputs ``(B, D) -> (G, B, F)`` random Fourier features."""
-        arg = z @ self._omegaT + self._b
-        # torch's vectorised cos is ~15x faster than numpy's for float64 on this machine
-        torch.from_numpy(arg).cos_().mul_(self._scale)
-        return arg
-
-    def __call__(self, z: np.ndarray) -> np.ndarray:
-        """Evaluate sample m at its own point ``z[m]``: ``z (M, D) -> f (M, 4)``."""
-        c = self._c
-        G, P = c.outputs.shape
-        zc = np.asarray(z, dtype=np.float64) - c.centre
-        f = (self._w @ self._phi(zc)[..., None])[..., 0]  # (G, M, P)
-        if self._v is not None:
-            zs = zc[None] * c.inv_ell[:, None, :]  # (G, M, D)
-            d2 = np.vecdot(zs, zs)[:, :, None] + c.xsq[:, None, :] - 2.0 * zs @ c.Xs.transpose(0, 2, 1)
-            R = np.exp(-0.5 * np.clip(d2, 0.0, 2.0 * HALF_SQDIST_MAX))  # (G, M, n)
-            f = f + (self._v @ R[..., None])[..., 0]
-        f = f * np.sqrt(c.signal_var_gp)[:, None, :]
-        return f.transpose(1, 0, 2).reshape(-1, OUTPUT_DIM)
-
-
-def draw_pathwise_functions(
-    gp: OnlineGP, n_samples: int, rng: np.random.Generator, n_features: int = 512
-) -> PathwiseFunctions:
-    """Draw ``n_samples`` approximate posterior functions of ``gp`` (see :class:`PathwiseFunctions`)."""
-    return PathwiseFunctions(gp.cache(), n_samples, rng, n_features)
 
 
 # --------------------------------------------------------------------------- statistics

@@ -21,7 +21,7 @@ Each control step (:meth:`SMPCAgent.act`):
    pass sides are chosen together (:mod:`agents.smpc.gap_choice`), as is the one opponent's on a circuit. Follow rows (case F: stay
    behind it) ask no more than holding today's gap or the hardest braking, and while there are
    any the speed reference is the followed car's predicted speed
-   (:func:`~agents.smpc.recovery.follow_speed`);
+   (:func:`~agents.smpc.follow_speed.follow_speed`);
 4. the QP (:mod:`agents.smpc.qp`) is updated about the current state and solved; a plan that
    comes near the road edge is rolled out with the EV's own nonlinear model and, if it would
    leave the road in reality, re-solved with the road bound tightened by the excess;

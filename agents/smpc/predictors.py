@@ -177,6 +177,9 @@ class GPPredictor(TVPredictor):
 
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)
+        # Back to the initial hyperparameters: the last episode's noise-adjusted ones made a reused
+        # agent differ from a new one (by 1e-8 in its actions on `noisy`; a resumed benchmark differed).
+        self.hyperparameters = self.initial_hyperparameters
         self.gp = self._make_gp()
         self._previous = None
         self._steps = 0

@@ -2,7 +2,7 @@
 
 Case F (:mod:`agents.smpc.constraints`) keeps the EV behind an opponent whose rectangle leaves
 neither side ``block_margin`` of room, and its speed reference is the followed car's speed
-(:func:`~agents.smpc.recovery.follow_speed`). Against a blocker that mirrors the EV's lateral
+(:func:`~agents.smpc.follow_speed.follow_speed`). Against a blocker that mirrors the EV's lateral
 position with no delay and no commitment — a proportional-derivative blocker, not one of the
 built-in behaviours — that is a deadlock: the EV holds the gap at which it fell in (35–40 m) on
 the centre line, the blocker holds the centre line in front of it, and both sides stay shut for

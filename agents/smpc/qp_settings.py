@@ -36,6 +36,11 @@ class QPTuning:
     plan, a relaxed re-solve, brake and hold the lane). Measured (0.11.1, one opponent on the
     straight road, six families x 100 episodes, hard rows; README, safety): collisions with the
     chain alone / with the recovery first, GP-SMPC 10 / 0 of 600, ``smpc_fixed`` 12 / 0, ``mpc`` 12 / 3."""
+    drop_back: bool = True
+    """When no opponent can be followed at once, the plan of least violation is also sought with the
+    nearest opponent ahead dropped back behind: its follow rows from the step the EV's hardest
+    braking gets it behind, its chosen rows before (:meth:`~agents.smpc.recovery.PlanRecovery._drop_back`;
+    False: 0.12.6)."""
     slack_linear: float = 100.0
     """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
     hard problem seen on the benchmark was ~2, so the penalty is exact)."""
@@ -118,6 +123,7 @@ class QPTuning:
         if self.soft_collision is not None:
             check_bool("soft_collision", self.soft_collision)
         check_bool("recover", self.recover)
+        check_bool("drop_back", self.drop_back)
         check_real("slack_linear", self.slack_linear, low=0.0)
         check_real("slack_quadratic", self.slack_quadratic, low=0.0)
         check_real("eps_abs", self.eps_abs, low=0.0, low_open=True, high=1.0)

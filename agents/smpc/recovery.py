@@ -8,7 +8,7 @@
   several opponents on the straight road, the step takes the fallback chain);
 * :meth:`~PlanRecovery._recover` — several opponents, or hard rows, and the QP
   failed: follow the nearest opponent the EV can still brake behind, else the plan of least
-  violation, else brake;
+  violation (among them dropping back behind the nearest opponent ahead), else brake;
 * :meth:`~PlanRecovery._fallback` — nothing solved: the paper's shifted plan, a relaxed re-solve,
   or braking and holding the lane;
 * :meth:`~PlanRecovery._retry_cap` — the step after a recovery gives the plan's QP
@@ -38,6 +38,7 @@ from agents.smpc.fallback import (
     relax_rows,
     rollout_ev,
 )
+from agents.smpc.follow_speed import APPROACH_BRAKING_SHARE, follow_speed
 from agents.smpc.gap_choice import OpponentGap, follow_instead
 from agents.smpc.opponent_model import OpponentModel
 from agents.smpc.options import SMPCOptions
@@ -59,67 +60,9 @@ def reachable(ev_expected: np.ndarray, cons: ConstraintSet) -> bool:
     return bool(np.any(ev_expected[1:, 0] >= rect.center_x - rect.rear - REACH_MARGIN))
 
 
-APPROACH_BRAKING_SHARE = 0.5
-"""Share of the EV's full braking with which the speed reference may still close on a followed
-car's bound (:func:`follow_speed`): half, leaving the rest and the rate limit's ramp for surprises."""
 GRIP_TOLERANCE = 1e-3
 """[rad] A plan steering more than this beyond the grip at its own speed is re-linearised
 (:meth:`PlanRecovery._relinearized`): the solver's tolerance is not a broken linearisation."""
-APPROACH_MARGIN = 5.0
-"""[m] Within this of a followed car's bound the reference is that car's speed (:func:`follow_speed`):
-closing on the bound itself, the EV crept up to it at a hair above the car's speed until the hard
-rows had no solution (measured: ``mixed_traffic`` 1952532156 of seed 3, a swerve off the road)."""
-
-
-def follow_speed(
-    rows: np.ndarray,
-    speeds: list[np.ndarray],
-    braking: tuple[np.ndarray, np.ndarray] | None = None,
-    approach: tuple[np.ndarray, float] | None = None,
-) -> np.ndarray | None:
-    """The speed reference's cap ``(N,)`` while following: per step the least predicted speed
-    (``speeds[i] (N,)``, steps ``1..N``) of the opponents whose block of ``rows (K N, 3)`` holds
-    follow rows (``q_y = 0``, ``q_x > 0``: stay behind it); ``None`` if none does.
-
-    Behind a slower car the cost's speed reference would price every m/s braked; the cheapest
-    way to lose distance is then anything else (swerving across the road shortens the progress
-    of the linearised model), measured: slaloms to the road edge while braking on circuits.
-    ``braking = (s, v)`` (:func:`~agents.smpc.fallback.braking_profile`): at a step where a follow
-    row asks for the hardest braking (eased to it, :func:`~agents.smpc.fallback.behind_within_reach`),
-    the cap is that braking's speed — behind a car that brakes for a corner the followed car's
-    speed is not enough (measured: ``circuit_spa`` 101011354 slalomed off the road at 56 m/s).
-
-    ``approach = (s, b)``: the EV's expected progress ``s (N,)`` at steps ``1..N`` and a
-    deceleration ``b`` [m/s²]. A followed car's cap is then ``sqrt(v² + 2 b gap)`` with ``gap``
-    the room left to its follow bound at that step less :data:`APPROACH_MARGIN`: the speed from
-    which braking at ``b`` still meets the car's speed short of the bound, its own speed once close. Far from the bound the EV
-    may go faster: with several opponents the car followed is often the next one up the road,
-    and the EV must out-run the one it passes to slot in between (capped at their common speed
-    it sat beside the passed car until that one squeezed it against the road edge, measured:
-    ``circuit_train`` 1645743489, 3480017998, 4150455410 of seed 3).
-    """
-    n = len(speeds[0])
-    cap: np.ndarray | None = None
-    follow = follow_rows(rows)
-    bound = np.full(len(rows), np.inf)
-    bound[follow] = -rows[follow, 2] / rows[follow, 1]
-    for i, speed in enumerate(speeds):
-        block = slice(i * n, (i + 1) * n)
-        if not np.any(follow[block]):
-            continue
-        own = speed.copy()
-        if approach is not None:
-            s_expected, decel = approach
-            gap = np.where(follow[block], np.maximum(bound[block] - s_expected - APPROACH_MARGIN, 0.0), 0.0)
-            own = np.sqrt(np.maximum(own, 0.0) ** 2 + 2.0 * decel * gap)
-        cap = own if cap is None else np.minimum(cap, own)
-    if cap is None:
-        return None
-    if braking is not None:
-        s_brake, v_brake = braking
-        hardest = np.any(bound.reshape(-1, n) <= s_brake + BRAKING_MARGIN + 1e-6, axis=0)
-        cap = np.where(hardest, np.minimum(cap, v_brake), cap)
-    return np.maximum(cap, 0.0)
 
 
 class PlanRecovery:
@@ -172,8 +115,9 @@ class PlanRecovery:
         1. ``follow``: fall in behind the nearest opponent the EV can still brake behind
            (:func:`~agents.smpc.gap_choice.follow_instead`), those it is already beside kept on
            their sides, those beyond out of reach;
-        2. ``least violation``: the rows as chosen and those of 1 (if there was one to follow),
-           solved soft at :data:`~agents.smpc.qp.MIN_VIOLATION_PENALTY`, the plan of least total
+        2. ``least violation``: the rows as chosen, those of 1 (if there was one to follow) and
+           (``QPTuning.drop_back``) those of dropping back behind the nearest opponent ahead if it
+           is not the one followed (:meth:`_drop_back`), solved soft at :data:`~agents.smpc.qp.MIN_VIOLATION_PENALTY`, the plan of least total
            slack kept: a plan made now, from the current prediction, that gives up speed and
            comfort before clearance (the shifted plan of an older step knows nothing of what the
            opponents did since);
@@ -193,6 +137,10 @@ class PlanRecovery:
                 self._speed_cap = cap
                 return self._recovered(result, behind_rows, "follow")
             candidates.append(behind_rows)
+        if self.options.qp.drop_back:
+            dropping = self._drop_back(ev, ev_expected, tracked, sets, reach_cap, followed)
+            if dropping is not None:
+                candidates.append(dropping)
         best: tuple[QPResult, np.ndarray, np.ndarray | None] | None = None
         for candidate in candidates:
             cap = self._follow_cap(candidate, tracked, ev, ev_expected)
@@ -237,6 +185,63 @@ class PlanRecovery:
             braking_progress(ev, self._u_prev, self.spec, self.horizon),
             self._holding(ev, tracked),
         )
+
+    def _drop_back(
+        self,
+        ev: np.ndarray,
+        ev_expected: np.ndarray,
+        tracked: list[tuple[np.ndarray, Any, np.ndarray]],
+        sets: list[ConstraintSet],
+        reach_cap: np.ndarray | None,
+        followed: int | None,
+    ) -> np.ndarray | None:
+        """Rows for dropping back behind the nearest opponent ahead when the EV cannot follow it at
+        once (``QPTuning.drop_back``): per step its follow row where the EV's hardest braking gets it
+        behind by then, its rows as chosen (be beside it) where it does not; those beyond it out of
+        reach, the others as they are. ``None`` if no opponent is ahead, if it is the one followed
+        (``followed``, the follow candidate already falls in behind it), or if braking cannot get
+        behind it within the horizon.
+
+        The candidate's slack is honest: only the steps before braking can clear the car count, by
+        how far the plan is then inside the car's rectangle. Without it (0.12.6), past the last of
+        three blockers the EV could brake behind the middle one no longer, and the candidates were
+        to slot in behind the first (the middle one's rows as chosen) and the chosen rows: capped
+        for that slot, the plan of least violation sat beside the middle one 2 m/s faster for 18
+        steps while it moved into the EV at the road edge (``train`` 281884104 of seed 38).
+        """
+        ahead = [
+            (float(prediction.mean[0, 0]), i)
+            for i, (_, prediction, _) in enumerate(tracked)
+            if float(prediction.mean[0, 0]) > float(ev[0])
+        ]
+        if not ahead:
+            return None
+        x_nearest, index = min(ahead)
+        if index == followed:
+            return None  # the follow candidate already falls in behind it
+        _, prediction, var = tracked[index]
+        follow = (
+            self.opponent_models[index]
+            .constraints_for(ev, ev_expected, prediction, var, reach_cap, FOLLOW)
+            .rows
+        )
+        n = self.horizon
+        s_brake = braking_progress(ev, self._u_prev, self.spec, n)
+        is_follow = follow_rows(follow)
+        bound = np.full(n, -np.inf)
+        bound[is_follow] = -follow[is_follow, 2] / follow[is_follow, 1]
+        clears = is_follow & (s_brake + BRAKING_MARGIN <= bound)
+        if not np.any(clears):
+            return None  # braking cannot get behind it within the horizon: nothing new to try
+        blocks = []
+        for i, ((_, opponent_prediction, _), cons) in enumerate(zip(tracked, sets, strict=True)):
+            if i == index:
+                blocks.append(np.where(clears[:, None], follow, cons.rows))
+            elif float(opponent_prediction.mean[0, 0]) > x_nearest or not reachable(ev_expected, cons):
+                blocks.append(np.zeros_like(cons.rows))
+            else:
+                blocks.append(cons.rows)
+        return np.concatenate(blocks)
 
     @staticmethod
     def _holding(ev: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]]) -> np.ndarray:

@@ -79,9 +79,14 @@ def compare_runs(
         chosen = list(agents) if agents else sorted(base_agents & cand_agents)
         missing = [a for a in chosen if a not in base_agents or a not in cand_agents]
         pairs = [(a, a) for a in chosen]
-    if missing or not chosen:
+    if not chosen:  # (an empty list named as missing read "agents [] are not in the runs")
         raise ValueError(
-            f"agents {missing or chosen} are not in the runs (base: {sorted(base_agents)}, "
+            f"the runs have no agent in common (base: {sorted(base_agents)}, candidate: "
+            f"{sorted(cand_agents)}); pick one with --versus"
+        )
+    if missing:
+        raise ValueError(
+            f"agents {missing} are not in the runs (base: {sorted(base_agents)}, "
             f"candidate: {sorted(cand_agents)})"
         )
     out = []

@@ -159,3 +159,15 @@ def test_options_change_the_behaviour():
     gap_default = 60.0 + 40.0 * 0.2 * (len(ev_default) - 1) - ev_default[-1, 0]
     gap_long = 60.0 + 40.0 * 0.2 * (len(ev_long_gap) - 1) - ev_long_gap[-1, 0]
     assert gap_long > gap_default + 10.0
+
+
+@pytest.mark.parametrize("name", ["rule", "idle"])
+def test_a_vanishing_lateral_speed_of_the_tv_is_no_division_by_zero(name):
+    # The blocking TV's vy decays towards 0; below ~1e-154 m/s its square underflowed to 0 and the
+    # closest-approach time divided by it (idle crashed at step 1444 of blocking's seed 0, unwrapped).
+    env, agent = _make(name, "paper")
+    obs, info = env.reset(seed=0)
+    agent.reset(seed=0)
+    for vy in (1e-170, -1e-162, 0.0):
+        obs[7] = vy
+        assert np.all(np.isfinite(agent.act(obs, info)))

@@ -351,3 +351,14 @@ def test_the_mpc_keeps_a_margin_to_the_off_road_limit(seed):
     episode = agents.run_episode(env, agents.make("mpc", env), seed=seed)
     assert episode.outcome == "overtaken"
     assert np.max(np.abs(episode.ev_states[:, 1])) <= env.unwrapped.config.d_max - 0.005
+
+
+def test_a_reused_agent_drives_an_episode_as_a_new_one_does():
+    # The benchmark keeps one agent per worker; until 0.12.7 its GP started an episode from the
+    # previous episode's noise-adjusted hyperparameters, so a resumed run differed from a whole one.
+    env = gym.make("Overtake-v0", scenario="noisy")
+    reused = agents.make("gp_smpc", env)
+    agents.run_episode(env, reused, seed=5)
+    again = agents.run_episode(env, reused, seed=2)
+    fresh = agents.run_episode(env, agents.make("gp_smpc", env), seed=2)
+    assert np.array_equal(again.actions, fresh.actions)

@@ -59,3 +59,12 @@ def test_loading_a_model_leaves_torchs_global_rng_alone(algo):
     torch.manual_seed(123)
     load_model(algo, default_model_path(algo))
     assert torch.equal(torch.rand(3), expected)
+
+
+@pytest.mark.parametrize("bad", [0, -5, 2.5, True, "10"])
+def test_run_episode_refuses_a_step_limit_that_is_no_positive_int(bad):
+    # 0.12.6: max_steps=0 ran the env's 150 steps, -5 ran none and reported a timeout
+    env = gym.make("Overtake-v0")
+    with pytest.raises(ValueError, match="max_steps must be a positive int"):
+        agents.run_episode(env, agents.make("idle", env), seed=0, max_steps=bad)
+    assert agents.run_episode(env, agents.make("idle", env), seed=0, max_steps=3).steps == 3

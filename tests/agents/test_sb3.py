@@ -291,3 +291,22 @@ def test_shipped_traffic_model_is_documented_and_races_one_to_three_opponents(al
     one = gym.make("Overtake-v0", scenario="passive")
     solo = agents.make(algo, one, model_path=str(path))
     assert [run_episode(one, solo, seed).outcome for seed in range(10)].count("overtaken") >= 6
+
+
+def test_a_file_that_is_no_model_of_the_algorithm_fails_at_make(tmp_path):
+    # 0.12.6: accepted at make, then SB3's own TypeError / "wasn't a zip-file" at the first act
+    env = gym.make("Overtake-v0")
+    with pytest.raises(ValueError, match="holds a SAC model; use agents.make\\('sac'"):
+        agents.make("ppo", env, model_path=str(sb3.MODELS_DIR / "sac.zip"))
+    with pytest.raises(ValueError, match="holds a PPO model"):
+        agents.make("sac", env, model_path=str(sb3.MODELS_DIR / "ppo.zip"))
+    text = tmp_path / "notes.zip"
+    text.write_text("not a zip")
+    with pytest.raises(ValueError, match="not a stable-baselines3 model"):
+        agents.make("ppo", env, model_path=str(text))
+    empty = tmp_path / "empty.zip"
+    with zipfile.ZipFile(empty, "w") as archive:
+        archive.writestr("readme.txt", "no model")
+    with pytest.raises(ValueError, match="no data record or policy.pth"):
+        agents.make("sac", env, model_path=str(empty))
+    assert agents.make("ppo", env, model_path=str(sb3.MODELS_DIR / "ppo.zip")).model_path.name == "ppo.zip"

@@ -37,11 +37,12 @@ def test_wrongly_shaped_action_is_rejected(env, action):
 
 @pytest.mark.parametrize(
     "action",
-    [["a", "b"], "ab", [object(), 1.0], {"a": 1.0, "delta": 0.0}],
-    ids=["strings", "string", "object", "dict"],
+    [["a", "b"], "ab", [object(), 1.0], {"a": 1.0, "delta": 0.0}, np.array([1.0 + 1j, 0.0]), [1j, 0.0]],
+    ids=["strings", "string", "object", "dict", "complex_array", "complex_list"],
 )
 def test_non_numeric_action_is_rejected(env, action):
-    with pytest.raises(ValueError, match="numeric|shape"):
+    # a complex array was cast to real with only numpy's ComplexWarning (0.12.6)
+    with pytest.raises(ValueError, match="numeric|shape|real"):
         env.step(action)
 
 

@@ -169,3 +169,24 @@ def test_an_sb3_policy_is_an_opponent(tmp_path):
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"shape \(8,\), the env gives \(16,\)"):
         env.step(np.array([0.0, 0.0]))
+
+
+def test_a_trained_opponent_leaves_the_global_generators_alone_and_the_env_pickles():
+    # 0.12.6: loading an SB3 model reseeded numpy's and Python's global generators with its training
+    # seed, and the schedules it was loaded with (lambdas) made a reset env unpicklable.
+    pytest.importorskip("stable_baselines3")
+    import pickle
+    import random
+
+    np.random.seed(1)
+    random.seed(1)
+    env = gym.make("Overtake-v0", scenario="blocking", config={"tv_behavior": "learned_defender"})
+    env.reset(seed=0)
+    drawn = (np.random.random(), random.random())
+    np.random.seed(1)
+    random.seed(1)
+    assert drawn == (np.random.random(), random.random())
+    env.step(np.zeros(2))
+    copy = pickle.loads(pickle.dumps(env.unwrapped))
+    action = np.array([1.0, 0.01])
+    assert np.array_equal(copy.step(action)[0], env.unwrapped.step(action)[0])

@@ -121,6 +121,18 @@ def test_opponent_count_is_a_parameter_of_the_traffic_presets_only():
         gym.make("Overtake-v0", scenario="train[opponents=5]")
 
 
+@pytest.mark.parametrize("name", ["train", "train[opponents=2]", "circuit_train"])
+def test_a_speed_advantage_keeps_a_traffic_presets_opponents(name):
+    # 0.12.6: with_speed_advantage built a one-opponent preset, so reset refused the episode's K cars
+    scenario = name[:-1] + ",speed_advantage=5]" if name.endswith("]") else name + "[speed_advantage=5]"
+    env = gym.make("Overtake-v0", scenario=scenario)
+    obs, info = env.reset(seed=1)
+    count = env.unwrapped.config.opponent_count
+    assert count == (2 if "opponents=2" in name else 3)
+    assert obs.shape == env.observation_space.shape == (4 + 4 * count,)
+    assert np.allclose(info["tv_states"][:, 1], env.unwrapped.config.ev_v_ref - 5.0)
+
+
 def test_vector_env_of_a_train():
     envs = gym.make_vec("Overtake-v0", num_envs=2, vectorization_mode="sync", scenario="train")
     obs, _ = envs.reset(seed=[1, 2])
@@ -213,7 +225,10 @@ def test_opponents_never_touch_each_other(scenario, config):
 @pytest.mark.soak
 @pytest.mark.parametrize("scenario", ["train", "mixed_traffic", "circuit_train"])
 def test_opponents_never_touch_each_other_soak(scenario):
-    for config in (None, {"tv_behavior": "test_rammer"}):
+    # mixed_traffic draws every opponent's behaviour: a flat rammer is refused there (it was
+    # silently drawn over until 0.12.7), so that preset races its own mix only
+    rammer = {"tv_behavior": "test_rammer"}
+    for config in (None,) if scenario == "mixed_traffic" else (None, rammer):
         for env, info in _race(scenario, range(100, 160), 300, config):
             assert not _overlaps(env, info["tv_states"]), (scenario, config, info["step"], info["tv_states"])
 
@@ -300,3 +315,27 @@ def test_an_opponent_behind_the_ev_in_its_lane_never_runs_into_it():
         assert ev[0] - tvs[1][0] > env.config.veh_length, (ev, tvs[1])
     assert ev[3] == 0.0 and tvs[1][1] == pytest.approx(0.0, abs=1e-6)  # stopped behind the EV
     assert tvs[2][0] > ev[0] + 100.0  # the one beside it drove on past the EV
+
+
+@pytest.mark.parametrize(
+    ("scenario", "config", "named"),
+    [
+        ("mixed_traffic", {"tv_behavior": "passive"}, "tv_behavior"),
+        ("train", {"tv_init": (50.0, 45.0, 0.0, 0.0)}, "tv_init"),
+        (
+            "mixed_traffic[opponents=2]",
+            {"tv_init": (50.0, 45.0, 0.0, 0.0), "tv_behavior": "weaver"},
+            "tv_behavior, tv_init",
+        ),
+    ],
+)
+def test_a_flat_key_that_a_traffic_preset_draws_per_opponent_is_refused(scenario, config, named):
+    # 0.12.6 silently drew the opponents' own behaviours and starts over the user's flat ones
+    with pytest.raises(ConfigError, match=f"draws every opponent's {named}.*config\\['opponents'\\]"):
+        gym.make("Overtake-v0", scenario=scenario, config=config)
+    # a flat key the opponents do not draw is every opponent's, as before; and 'opponents' itself wins
+    env = gym.make("Overtake-v0", scenario="train", config={"tv_u_max": (5.0, 0.3)})
+    env.reset(seed=0)
+    assert all(c.tv_u_max == (5.0, 0.3) for c in env.unwrapped.config.opponent_configs)
+    opponents = [{"init": (40.0, 45.0, 0.0, 0.0), "behavior": "passive"}]
+    assert gym.make("Overtake-v0", scenario="train", config={"opponents": opponents, "tv_behavior": "weaver"})

@@ -227,3 +227,11 @@ def test_the_one_opponent_view_refuses_several_and_bad_slot_counts_are_rejected(
             RelativeObservation(gym.make("Overtake-v0"), opponent_slots=bad)
     with pytest.raises(ValueError, match="2 opponent"):
         traffic_observation(np.zeros(8), OvertakeConfig(), 2, 4)
+
+
+def test_the_envs_own_curvature_preview_is_refused_naming_track_preview():
+    # 0.12.6: an 8 + K observation failed deep inside with "too many values to unpack"
+    with pytest.raises(ValueError, match="track_preview=3.*obs_curvature_preview=3"):
+        make_rl_env("circuit", config={"obs_curvature_preview": 3})
+    env = make_rl_env("circuit", track_preview=3)  # the view's own preview
+    assert env.reset(seed=0)[0].shape == (observation_size(3),)

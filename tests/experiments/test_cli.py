@@ -104,3 +104,25 @@ def test_importing_experiments_changes_no_process_state():
     env = {k: v for k, v in os.environ.items() if k not in ("SDL_VIDEODRIVER", "MPLBACKEND")}
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
     assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["paper", "--options", '{"nonsense": 1}'], "nonsense"),
+        (["paper", "--options", '{"beta": 2}'], "beta"),
+        (["paper", "--shots", "1,abc"], "comma-separated step numbers"),
+        (["train", "--algo", "ppo", "--hyperparams", '{"ppo": {"nonsense": 1}}'], "unknown hyperparameter"),
+        (["train", "--algo", "ppo", "--env-config", '{"foo": 1}'], "foo"),
+    ],
+)
+def test_a_bad_value_is_a_usage_error_not_a_traceback(argv, message, tmp_path, capsys):
+    # 0.12.6: each of these ended in a Python traceback (exit 1)
+    argv = [*argv, "--out", str(tmp_path)]
+    try:
+        status = cli.main(argv)
+    except SystemExit as exc:  # argparse's own type errors
+        status = exc.code
+    assert status == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err

@@ -101,7 +101,7 @@ def test_fallback_rebuilds_with_more_jitter(monkeypatch, helpers):
     gp = OnlineGP(capacity=10)
     for x, y in zip(X[:10], Y[:10], strict=True):
         gp.add(x, y)
-    monkeypatch.setattr(og, "_drop_first_into", lambda L, out: False)
+    monkeypatch.setattr(og, "_drop_first_into", lambda L, out, scratch: False)
     gp.add(X[10], Y[10])
     assert gp.n_fallbacks == 1 and gp.effective_jitter == pytest.approx(10 * gp.jitter)
     ref = OnlineGP(capacity=10, jitter=10 * gp.jitter)

@@ -68,9 +68,11 @@ def test_a_blocker_drifting_into_the_pass_side_is_passed_on_the_other():
     # The seeded circuit, a blocker 34 m ahead drifting left at a growing 0.1 -> 1.4 m/s into the
     # corner while the EV closes at 15 m/s on its left: without the trend the mean said the left
     # stayed open until the EV was locked there, braking beside the blocker at the road edge.
+    # (Since 0.12.7 the recovery's dropping back behind it saves the EV without the trend too.)
     outcome, _ = _outcome("circuit", 4125734476)
     assert outcome == "overtaken"
-    assert _outcome("circuit", 4125734476, lateral_trend=False)[0] == "collision"
+    assert _outcome("circuit", 4125734476, lateral_trend=False)[0] == "overtaken"
+    assert _outcome("circuit", 4125734476, lateral_trend=False, drop_back=False)[0] == "collision"
 
 
 def test_a_locked_side_that_closes_is_given_up():

@@ -10,9 +10,10 @@ from agents.episode import run_episode
 from agents.smpc import recovery
 from agents.smpc.constraints import ConstraintGeometry, ConstraintTuning, safety_rectangle, yaw_widening
 from agents.smpc.fallback import BRAKING_MARGIN, behind_within_reach, braking_progress
+from agents.smpc.follow_speed import APPROACH_MARGIN, follow_speed
 from agents.smpc.gap_choice import OpponentGap, follow_instead
 from agents.smpc.qp import OvertakeQP, QPTuning, VehicleLimits
-from agents.smpc.recovery import FALLBACKS, follow_speed
+from agents.smpc.recovery import FALLBACKS
 from agents.spec import ControllerSpec
 from experiments.benchmark.families import get_family
 
@@ -94,7 +95,7 @@ def test_far_from_the_follow_bound_the_reference_may_close_on_it_at_the_approach
     lateral = np.tile([-1.0, 0.0, 2.0], (n, 1))
     speeds = [np.full(n, 30.0), np.full(n, 20.0)]
     progress = np.array([10.0, 32.0, 37.0])  # 30 m short of the bound, 8 m, 3 m (inside the margin)
-    room = np.array([30.0, 8.0, 0.0]) - np.array([1.0, 1.0, 0.0]) * recovery.APPROACH_MARGIN
+    room = np.array([30.0, 8.0, 0.0]) - np.array([1.0, 1.0, 0.0]) * APPROACH_MARGIN
     cap = follow_speed(np.vstack([follow, lateral]), speeds, approach=(progress, 7.5))
     assert np.allclose(cap, np.sqrt(30.0**2 + 2.0 * 7.5 * room))
     assert cap[2] == 30.0  # close to the bound: the followed car's speed
@@ -117,6 +118,23 @@ def test_a_car_passed_to_slot_in_behind_the_next_is_outrun_not_sat_beside(monkey
     assert episode.outcome == "overtaken"
     monkeypatch.setattr(recovery, "APPROACH_BRAKING_SHARE", 0.0)
     assert run_episode(env, agents.make("gp_smpc", env), seed=1645743489).outcome == "collision"
+    env.close()
+
+
+@pytest.mark.slow
+def test_beside_a_blocker_that_cannot_be_followed_the_recovery_drops_back_behind_it():
+    # train, seed 38's episode 281884104: past the last of three blockers on its right, the EV
+    # could no longer brake behind the middle one and the recovery planned to slot in behind the
+    # first; capped for that slot it sat beside the middle one at 2 m/s faster for 18 steps while
+    # it moved right into the EV at the road edge (0.12.6: collision at step 38). A plan that ends
+    # beside a car is now the worse recovery: it drops back behind the middle one, then passes.
+    env = get_family("train").make_env()
+    episode = run_episode(env, agents.make("gp_smpc", env), seed=281884104, keep_diagnostics=True)
+    assert episode.outcome == "overtaken"
+    assert "least_violation" in [d.fallback for d in episode.diagnostics]
+    assert (
+        run_episode(env, agents.make("gp_smpc", env, drop_back=False), seed=281884104).outcome == "collision"
+    )
     env.close()
 
 
@@ -249,11 +267,15 @@ def test_a_plan_whose_road_check_fails_against_several_opponents_falls_back_not_
     # mixed_traffic, traffic seed 20's episode 3481963884: left of a first opponent moving right, right
     # of a second at the left edge, the hard QP plans a slalom to 4.9 m and back at 47 m/s; its rollout
     # leaves the road, the tightened re-solve fails, and the kept plan drove off the road (0.12.1).
+    # Since 0.12.7 the recovery drops back behind the first opponent before that slalom
+    # (QPTuning.drop_back); without it the slalom, and the road check's fallback, come as before.
     env = get_family("mixed_traffic").make_env()
-    episode = run_episode(env, agents.make("gp_smpc", env), seed=3481963884, keep_diagnostics=True)
+    agent = agents.make("gp_smpc", env, drop_back=False)
+    episode = run_episode(env, agent, seed=3481963884, keep_diagnostics=True)
     checks = [d.road_check for d in episode.diagnostics]
     failed = [i for i, c in enumerate(checks) if c.startswith("failed:")]
     assert failed and all(episode.diagnostics[i].fallback != "none" for i in failed)
     assert not any(c.startswith("kept:") for c in checks)
     assert episode.outcome == "overtaken"
+    assert run_episode(env, agents.make("gp_smpc", env), seed=3481963884).outcome == "overtaken"
     env.close()

@@ -47,8 +47,10 @@ def test_the_pairs_count_what_changed_and_test_it():
 
 def test_runs_that_cannot_be_paired_are_an_error(tmp_path, capsys):
     base, cand = _runs()
-    with pytest.raises(ValueError, match="not in the runs"):
+    with pytest.raises(ValueError, match=r"no agent in common \(base: \['gp_smpc'\], candidate: \['mpc'\]\)"):
         compare_runs(base, [_record(0, "overtaken", agent="mpc")])
+    with pytest.raises(ValueError, match=r"agents \['mpc'\] are not in the runs"):
+        compare_runs(base, cand, agents=["mpc"])
     with pytest.raises(ValueError, match="no episode"):
         compare_runs(base, [_record(99, "overtaken")])
     for name, records in (("base", base), ("cand", cand)):

@@ -212,20 +212,21 @@ class Agent(ABC):
         """``obs`` as a float array, after the checks every agent makes at the start of ``act``.
 
         Raises ``RuntimeError`` before the first ``reset`` and ``ValueError`` for an observation
-        that is not a finite ``(4 + 4 K,)`` vector (``(8,)`` for one opponent; the same errors for
-        every agent).
+        that is not a finite ``(4 + 4 K + P,)`` vector (``(8,)`` for one opponent; ``P`` the env's
+        ``obs_curvature_preview``; the same errors for every agent). Returns the ``4 + 4 K`` car states.
         """
         if not self._was_reset:
             raise RuntimeError(
                 f"{type(self).__name__}: call agent.reset() after env.reset() before agent.act()"
             )
         arr = np.asarray(obs, dtype=float)
-        size = 4 + 4 * self.spec.opponent_count
+        cars = 4 + 4 * self.spec.opponent_count
+        size = cars + self.spec.obs_curvature_preview
         if arr.shape != (size,):
             raise ValueError(f"observation must be the physical ({size},) vector, got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"observation must be finite, got {arr.tolist()}")
-        return arr
+        return arr[:cars]
 
     @abstractmethod
     def act(self, obs: np.ndarray, info: Mapping[str, Any] | None = None) -> np.ndarray:

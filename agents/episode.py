@@ -118,6 +118,14 @@ def run_episode(
         isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
     ):
         raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
+    made_for = getattr(agent, "env", None)
+    if made_for is not None and made_for.unwrapped is not env.unwrapped:
+        # its spec (road, opponents, limits) is read from the env it was made for: on another one
+        # it drove the wrong road without a word (0.12.6)
+        raise ValueError(
+            f"{getattr(agent, 'name', type(agent).__name__)} was made for another env: make it for this "
+            "one (agents.make(name, env)) or run it on its own"
+        )
     obs, info = env.reset(seed=seed)
     agent.reset(seed=seed)
     spec = getattr(env, "spec", None)

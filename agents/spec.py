@@ -43,6 +43,9 @@ class ControllerSpec:
     """The car's lateral grip [m/s²] (``None``: no limit, the paper's car)."""
     opponent_count: int = 1
     """How many opponents race (the observation holds ``4 + 4 K`` numbers): a team sees the field."""
+    obs_curvature_preview: int = 0
+    """Curvatures the env appends to the observation (its ``obs_curvature_preview``); the agents drop
+    them (they read the track themselves)."""
     sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     """The sensor model as configured: std of the noise on the measured TV state ``[x, vx, y, vy]``.
 

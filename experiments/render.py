@@ -79,14 +79,25 @@ def render_frame(steps: int = 25, overlay: bool = True) -> tuple[np.ndarray, dic
 
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("docs/frame.png"))
-    parser.add_argument("--steps", type=int, default=25)
+    parser.add_argument("--out", type=Path, default=Path("docs/frame.png"), help="an image file (.png, .jpg)")
+    parser.add_argument("--steps", type=int, default=25, help="steps before the frame (>= 0)")
     parser.add_argument("--no-overlay", action="store_true", help="draw the scene only")
     return parser
 
 
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".gif", ".tif", ".tiff", ".webp")
+
+
 def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
-    args = build_parser(prog).parse_args(argv)
+    parser = build_parser(prog)
+    args = parser.parse_args(argv)
+    if args.steps < 0:
+        parser.error(f"--steps must be >= 0, got {args.steps}")
+    if args.out.suffix.lower() not in IMAGE_SUFFIXES or args.out.is_dir():
+        parser.error(f"--out must be an image file ({', '.join(IMAGE_SUFFIXES)}), got {str(args.out)!r}")
+    blocking = next((p for p in args.out.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        parser.error(f"--out: {blocking} is a file, not a directory")
     headless_defaults()
     from PIL import Image
 

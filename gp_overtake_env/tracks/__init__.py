@@ -135,10 +135,13 @@ def load(
             raise ConfigError(
                 f"unknown track {name_or_path!r}: choose one of {', '.join(available())} or a CSV path"
             )
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise ConfigError(
+            f"a track is a name or a CSV path, got {name_or_path!r}; choose one of {', '.join(available())}"
+        )
     path = Path(name_or_path)
     if not path.is_file():
-        raise ConfigError(
-            f"track file {str(path)!r} does not exist (shipped tracks: {', '.join(available())})"
-        )
+        what = "is not a file" if path.exists() else "does not exist"
+        raise ConfigError(f"track file {str(path)!r} {what} (shipped tracks: {', '.join(available())})")
     raw = read_track_csv(path)
     return build_track(path.stem, raw, ds=ds, smoothing=smoothing, width_smoothing=width_smoothing)

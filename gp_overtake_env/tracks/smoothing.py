@@ -133,6 +133,14 @@ def _invert_arc_length(tck: object, u_tab: FloatArray, s_tab: FloatArray, s: Flo
     return np.asarray(u, dtype=np.float64)
 
 
+OPEN_GAP_RATIO = 10.0
+OPEN_GAP_MIN = 50.0
+"""A lap whose last point is more than ``OPEN_GAP_RATIO`` median spacings and ``OPEN_GAP_MIN`` m from its
+first is refused as not closed (the closing chord would be silently added; every shipped circuit closes
+at one spacing). Figure-eights (Suzuka) and widths beyond a corner's radius (Norisring) are real: not
+checked."""
+
+
 def build_track(
     name: str,
     raw: RawTrack,
@@ -155,6 +163,12 @@ def build_track(
     n = len(xy)
     seg = np.hypot(*(np.roll(xy, -1, axis=0) - xy).T)
     raw_length = float(seg.sum())
+    spacing = float(np.median(seg))
+    if seg[-1] > max(OPEN_GAP_RATIO * spacing, OPEN_GAP_MIN):
+        raise ConfigError(
+            f"track {name!r}: not a closed lap — its last point is {seg[-1]:.0f} m from its first (points "
+            f"are {spacing:.1f} m apart): a circuit's centre line ends where it starts"
+        )
     u_raw = np.concatenate([[0.0], np.cumsum(seg)])
     closed_pts = np.vstack([xy, xy[:1]])
     try:

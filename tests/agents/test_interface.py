@@ -68,3 +68,26 @@ def test_run_episode_refuses_a_step_limit_that_is_no_positive_int(bad):
     with pytest.raises(ValueError, match="max_steps must be a positive int"):
         agents.run_episode(env, agents.make("idle", env), seed=0, max_steps=bad)
     assert agents.run_episode(env, agents.make("idle", env), seed=0, max_steps=3).steps == 3
+
+
+@pytest.mark.parametrize("name", ["rule", "idle", "mpc"])
+def test_the_envs_curvature_preview_is_dropped_by_every_agent(name):
+    # 0.12.6: every agent refused the (8 + P,) observation of obs_curvature_preview=P at its first act
+    actions = []
+    for preview in (0, 3):
+        env = gym.make(
+            "Overtake-v0", scenario="circuit", config={"obs_curvature_preview": preview}, max_episode_steps=15
+        )
+        actions.append(agents.run_episode(env, agents.make(name, env), seed=1).actions)
+    assert np.array_equal(actions[0], actions[1])
+
+
+def test_run_episode_refuses_an_agent_made_for_another_env():
+    # 0.12.6: an mpc made for the straight road drove a circuit episode as if it were straight
+    agent = agents.make("mpc", gym.make("Overtake-v0", scenario="paper"))
+    with pytest.raises(ValueError, match="was made for another env"):
+        agents.run_episode(gym.make("Overtake-v0", scenario="circuit"), agent, seed=0)
+    env = gym.make("Overtake-v0", scenario="paper", max_episode_steps=3)
+    assert (
+        agents.run_episode(env, agents.make("mpc", env.unwrapped), seed=0).steps == 3
+    )  # the same env, wrapped

@@ -126,3 +126,21 @@ def test_a_bad_value_is_a_usage_error_not_a_traceback(argv, message, tmp_path, c
     assert status == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    ("where", "steps", "message"),
+    [
+        ("frame.png", "-1", "--steps must be >= 0"),
+        ("", "1", "--out must be an image file"),
+        ("frame.txt", "1", "--out must be an image file"),
+        ("a_file/frame.png", "1", "is a file, not a directory"),
+    ],
+)
+def test_render_refuses_a_bad_out_or_steps_with_a_usage_error(where, steps, message, tmp_path, capsys):
+    # 0.12.6: PIL's "unknown file extension" or FileExistsError tracebacks, and -1 steps accepted
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["render", "--out", str(tmp_path / where), "--steps", steps])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err

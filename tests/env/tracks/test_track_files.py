@@ -141,3 +141,21 @@ def test_straight_matches_the_env_road():
     cfg = OvertakeConfig()
     assert tracks.straight().min_width == cfg.road_width
     assert tracks.straight().widths_at(0.0) == (cfg.road_width / 2, cfg.road_width / 2)
+
+
+def test_an_open_line_a_directory_and_a_non_path_are_refused_clearly(tmp_path):
+    # 0.12.6: a half circle loaded as a lap with a 200 m chord added silently; a directory "did not
+    # exist"; a number raised Python's own TypeError
+    t = np.linspace(0.0, math.pi, 100)
+    rows = [f"{100 * math.cos(a):.6f},{100 * math.sin(a):.6f},5.0,4.0" for a in t]
+    (tmp_path / "half.csv").write_text(HEADER + "\n".join(rows) + "\n")
+    with pytest.raises(
+        ConfigError, match="'half': not a closed lap — its last point is 200 m from its first"
+    ):
+        tracks.load(tmp_path / "half.csv")
+    with pytest.raises(ConfigError, match="is not a file"):
+        tracks.load(tmp_path)
+    for bad in (5, None):
+        with pytest.raises(ConfigError, match="a track is a name or a CSV path"):
+            tracks.load(bad)  # type: ignore[arg-type]
+    assert tracks.load("Suzuka").total_turn == pytest.approx(0.0, abs=0.1)  # a figure-eight is a lap

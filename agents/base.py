@@ -105,6 +105,9 @@ def build_options(options_cls: type[OptionsT], options: Mapping[str, Any]) -> Op
         raise AgentOptionError(
             f"unknown option(s) {unknown} for {options_cls.__name__}; valid options are: {', '.join(valid)}"
         )
+    # numpy scalars as Python ones: an np.int64 from np.arange is an int here (it was refused as one),
+    # and the options stay JSON-serialisable (the benchmark records them)
+    options = {k: v.item() if isinstance(v, np.generic) else v for k, v in options.items()}
     try:
         return _build(options_cls, options)
     except (TypeError, ValueError) as exc:

@@ -22,7 +22,7 @@ import sys
 from collections.abc import Sequence
 
 from experiments.headless import headless_defaults
-from gp_overtake_env.errors import OvertakeError
+from experiments.usage import as_usage_error
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("experiments.paper", "reproduce the paper's overtake (GP-SMPC on the paper scenario)"),
@@ -65,12 +65,4 @@ def main(argv: Sequence[str] | None = None) -> int:
     headless_defaults()
     module = importlib.import_module(COMMANDS[args[0]][0])
     prog = f"{PROG} {args[0]}"
-    try:
-        return int(module.main(args[1:], prog=prog))
-    except (OvertakeError, FileNotFoundError) as exc:
-        # A bad name or value (an agent option, a config key, a scenario) or a missing model is a
-        # usage error: its message, exit 2, as argparse does; anything else keeps its traceback.
-        if isinstance(exc, OvertakeError) and not isinstance(exc, ValueError):
-            raise
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
+    return as_usage_error(lambda: module.main(args[1:], prog=prog), prog)

@@ -114,6 +114,10 @@ class TrackScales(ObservationScales, Protocol):
 
 def relative_observation(obs: np.ndarray, config: ObservationScales) -> np.ndarray:
     """The :class:`RelativeObservation` features of one physical observation (pure function)."""
+    if len(obs) != 8:
+        raise ValueError(
+            f"relative_observation needs the 8-entry one-opponent observation, got {len(obs)} entries"
+        )
     s, d, phi, v, x, vx, y, vy = (float(z) for z in obs)
     d_max = config.d_max
     features = np.array(
@@ -133,14 +137,18 @@ def relative_observation(obs: np.ndarray, config: ObservationScales) -> np.ndarr
 
 
 def check_opponent_slots(value: object) -> int:
-    """``value`` if it is an int in ``0..MAX_OPPONENT_SLOTS``, else a ``ValueError`` naming ``opponent_slots``."""
-    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_OPPONENT_SLOTS:
+    """``value`` (an int or numpy integer) as an int in ``0..MAX_OPPONENT_SLOTS``, else a ``ValueError``
+    naming ``opponent_slots``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise ValueError(f"opponent_slots must be an int in 0..{MAX_OPPONENT_SLOTS}, got {value!r}")
-    return value
+    if not 0 <= value <= MAX_OPPONENT_SLOTS:
+        raise ValueError(f"opponent_slots must be an int in 0..{MAX_OPPONENT_SLOTS}, got {value!r}")
+    return int(value)
 
 
 def observation_size(track_preview: int = 0, opponent_slots: int = 0) -> int:
-    """How many features :class:`RelativeObservation` gives with these arguments."""
+    """How many features :class:`RelativeObservation` gives with these arguments (checked as it checks them)."""
+    track_preview, opponent_slots = check_track_preview(track_preview), check_opponent_slots(opponent_slots)
     base = (
         len(EGO_FEATURE_NAMES) + len(OPPONENT_FEATURE_NAMES) * opponent_slots
         if opponent_slots
@@ -177,10 +185,11 @@ def traffic_observation(obs: np.ndarray, config: ObservationScales, opponents: i
 
 
 def check_track_preview(value: object, minimum: int = 0) -> int:
-    """``value`` if it is an int ``>= minimum``, else a ``ValueError`` naming ``track_preview``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+    """``value`` (an int or numpy integer) as an int ``>= minimum``, else a ``ValueError`` naming
+    ``track_preview``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"track_preview must be an int >= {minimum}, got {value!r}")
-    return value
+    return int(value)
 
 
 def track_features(obs: np.ndarray, config: TrackScales, count: int) -> np.ndarray:
@@ -216,14 +225,16 @@ class RelativeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArg
     """
 
     def __init__(self, env: gym.Env, track_preview: int = 0, opponent_slots: int = 0) -> None:
+        track_preview, opponent_slots = (
+            check_track_preview(track_preview),
+            check_opponent_slots(opponent_slots),
+        )
         gym.utils.RecordConstructorArgs.__init__(
             self, track_preview=track_preview, opponent_slots=opponent_slots
         )
         gym.ObservationWrapper.__init__(self, env)
         if not isinstance(env.unwrapped, OvertakeEnv):
             raise TypeError(f"RelativeObservation wraps Overtake-v0, got {type(env.unwrapped).__name__}")
-        check_track_preview(track_preview)
-        check_opponent_slots(opponent_slots)
         self._overtake = env.unwrapped  # its config changes at each reset: read it per observation
         preview = self._overtake.config.obs_curvature_preview
         if preview:  # the view has its own road features; dropping the env's unseen would mislead

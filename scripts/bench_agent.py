@@ -40,6 +40,7 @@ from agents.gp import sample_tv_trajectories, training_pair
 from agents.smpc.agent import GPSMPCAgent
 from agents.smpc.predictors import GPPredictor
 from agents.threads import limit_threads
+from experiments.usage import as_usage_error, positive_int
 
 CONFIGS = ((50, 20), (200, 50), (500, 50))
 PHASES = ("gp_update", "sampling", "constraints", "qp", "total")
@@ -148,8 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--naive-steps", type=int, default=5)
+    parser.add_argument("--episodes", type=positive_int, default=20)
+    parser.add_argument("--naive-steps", type=positive_int, default=5)
     parser.add_argument("--quick", action="store_true", help="3 episodes per configuration")
     parser.add_argument(
         "--scenario", help="the scenario the controller is timed on (default: paper; circuit with --track)"
@@ -207,4 +208,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(as_usage_error(main, "bench_agent.py"))

@@ -39,6 +39,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from experiments.usage import as_usage_error, positive_int
+
 
 def time_steps(env: gym.Env, actions: list[Any], seed: int) -> dict[str, float]:
     """Step ``env`` through ``actions`` with auto-reset; per-step times and throughput."""
@@ -101,8 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--steps", type=int, default=20_000, help="steps of Overtake-v0 per variant")
-    parser.add_argument("--highway-steps", type=int, default=500, help="steps of highway-fast-v0")
+    parser.add_argument("--steps", type=positive_int, default=20_000, help="steps of Overtake-v0 per variant")
+    parser.add_argument("--highway-steps", type=positive_int, default=500, help="steps of highway-fast-v0")
     parser.add_argument(
         "--scenario", help="Overtake-v0 scenario preset (default: random; circuit with --track)"
     )
@@ -201,4 +203,4 @@ def _fmt(seconds: float) -> str:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(as_usage_error(main, "bench_env.py"))

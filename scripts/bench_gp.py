@@ -31,6 +31,7 @@ from agents.gp import (
 )
 from agents.threads import limit_threads
 
+MODES = ("shared", "per-output")
 DT, N = 0.2, 10
 
 
@@ -150,10 +151,21 @@ def cpu_name() -> str:
     return name or "?"
 
 
+def _modes(text: str) -> list[str]:
+    """``--modes``: comma-separated, each of :data:`MODES` (argparse reports anything else)."""
+    modes = [m for m in text.split(",") if m]
+    unknown = [m for m in modes if m not in MODES]
+    if not modes or unknown:
+        raise argparse.ArgumentTypeError(f"choose from {', '.join(MODES)}, got {text!r}")
+    return modes
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
-    ap.add_argument("--modes", default="shared,per-output")
+    ap.add_argument(
+        "--modes", type=_modes, default=["shared", "per-output"], help="comma-separated: shared, per-output"
+    )
     args = ap.parse_args(argv)
     with limit_threads(1):
         run(args)
@@ -171,7 +183,7 @@ def run(args: argparse.Namespace) -> None:
     )
     print(f"N={N} steps, dt={DT}; times in ms (median, p95)\n")
     rows: list[tuple] = []
-    for mode in args.modes.split(","):
+    for mode in args.modes:
         for n, M in ((50, 20), (200, 50), (500, 50)):
             bench_case(mode, n, M, reps, naive_reps, rows)
     bench_fit(rows, fit_reps)

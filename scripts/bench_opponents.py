@@ -31,6 +31,7 @@ import gp_overtake_env  # noqa: E402,F401  (registers Overtake-v0)
 from agents.base import AgentError  # noqa: E402
 from agents.episode import run_episode  # noqa: E402
 from agents.threads import limit_threads  # noqa: E402
+from experiments.usage import as_usage_error, positive_int  # noqa: E402
 
 
 def _stats(times: Sequence[float] | np.ndarray) -> dict[str, float]:
@@ -80,12 +81,22 @@ def agent_act_ms(name: str, preset: str, episodes: int, seed: int) -> dict[str, 
     return {**_stats(times), "outcomes": outcomes}  # type: ignore[dict-item]
 
 
+def _opponent_count(text: str) -> int:
+    """``--max-opponents``: 1 to :data:`~gp_overtake_env.traffic.MAX_OPPONENTS` (argparse reports anything else)."""
+    from gp_overtake_env.traffic import MAX_OPPONENTS
+
+    value = positive_int(text)
+    if value > MAX_OPPONENTS:
+        raise argparse.ArgumentTypeError(f"a race has at most {MAX_OPPONENTS} opponents, got {value}")
+    return value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agents", default="rule", help="comma-separated controllers (empty: env only)")
-    parser.add_argument("--max-opponents", type=int, default=4)
-    parser.add_argument("--env-steps", type=int, default=5000)
-    parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--max-opponents", type=_opponent_count, default=4)
+    parser.add_argument("--env-steps", type=positive_int, default=5000)
+    parser.add_argument("--episodes", type=positive_int, default=5)
     parser.add_argument("--circuit", action="store_true", help="circuit_train instead of train")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", default=None)
@@ -123,4 +134,4 @@ def _cell(stats: dict[str, Any], fmt: str) -> str:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(as_usage_error(main, "bench_opponents.py"))

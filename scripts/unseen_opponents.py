@@ -31,6 +31,7 @@ import gymnasium as gym  # noqa: E402
 import agents  # noqa: E402
 import gp_overtake_env  # noqa: E402,F401  (registers Overtake-v0)
 from agents.episode import run_episode  # noqa: E402
+from experiments.usage import as_usage_error, positive_int  # noqa: E402
 from gp_overtake_env import policies  # noqa: E402
 
 
@@ -190,19 +191,32 @@ def race(
     return {"outcomes": dict(outcomes), "time_to_overtake": float(np.mean(times)) if times else float("nan")}
 
 
+def _option(text: str) -> tuple[str, Any]:
+    """``--option KEY=JSON`` as ``(key, value)`` (argparse reports a malformed one)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"KEY=JSON is needed, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{key}: the value is not JSON, got {value!r}") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--agents", default="gp_smpc,smpc_fixed,mpc,rule")
     p.add_argument("--opponents", default=",".join([*TUNING, *HELD_OUT]))
-    p.add_argument("--episodes", type=int, default=40)
+    p.add_argument("--episodes", type=positive_int, default=40)
     p.add_argument("--seed", type=int, default=2000, help="episode i starts from seed + i (default 2000)")
     p.add_argument("--scenario", default="circuit", help="the starts to race from (default circuit)")
-    p.add_argument("--option", action="append", default=[], help="KEY=JSON agent option for the MPC agents")
+    p.add_argument(
+        "--option", type=_option, action="append", default=[], help="KEY=JSON agent option for the MPC agents"
+    )
     p.add_argument("--json", default=None, help="also write the results here")
     args = p.parse_args(argv)
     for name, cls in {**TUNING, **HELD_OUT}.items():
         policies.register(name, cls)
-    options = {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.option)}
+    options = dict(args.option)
     agent_names = [a for a in args.agents.split(",") if a]
     results: dict[str, dict[str, Any]] = {}
     print("| opponent | set | " + " | ".join(f"`{a}`" for a in agent_names) + " |")
@@ -228,4 +242,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(as_usage_error(main, "unseen_opponents.py"))

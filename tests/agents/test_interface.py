@@ -91,3 +91,13 @@ def test_run_episode_refuses_an_agent_made_for_another_env():
     assert (
         agents.run_episode(env, agents.make("mpc", env.unwrapped), seed=0).steps == 3
     )  # the same env, wrapped
+
+
+def test_numpy_scalars_are_options_like_python_numbers():
+    # 0.12.6: horizon=np.int64(8) was "not an integer" (sweeps over np.arange failed)
+    env = gym.make("Overtake-v0")
+    agent = agents.make("gp_smpc", env, horizon=np.int64(8), n_samples=np.int64(20), beta=np.float64(0.9))
+    assert agent.options.qp.horizon == 8 and type(agent.options.qp.horizon) is int
+    assert type(agent.options.gp.n_samples) is int and type(agent.options.constraints.beta) is float
+    with pytest.raises(ValueError, match="horizon"):
+        agents.make("mpc", env, horizon=np.int64(0))

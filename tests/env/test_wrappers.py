@@ -235,3 +235,14 @@ def test_the_envs_own_curvature_preview_is_refused_naming_track_preview():
         make_rl_env("circuit", config={"obs_curvature_preview": 3})
     env = make_rl_env("circuit", track_preview=3)  # the view's own preview
     assert env.reset(seed=0)[0].shape == (observation_size(3),)
+
+
+def test_numpy_integers_are_counts_and_bad_counts_are_refused_everywhere():
+    # 0.12.6: np.int64 (from np.arange) was refused, while observation_size took -1, 2.5 and True
+    env = make_rl_env("circuit", track_preview=np.int64(2), opponent_slots=0)
+    assert env.reset(seed=0)[0].shape == (observation_size(2),)
+    for bad in ((0, -1), (2.5, 0), (True, 0)):
+        with pytest.raises(ValueError, match="track_preview|opponent_slots"):
+            observation_size(*bad)
+    with pytest.raises(ValueError, match="needs the 8-entry one-opponent observation, got 3"):
+        relative_observation(np.zeros(3), OvertakeConfig())

@@ -144,3 +144,35 @@ def test_render_refuses_a_bad_out_or_steps_with_a_usage_error(where, steps, mess
         cli.main(["render", "--out", str(tmp_path / where), "--steps", steps])
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["bench_gp.py", "--quick", "--modes", "nope"], "choose from shared, per-output"),
+        (["bench_env.py", "--steps", "-5"], "--steps: must be >= 1"),
+        (
+            ["bench_env.py", "--scenario", "nope", "--steps", "5", "--highway-steps", "5"],
+            "unknown scenario 'nope'",
+        ),
+        (["bench_agent.py", "--episodes", "0"], "--episodes: must be >= 1"),
+        (
+            ["bench_opponents.py", "--agents", "nope", "--max-opponents", "1", "--env-steps", "5"],
+            "unknown agent 'nope'",
+        ),
+        (["bench_opponents.py", "--max-opponents", "9"], "at most 4 opponents"),
+        (["unseen_opponents.py", "--option", "horizon=abc"], "the value is not JSON"),
+        (["unseen_opponents.py", "--agents", "rule", "--episodes", "-1"], "--episodes: must be >= 1"),
+    ],
+)
+def test_the_benchmark_scripts_report_bad_arguments_as_usage_errors(argv, message):
+    # 0.12.6: numpy IndexErrors, raw UnknownScenarioError / ConfigError tracebacks, a made-up
+    # --modes benchmarked as another, -1 episodes run to an empty table
+    env = {**os.environ, "SDL_VIDEODRIVER": "offscreen", "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / argv[0]), *argv[1:]],
+        capture_output=True, text=True, cwd=ROOT, env=env, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr[-500:]
+    assert message in proc.stderr and "Traceback" not in proc.stderr

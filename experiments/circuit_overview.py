@@ -26,6 +26,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 from numpy.typing import ArrayLike
 
+from experiments.usage import as_usage_error
 from gp_overtake_env import tracks
 
 __all__ = ["circuit_overview", "main", "trace_xy"]
@@ -170,4 +171,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(as_usage_error(main, "python -m experiments.circuit_overview"))

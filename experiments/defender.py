@@ -37,6 +37,7 @@ from agents.sb3 import MODELS_DIR
 from agents.threads import limit_threads
 from experiments.learning_curves import plot_learning_curve, read_evaluations
 from experiments.rl_training import PPO_DEFAULTS, _make_eval_callback_class, versions
+from experiments.usage import as_usage_error, positive_int
 from gp_overtake_env.multiagent import parallel_env
 from gp_overtake_env.policies import SHIPPED_MODELS, relative_opponent_observation
 from gp_overtake_env.wrappers import make_rl_env
@@ -242,12 +243,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.defender", description=__doc__.splitlines()[0]
     )
-    parser.add_argument("--timesteps", type=int, default=200_000)
+    parser.add_argument("--timesteps", type=positive_int, default=200_000)
     parser.add_argument(
         "--attackers", default=",".join(DEFAULT_ATTACKERS), help="comma-separated agent names"
     )
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--n-envs", type=int, default=2)
+    parser.add_argument("--n-envs", type=positive_int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="model directory (default: the shipped one's)")
     parser.add_argument("--log-dir", type=Path, default=None)
     parser.add_argument("--docs-dir", type=Path, default=None)
@@ -269,4 +270,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(as_usage_error(main, "python -m experiments.defender"))

@@ -21,6 +21,7 @@ import agents
 import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
 from agents.episode import Episode, run_episode
 from experiments.figures import plot_frames
+from experiments.usage import as_usage_error
 
 
 def episodes_against(
@@ -66,19 +67,30 @@ def plot_behaviour(results: dict[str, list[Episode]], path: Path, dt: float) -> 
     fig.savefig(path, dpi=110)
 
 
+def _seeds(text: str) -> list[int]:
+    """``--seeds``: comma-separated whole numbers (argparse reports anything else)."""
+    try:
+        seeds = [int(s) for s in text.split(",") if s]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"comma-separated whole numbers, got {text!r}") from None
+    if not seeds:
+        raise argparse.ArgumentTypeError("at least one seed")
+    return seeds
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.defender_report", description=__doc__.splitlines()[0]
     )
     parser.add_argument("--defender", default="learned_defender", help="tv_behavior of the defender")
     parser.add_argument("--attackers", default="rule,mpc,gp_smpc")
-    parser.add_argument("--seeds", default="0,1,2", help="comma-separated episode seeds")
+    parser.add_argument("--seeds", type=_seeds, default=[0, 1, 2], help="comma-separated episode seeds")
     parser.add_argument("--out", type=Path, default=Path("docs/defender"))
     args = parser.parse_args(argv)
     os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     args.out.mkdir(parents=True, exist_ok=True)
-    seeds = [int(s) for s in args.seeds.split(",") if s]
+    seeds = args.seeds
     attackers = [a for a in args.attackers.split(",") if a]
     results = {a: episodes_against(args.defender, a, seeds) for a in attackers}
     for attacker, episodes in results.items():
@@ -92,4 +104,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(as_usage_error(main, "python -m experiments.defender_report"))

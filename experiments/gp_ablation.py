@@ -31,6 +31,7 @@ import numpy as np
 
 from experiments.benchmark.calibration import calibration_counts, pool_tables, rms_z, violation_shares
 from experiments.gp_corpus import RecordedEpisode, load_corpus, record_corpus, replay, save_corpus
+from experiments.usage import as_usage_error, positive_int
 
 REGION = "gp-ablation"
 HELD_OUT_SEED = 2026
@@ -113,10 +114,16 @@ def main(argv: list[str] | None = None) -> int:
         "--corpus", type=Path, required=True,
         help="the held-out corpus .npz (recorded here first if missing: HELD_OUT_SEED, --episodes per family)",
     )  # fmt: skip
-    p.add_argument("--episodes", type=int, default=12, help="episodes per family when recording (default 12)")
+    p.add_argument(
+        "--episodes", type=positive_int, default=12, help="episodes per family when recording (default 12)"
+    )
     p.add_argument("--variants", default="", help="comma-separated subset of the variants")
     p.add_argument("--readme", type=Path, default=None, help="also write the README's marked region")
     args = p.parse_args(argv)
+    chosen = [v for v in args.variants.split(",") if v]
+    unknown = sorted(set(chosen) - set(variants()))
+    if unknown:
+        p.error(f"--variants: unknown {', '.join(unknown)}; choose from {', '.join(variants())}")
     if not args.corpus.exists():
         from experiments.benchmark.families import episode_seeds
 
@@ -124,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         args.corpus.parent.mkdir(parents=True, exist_ok=True)
         save_corpus(args.corpus, recorded)
     corpus = load_corpus(args.corpus)
-    table = markdown(ablation(corpus, [v for v in args.variants.split(",") if v]))
+    table = markdown(ablation(corpus, chosen))
     print(table)
     if args.readme is not None:
         from gp_overtake_env.docs import replace_region
@@ -134,4 +141,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(as_usage_error(main, "python -m experiments.gp_ablation"))

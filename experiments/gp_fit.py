@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from experiments.gp_corpus import RecordedEpisode, load_corpus, record_corpus, save_corpus
+from experiments.usage import as_usage_error, positive_int
 
 TRAINING_FAMILIES = ("blocking", "multi_blocker", "late_blocker", "weaver", "passive")
 """Noise-free families only: under sensor noise the targets carry the state estimate's error,
@@ -108,7 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     from gp_overtake_env import __version__
 
     p = argparse.ArgumentParser(prog="python -m experiments.gp_fit", description=__doc__.split("\n\n")[0])
-    p.add_argument("--episodes", type=int, default=15, help="training episodes per family (default 15)")
+    p.add_argument(
+        "--episodes", type=positive_int, default=15, help="training episodes per family (default 15)"
+    )
     p.add_argument("--families", default=",".join(TRAINING_FAMILIES))
     p.add_argument("--seed", type=int, default=TRAINING_SEED, help="benchmark seed of the training episodes")
     p.add_argument("--corpus", type=Path, default=None, help="reuse (or write, if missing) this corpus .npz")
@@ -158,4 +161,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(as_usage_error(main, "python -m experiments.gp_fit"))

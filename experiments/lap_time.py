@@ -29,6 +29,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from experiments.usage import as_usage_error
 from gp_overtake_env.circuit import car_speed_profile
 from gp_overtake_env.scenarios import CIRCUIT_OVERRIDES
 from gp_overtake_env.tracks import available, load
@@ -155,4 +156,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(as_usage_error(main, "python -m experiments.lap_time"))

@@ -8,6 +8,7 @@ The table holds no timings, so it is the same on every run of the same code.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -58,7 +59,10 @@ def ablation_table(rows: Sequence[Sequence[str]] | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> int:
+def main(argv: Sequence[str] | None = None) -> int:
+    argparse.ArgumentParser(
+        prog="python -m experiments.paper_ablations", description=(__doc__ or "").split("\n\n")[0]
+    ).parse_args(argv)  # only --help: the table is the README's (experiments.readme writes it)
     print(ablation_table(), end="")
     return 0
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from experiments.benchmark.rollout import EpisodeRecord
 from experiments.benchmark.store import read_records
+from experiments.usage import as_usage_error
 
 REGION = "safety-rows"
 
@@ -68,7 +69,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--readme", type=Path, default=None, help="also write the README's marked region")
     p.add_argument("--region", default=REGION, help=f"the README region to write (default {REGION})")
     args = p.parse_args(argv)
-    table = safety_table(read_records(args.out))
+    records = read_records(args.out) if args.out.is_dir() else []
+    if not records:
+        p.error(f"{args.out} is no benchmark run with episodes (gp-overtake bench --out DIR writes one)")
+    table = safety_table(records)
     print(table)
     if args.readme is not None:
         from experiments.readme import write_region
@@ -78,4 +82,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(as_usage_error(main, "python -m experiments.safety_table"))

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.usage import as_usage_error
 from gp_overtake_env import tracks
 from gp_overtake_env.tracks import SmoothedTrack
 
@@ -134,4 +135,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(as_usage_error(main, "python -m experiments.track_check"))

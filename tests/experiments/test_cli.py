@@ -176,3 +176,26 @@ def test_the_benchmark_scripts_report_bad_arguments_as_usage_errors(argv, messag
     )  # fmt: skip
     assert proc.returncode == 2, proc.stderr[-500:]
     assert message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_the_study_modules_report_bad_arguments_as_usage_errors(tmp_path, capsys):
+    # 0.12.6: `experiments.defender --timesteps -5` saved an untrained model before crashing,
+    # `safety_table /nonexistent` printed an empty table with exit 0, unknown names were tracebacks
+    from experiments import defender, gp_ablation, lap_time, safety_table
+    from experiments.usage import as_usage_error
+
+    for main, argv, message in (
+        (defender.main, ["--timesteps", "-5", "--out", str(tmp_path)], "--timesteps: must be >= 1"),
+        (safety_table.main, [str(tmp_path / "nowhere")], "is no benchmark run with episodes"),
+        (
+            gp_ablation.main,
+            ["--corpus", str(tmp_path / "c.npz"), "--variants", "nosuch"],
+            "--variants: unknown nosuch",
+        ),
+    ):
+        with pytest.raises(SystemExit) as exit_info:
+            main(argv)
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err
+    assert not list(tmp_path.iterdir()), "nothing written before the usage error"
+    assert as_usage_error(lambda: lap_time.main(["--tracks", "nosuch"]), "lap_time") == 2
+    assert "lap_time: error: unknown track 'nosuch'" in capsys.readouterr().err

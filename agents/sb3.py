@@ -168,11 +168,11 @@ def check_model_file(algo: str, path: Path) -> None:
         )
     policy = data.get("policy_class")
     module = policy.get("__module__") if isinstance(policy, dict) else None
-    for other, other_module in POLICY_MODULES.items():
-        if other != algo and module == other_module and module != POLICY_MODULES.get(algo):
-            raise ValueError(
-                f"{algo}: model_path {path} holds a {other.upper()} model; use agents.make({other!r}, env, ...)"
-            )
+    owner = next((name for name, owner_module in POLICY_MODULES.items() if owner_module == module), algo)
+    if owner != algo:  # a custom policy class names no built-in module: not judged here
+        raise ValueError(
+            f"{algo}: model_path {path} holds a {owner.upper()} model; use agents.make({owner!r}, env, ...)"
+        )
 
 
 def load_model(algo: str, path: str | Path) -> Any:

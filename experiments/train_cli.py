@@ -206,7 +206,7 @@ def train_configs(args: argparse.Namespace) -> list[rl.TrainConfig]:
                 start_from=None if args.start_from is None else str(args.start_from),
                 name=model_name(args, algo),
                 **({} if args.env_config is None else {"env_config": args.env_config}),
-            )  # fmt: skip
+            )
         )
     return configs
 

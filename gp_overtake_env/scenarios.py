@@ -391,8 +391,8 @@ def check_not_drawn(
     """ConfigError if the preset draws ``opponents`` and every drawn opponent sets a ``tv_*`` field the
     user set flat: the draw would override it, and a key the user sets is never re-drawn. Checked
     with one draw of a throwaway generator (the preset's keys do not depend on the numbers)."""
-    if randomizer is None or "opponents" in user_keys:
-        return
+    if randomizer is None or "opponents" in user_keys or not any(k.startswith("tv_") for k in user_keys):
+        return  # nothing the draw could override: no draw
     drawn = randomizer(np.random.default_rng(0), config).get("opponents")
     if not drawn:
         return

@@ -23,7 +23,7 @@ VARIANTS: tuple[tuple[str, Mapping[str, Any]], ...] = (
     ("ev_input constant", {"ev_input": "constant"}),
     ("no side memory", {"side_memory": False}),
     ("no tightening", {"tighten": False}),
-    ("hard rows (paper)", {"soft_collision": False}),
+    ("soft rows", {"soft_collision": True}),
     ("M = 5", {"n_samples": 5}),
     ("M = 200", {"n_samples": 200}),
     ("pathwise sampler", {"sampler": "pathwise"}),

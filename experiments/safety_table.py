@@ -1,15 +1,17 @@
 """The README's soft-vs-hard safety table, from a benchmark run's records.
 
-    gp-overtake bench --agents gp_smpc,gp_smpc:hard,smpc_fixed,smpc_fixed:hard,mpc,mpc:hard \\
-        --episodes 20 --out outputs/bench_rows
+    gp-overtake bench --agents gp_smpc,gp_smpc:soft,smpc_fixed,smpc_fixed:soft,mpc,mpc:soft \\
+        --episodes 100 --out outputs/bench_rows
     python -m experiments.safety_table outputs/bench_rows [--readme README.md]
 
-Per family and agent entry (``[hard]``: collision rows without slack, ``soft_collision=False``),
+Per family and agent entry (``[soft]``: collision rows with an exact-penalty slack,
+``soft_collision=True``; without a variant the default, hard rows; ``[hard]`` names them),
 counted over the episodes of the run, from the true states: overtaken, collisions, near misses
 (true clearance < 0.25 m without a collision), planned violations (a solved QP needed more than
 0.05 m of collision-row slack), off-road, and the episodes with a QP failure (each such step
-was a counted fallback). Soft rows can only hide a violation as slack, which this table shows;
-hard rows cannot plan one, so theirs show up as QP failures instead.
+was a counted recovery or fallback). Soft rows can only hide a violation as slack, which this table
+shows; hard rows plan one only where the QP had no solution and the recovery made the plan of
+least violation (a QP failure, and a planned violation above 0.05 m).
 """
 
 from __future__ import annotations

@@ -101,7 +101,7 @@ class SMPCAgent(PlanRecovery, Agent):
                 reference=(spec.ev_d_ref, spec.ev_phi_ref, spec.ev_v_ref),
                 l_f=spec.l_f, l_r=spec.l_r, grip_rows=self.road.circuit and spec.ev_a_lat_max is not None,
             ),
-            opponents=spec.opponent_count, on_circuit=self.road.circuit,
+            opponents=spec.opponent_count,
         )  # fmt: skip
         chosen = opt.constraints.gap_choice
         self._uses_gap_choice = (spec.opponent_count > 1 or self.road.circuit) if chosen is None else chosen

@@ -8,9 +8,9 @@ inputs ``[a, delta]``, one collision slack per step). Cost (``results.tex``)::
 
 subject to the linearised, exactly discretised EV model (:mod:`agents.smpc.prediction_model`), input
 bounds, input-rate bounds, the road ``|d_k| <= d_max``, ``v_k >= 0`` and one collision half-plane per
-step ``q_y d_k + q_x s_k + q_t <= eps_k`` (a block per opponent). With hard rows (``soft_collision=False``,
-and by default against several opponents) the slack is fixed at 0 (the paper's hard constraint);
-otherwise it is an exact penalty (``rho_1`` larger than any multiplier the hard problem needs, so the
+step ``q_y d_k + q_x s_k + q_t <= eps_k`` (a block per opponent). With hard rows (the default,
+``soft_collision`` False or None) the slack is fixed at 0 (the paper's hard constraint); with soft
+rows it is an exact penalty (``rho_1`` larger than any multiplier the hard problem needs, so the
 soft QP returns the hard solution whenever that is feasible). ``first_accel_cap`` bounds ``a_0``;
 ``lateral_reference`` (``(N,)``, or None) replaces the reference offset ``d_ref`` of ``xi_1..xi_N``.
 
@@ -19,8 +19,9 @@ is fixed, with every entry that can ever be non-zero stored explicitly (an entry
 at one linearisation, e.g. ``-v sin(phi)`` at ``phi = 0``, must not vanish from the pattern,
 or ``update(Ax=...)`` would write into the wrong slots). Every solve is warm-started and its
 status checked: only ``solved`` returns an input; anything else is reported as a failure and
-the caller decides the fallback. On circuits a solve OSQP leaves unfinished is solved again exactly
-by DAQP (``QPTuning.exact_rescue``, :mod:`agents.smpc.exact_qp`; OSQP keeps its own warm start).
+the caller decides the fallback. On circuits, and with hard rows against one opponent, a solve OSQP
+leaves unfinished is solved again exactly by DAQP (``QPTuning.exact_rescue``,
+:mod:`agents.smpc.exact_qp`; OSQP keeps its own warm start).
 """
 
 from __future__ import annotations
@@ -53,16 +54,14 @@ class OvertakeQP:
         limits: VehicleLimits | None = None,
         weights: CostWeights | None = None,
         opponents: int = 1,
-        on_circuit: bool = False,
     ) -> None:
         if opponents < 1:
             raise ValueError(f"opponents must be >= 1, got {opponents}")
         self.opponents = opponents
         """Collision rows per step: one per opponent, all sharing that step's slack."""
         self.tuning = tuning or QPTuning()
-        self.soft_collision = self.tuning.soft_rows(opponents, on_circuit)
-        """The collision rows' mode as resolved (:meth:`QPTuning.soft_rows`: for ``None`` soft only
-        against one opponent on the straight road)."""
+        self.soft_collision = bool(self.tuning.soft_collision)
+        """The collision rows' mode as resolved (``soft_collision`` None, the default, is hard)."""
         self.limits = limits or VehicleLimits()
         self.weights = weights or CostWeights()
         n = self.tuning.horizon
@@ -405,7 +404,8 @@ class OvertakeQP:
         self._solver.update(q=q, Ax=a_values, l=lo, u=hi)
         tuning = self.tuning
         several_hard = self.opponents > 1 and not self.soft_collision and not min_violation and stages is None
-        max_iter, rescue = tuning.solve_limits(several_hard, stages is not None, iteration_cap)
+        rescue_by_default = stages is not None or (self.opponents == 1 and not self.soft_collision)
+        max_iter, rescue = tuning.solve_limits(several_hard, rescue_by_default, iteration_cap)
         if max_iter != self._max_iter:
             self._solver.update_settings(max_iter=max_iter)
             self._max_iter = max_iter

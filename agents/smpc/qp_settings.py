@@ -22,12 +22,17 @@ class QPTuning:
     horizon: int = 10
     """Prediction horizon ``N``."""
     soft_collision: bool | None = None
-    """Collision rows with an exact-penalty slack; False: the paper's hard rows; None (default):
-    soft against one opponent on the straight road, hard against several (measured on the three
-    traffic families, 60 episodes, 0.6.0: with soft rows GP-SMPC planned violations in 54 and
-    collided in 28, with hard rows and the recovery of :mod:`agents.smpc.recovery` in 25 and 2;
-    README, traffic) and on a circuit (:meth:`soft_rows`; 0.9.0: GP-SMPC on three
-    benchmark seeds x 180 episodes 10 collisions and 0 off-road against soft rows' 15 and 1)."""
+    """Collision rows with an exact-penalty slack (True); False or None (default): the paper's
+    hard rows, with the recovery of :mod:`agents.smpc.recovery` for a step that has no solution.
+    Hard everywhere since 0.13.0; until then None meant soft against one opponent on the straight
+    road. Measured for the switch (one opponent, the straight road, seven families x 100 episodes,
+    0.12.7): planned violations of GP-SMPC soft / hard 86 / 5 of 700 on benchmark seed 0 and 89 / 6
+    on the held-out seed 8, 0 collisions and every episode overtaken in both modes, time to
+    overtake 6.8 / 7.2 s (median, seed 8); ``smpc_fixed`` 81 / 4 and ``mpc`` 186 / 19 on seed 8.
+    Against several opponents hard since 0.6.0 (three traffic families, 60 episodes: with soft
+    rows GP-SMPC planned violations in 54 and collided in 28, with hard rows and the recovery in
+    25 and 2; README, traffic), on a circuit since 0.9.0 (three benchmark seeds x 180 episodes: 10
+    collisions and 0 off-road against soft rows' 15 and 1)."""
     recover: bool = True
     """A QP without solution under hard rows (or against several opponents) is first recovered
     (:meth:`~agents.smpc.recovery.PlanRecovery._recover`: fall in behind an opponent, else the plan
@@ -66,8 +71,12 @@ class QPTuning:
     exact_rescue: bool | None = None
     """Hand a solve OSQP leaves unfinished after ``rescue_after`` iterations (its cap reached, or
     "solved inaccurate") to DAQP's exact active-set method (:mod:`agents.smpc.exact_qp`); a
-    certificate of infeasibility from OSQP stands. None (default): on circuits only; the straight
-    road keeps the paper's OSQP alone, bit for bit. Measured on 15 ``circuit`` episodes (seeds
+    certificate of infeasibility from OSQP stands. None (default): on circuits, and with hard rows
+    against one opponent on the straight road (since 0.13.0; not with soft rows, which keep the
+    paper's OSQP alone, bit for bit). Straight road, one opponent, hard rows (0.13.0, the target
+    of ``scripts/bench_agent.py``, 20 paper episodes with a full GP): at step 20 of every episode
+    the plan's solve ran to 10 000 iterations (26 ms) and then the recovery's least-violation
+    solves took up to 3400 more: step p99 37 ms; with the rescue 9.6 ms. Measured on 15 ``circuit`` episodes (seeds
     500–514, GP-SMPC): 26 of 713 solves ran to 10 000 iterations (70–80 ms each) and 11 of them
     still failed; DAQP solves each in under 80 active-set iterations (~1 ms). With the rescue
     after 400 iterations every solve of those episodes was solved and the step's p99 fell from 83
@@ -99,19 +108,13 @@ class QPTuning:
         """The margin [m] the plan keeps from the road's edge: ``circuit_road_margin`` on a circuit."""
         return self.circuit_road_margin if on_circuit else self.road_margin
 
-    def soft_rows(self, opponents: int, on_circuit: bool) -> bool:
-        """Are the collision rows soft? ``soft_collision``, or for ``None`` soft only against one
-        opponent on the straight road (the paper's benchmark)."""
-        if self.soft_collision is not None:
-            return self.soft_collision
-        return opponents == 1 and not on_circuit
-
-    def solve_limits(self, several_hard: bool, on_circuit: bool, cap: int | None) -> tuple[int, bool]:
+    def solve_limits(self, several_hard: bool, rescue_by_default: bool, cap: int | None) -> tuple[int, bool]:
         """``(OSQP's iteration cap, whether the exact rescue applies)`` for one solve: hard rows
-        against several opponents on the straight road (``several_hard``), on a circuit or not,
-        and the caller's own ``cap`` (``retry_max_iter`` after a recovery) if any."""
+        against several opponents on the straight road (``several_hard``), whether ``exact_rescue``
+        None means a rescue here (on a circuit; hard rows against one opponent), and the caller's
+        own ``cap`` (``retry_max_iter`` after a recovery) if any."""
         max_iter = min(self.max_iter, self.several_hard_max_iter) if several_hard else self.max_iter
-        rescue = self.exact_rescue if self.exact_rescue is not None else on_circuit
+        rescue = self.exact_rescue if self.exact_rescue is not None else rescue_by_default
         if rescue:
             max_iter = min(max_iter, self.rescue_after)
         if cap is not None:

@@ -11,17 +11,17 @@ summary table is printed at the end.
     gp-overtake bench --out outputs/bench                  # make bench: all agents, 100 episodes
     gp-overtake bench --agents rule,idle,mpc --families blocking,passive --episodes 20
     gp-overtake bench --agents gp_smpc,smpc_fixed --agent-options '{"gp_smpc": {"beta": 0.99}}'
-    gp-overtake bench --agents gp_smpc,gp_smpc:hard,mpc,mpc:hard   # soft vs hard collision rows
+    gp-overtake bench --agents gp_smpc,gp_smpc:soft,mpc,mpc:soft   # hard (default) vs soft collision rows
     gp-overtake bench --out outputs/bench --resume         # continue an interrupted run
     gp-overtake bench --out outputs/bench --compare outputs/bench_again   # same results?
 
 ``--agents`` defaults to every registered agent that can be built here; one that cannot (e.g.
 an RL agent without its trained model) is skipped with a note. An agent named explicitly that
 cannot be built is an error. An entry ``NAME:VARIANT`` runs the agent in a variant
-(:mod:`experiments.benchmark.entries`): ``gp_smpc:hard`` is ``gp_smpc`` with hard collision rows
-(``soft_collision=False``, the paper's rule), labelled ``gp_smpc[hard]``; ``:soft`` names the
-default. ``--agent-options`` keys are agent names (all their entries) or entries
-(``"gp_smpc:hard"``, that one). Every row of the summary says which collision rows it used.
+(:mod:`experiments.benchmark.entries`): ``gp_smpc:soft`` is ``gp_smpc`` with soft collision rows
+(``soft_collision=True``, an exact-penalty slack), labelled ``gp_smpc[soft]``; ``:hard`` names the
+default (the paper's hard rows). ``--agent-options`` keys are agent names (all their entries) or
+entries (``"gp_smpc:soft"``, that one). Every row of the summary says which collision rows it used.
 
 Faults: an episode running over ``--episode-timeout`` seconds (default 300) has its worker
 killed and becomes an ``error`` record; a worker that dies has its episode retried once; errors
@@ -102,7 +102,7 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
         "--agents",
         type=csv_list,
         default=None,
-        help="comma-separated agents, NAME or NAME:VARIANT (hard, soft: collision rows), e.g. gp_smpc,gp_smpc:hard "
+        help="comma-separated agents, NAME or NAME:VARIANT (hard, soft: collision rows), e.g. gp_smpc,gp_smpc:soft "
         "(default: all buildable)",
     )
     p.add_argument(

@@ -1,14 +1,14 @@
-"""Agent entries of a benchmark: a registered agent, optionally in a named variant (``gp_smpc:hard``).
+"""Agent entries of a benchmark: a registered agent, optionally in a named variant (``gp_smpc:soft``).
 
-``--agents gp_smpc,gp_smpc:hard,mpc:hard`` runs ``gp_smpc`` as configured (soft collision rows,
-the default) next to ``gp_smpc`` with hard rows (``soft_collision=False``, the paper's rule:
-infeasible QP -> shifted previous plan -> safe fallback), and ``mpc`` with hard rows. A variant
-is a fixed set of options (:data:`VARIANTS`); its entry's records are labelled
-``name[variant]`` (``gp_smpc[hard]``), and a row of the report says which collision rows it used
-(the record's ``collision_rows``).
+``--agents gp_smpc,gp_smpc:soft,mpc:soft`` runs ``gp_smpc`` as configured (hard collision rows,
+the default and the paper's rule, with the recovery of :mod:`agents.smpc.recovery` for a step
+without solution) next to ``gp_smpc`` with soft rows (``soft_collision=True``: an exact-penalty
+slack), and ``mpc`` with soft rows. A variant is a fixed set of options (:data:`VARIANTS`); its
+entry's records are labelled ``name[variant]`` (``gp_smpc[soft]``), and a row of the report says
+which collision rows it used (the record's ``collision_rows``).
 
-* ``hard`` — ``soft_collision=False``; ``soft`` — ``soft_collision=True`` (the default against one
-  opponent, named; against several the default is hard).
+* ``hard`` — ``soft_collision=False`` (the default since 0.13.0, named); ``soft`` —
+  ``soft_collision=True`` (until 0.13.0 the default against one opponent on the straight road).
 
 Both only for agents with a ``soft_collision`` option (the MPC agents ``gp_smpc``,
 ``smpc_fixed``, ``mpc``). Options from ``--agent-options`` keyed by the agent's name apply to all

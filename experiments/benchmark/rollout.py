@@ -285,8 +285,8 @@ def _gp_size(diag: Diagnostics | Mapping[str, Any] | None) -> int | None:
 
 
 def _collision_rows(agent: Agent) -> str | None:
-    """``soft`` / ``hard``: the agent's collision rows as its QP resolved them (``soft_collision``,
-    whose default depends on the opponents), else its flat option; None if it has none."""
+    """``soft`` / ``hard``: the agent's collision rows as its QP resolved them (``soft_collision``;
+    None, the default, is hard), else its flat option; None if it has none."""
     from agents.base import flat_options
 
     resolved = getattr(getattr(agent, "qp", None), "soft_collision", None)

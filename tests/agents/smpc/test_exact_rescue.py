@@ -72,12 +72,18 @@ def test_an_infeasible_problem_is_certified_not_solved(circuit_problem):
     assert qp.rescue_count == 1
 
 
-def test_the_straight_road_keeps_osqp_alone():
-    qp = OvertakeQP(QPTuning(max_iter=1))
+def test_one_opponent_on_the_straight_road_is_rescued_with_hard_rows_only():
+    """Hard rows (the default): an unfinished solve goes to DAQP; soft rows keep OSQP alone (the
+    paper's solver, bit for bit as before 0.13.0)."""
     xi0 = np.array([0.0, 1.5, 0.0, 50.0])
-    qp.reset(xi0)
-    result = qp.solve(xi0, np.zeros(2), np.zeros((N, 3)))
-    assert not result.solved and qp.rescue_count == 0
+    for soft in (None, True):
+        qp = OvertakeQP(QPTuning(max_iter=1, soft_collision=soft))
+        qp.reset(xi0)
+        result = qp.solve(xi0, np.zeros(2), np.zeros((N, 3)))
+        hard = not soft
+        assert result.solved == hard and qp.rescue_count == int(hard), f"soft_collision={soft}"
+        if hard:
+            assert result.status.startswith("solved (daqp, after ")
 
 
 def test_solve_exactly_matches_a_known_optimum():

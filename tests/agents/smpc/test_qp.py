@@ -118,7 +118,7 @@ def test_update_keeps_the_pattern_when_entries_pass_through_zero():
     The solver must see the new values (a dropped pattern entry would silently keep a stale
     matrix): the solution after re-linearising must match a freshly set-up solver.
     """
-    st = QPTuning()
+    st = QPTuning(soft_collision=True)  # the rows below need their slack
     qp = OvertakeQP(st)
     qp.reset(np.array([0.0, 0.0, 0.0, 60.0]))
     rows = np.tile([-0.1, 0.995, -30.0], (N, 1))

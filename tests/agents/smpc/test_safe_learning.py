@@ -50,9 +50,10 @@ def _run(agent_name: str, case: dict, **options):
 
 
 def _assert_counted(episode) -> None:
+    """Every failed solve is counted once, by what replaced its plan (the recovery or the chain)."""
     counters = episode.diagnostics[-1].counters
-    assert counters["qp_failures"] == sum(not d.solved for d in episode.diagnostics)
-    assert counters["fallback_shifted"] + counters["fallback_safe"] == counters["qp_failures"]
+    assert counters["qp_failures"] == sum(d.fallback != "none" for d in episode.diagnostics)
+    assert sum(v for k, v in counters.items() if k.startswith("fallback_")) == counters["qp_failures"]
 
 
 @pytest.mark.parametrize("name", list(CASES))
@@ -73,7 +74,7 @@ def test_the_baselines_overtake_the_reproduced_weaver_on_the_road(agent_name):
 def test_a_plan_that_leaves_the_road_in_reality_is_re_solved_inside_it():
     """The first plan of the reproduced case: to the QP's bound in the linearised model, past the
     road in the EV's own one; re-solved with the bound tightened by the excess."""
-    env, episode = _run("mpc", REPRODUCED)
+    env, episode = _run("mpc", REPRODUCED, soft_collision=True)  # hard rows: no solution at step 0
     first = episode.diagnostics[0]
     assert first.solved and first.road_check == "solved"
     spec = ControllerSpec.from_config(env.unwrapped.config)
@@ -184,7 +185,7 @@ def test_the_hold_lane_input_brakes_and_steers_back_from_the_edge():
 def test_per_step_road_bounds_tighten_the_qp():
     from agents.smpc.qp import OvertakeQP, QPTuning
 
-    qp = OvertakeQP(QPTuning())
+    qp = OvertakeQP(QPTuning(soft_collision=True))
     xi0 = np.array([0.0, 3.0, 0.0, 60.0])
     qp.reset(xi0)
     push_left = np.tile([-1.0, 0.0, 4.8], (N, 1))  # d_k >= 4.8 (soft): towards the left edge

@@ -72,10 +72,11 @@ def test_mpc_agents_race_a_train(name):
     assert len({id(m.predictor) for m in agent.opponent_models}) == 3  # one predictor (GP) each
 
 
-def test_collision_rows_are_soft_against_one_opponent_and_hard_against_several():
+def test_collision_rows_are_hard_by_default_and_soft_on_request():
     one = gym.make("Overtake-v0", scenario="blocking")
     train = gym.make("Overtake-v0", scenario="train")  # the preset draws its 3 opponents at reset
-    assert agents.make("gp_smpc", one).qp.soft_collision is True
+    assert agents.make("gp_smpc", one).qp.soft_collision is False
+    assert agents.make("gp_smpc", one, soft_collision=True).qp.soft_collision is True
     assert agents.make("gp_smpc", train).qp.soft_collision is False
     assert agents.make("gp_smpc", train, soft_collision=True).qp.soft_collision is True
     assert agents.make("mpc", one, soft_collision=False).qp.soft_collision is False

@@ -26,9 +26,11 @@ def test_hard_entry_parses_and_builds_an_agent_with_hard_rows():
     assert dict(entry.options) == {"soft_collision": False}
     env = get_family("paper").make_env()
     hard = agents.make(entry.name, env, **entry.options)
-    soft = agents.make("gp_smpc", env)
-    assert hard.options.qp.soft_collision is False and soft.options.qp.soft_collision is None
-    assert hard.qp.soft_collision is False and soft.qp.soft_collision is True  # one opponent: soft
+    default = agents.make("gp_smpc", env)
+    soft = agents.make("gp_smpc", env, **parse_entry("gp_smpc:soft").options)
+    assert hard.options.qp.soft_collision is False and default.options.qp.soft_collision is None
+    assert hard.qp.soft_collision is False and default.qp.soft_collision is False  # hard by default
+    assert soft.qp.soft_collision is True
     assert dict(parse_entry("mpc:soft", {"beta": 0.9}).options) == {"beta": 0.9, "soft_collision": True}
     plain = parse_entry("rule")
     assert plain == AgentEntry("rule") and plain.label == "rule"
@@ -77,19 +79,23 @@ def test_labels_and_tasks_of_entries():
 
 
 def test_soft_and_hard_rows_side_by_side_in_records_and_report():
-    records = run_benchmark(["mpc", "mpc:hard"], ["paper"], episodes=1, workers=0, progress=False)
+    records = run_benchmark(["mpc:soft", "mpc"], ["paper"], episodes=1, workers=0, progress=False)
     by_label = {r.agent: r for r in records}
-    assert by_label["mpc"].collision_rows == "soft" and by_label["mpc[hard]"].collision_rows == "hard"
-    assert by_label["mpc[hard]"].agent_options == {"soft_collision": False}
+    assert by_label["mpc[soft]"].collision_rows == "soft" and by_label["mpc"].collision_rows == "hard"
+    assert (
+        by_label["mpc[soft]"].agent_options == {"soft_collision": True}
+        and by_label["mpc"].agent_options == {}
+    )
     # Hard rows: a plan has slack only where the QP had no solution and the recovery planned the
     # least violation; that is a counted QP failure and, above 5 cm, a planned violation.
-    hard = by_label["mpc[hard]"]
+    hard = by_label["mpc"]
     assert hard.max_slack < 1e-9 or hard.qp_failures > 0
     assert hard.planned_violation == (hard.max_slack > 0.05)
     text = summary_markdown(summarize(records))
-    row = next(line for line in text.splitlines() if line.startswith("| mpc[hard] |"))
+    row = next(line for line in text.splitlines() if line.startswith("| mpc |"))
     assert "| hard |" in row and "QP fail /step (eps.)" in text
-    assert f"({by_label['mpc[hard]'].qp_failures > 0:d}/1)" in row.split("| hard |")[1]
+    assert f"({hard.qp_failures > 0:d}/1)" in row.split("| hard |")[1]
+    assert "| soft |" in next(line for line in text.splitlines() if line.startswith("| mpc[soft] |"))
 
 
 def test_the_bench_command_takes_entries(tmp_path, capsys, monkeypatch):

@@ -237,7 +237,8 @@ def test_a_planned_violation_is_recorded_even_without_a_collision():
     from experiments.benchmark.rollout import PLANNED_VIOLATION_SLACK, record_episode
 
     records = [
-        record_episode("gp_smpc", {}, "multi_blocker", seed) for seed in episode_seeds(0, "multi_blocker", 12)
+        record_episode("gp_smpc", {"soft_collision": True}, "multi_blocker", seed)
+        for seed in episode_seeds(0, "multi_blocker", 12)
     ]
     assert all(r.outcome != "error" for r in records)
     for r in records:

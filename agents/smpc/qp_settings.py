@@ -25,10 +25,11 @@ class QPTuning:
     """Collision rows with an exact-penalty slack (True); False or None (default): the paper's
     hard rows, with the recovery of :mod:`agents.smpc.recovery` for a step that has no solution.
     Hard everywhere since 0.13.0; until then None meant soft against one opponent on the straight
-    road. Measured for the switch (one opponent, the straight road, seven families x 100 episodes,
-    0.12.7): planned violations of GP-SMPC soft / hard 86 / 5 of 700 on benchmark seed 0 and 89 / 6
-    on the held-out seed 8, 0 collisions and every episode overtaken in both modes, time to
-    overtake 6.8 / 7.2 s (median, seed 8); ``smpc_fixed`` 81 / 4 and ``mpc`` 186 / 19 on seed 8.
+    road. Measured for the switch (one opponent, the straight road, seven families x 100 episodes;
+    hard rows with the exact rescue below): planned violations of GP-SMPC soft / hard 86 / 3 of 700
+    on benchmark seed 0 and 89 / 4 on the held-out seed 8, 0 collisions and every episode overtaken
+    in both modes; time to overtake 6.8 / 7.2 s (median, seed 8, before the rescue); seed 8,
+    ``smpc_fixed`` 81 / 3 and ``mpc`` 186 / 18.
     Against several opponents hard since 0.6.0 (three traffic families, 60 episodes: with soft
     rows GP-SMPC planned violations in 54 and collided in 28, with hard rows and the recovery in
     25 and 2; README, traffic), on a circuit since 0.9.0 (three benchmark seeds x 180 episodes: 10

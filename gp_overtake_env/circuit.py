@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gp_overtake_env.dynamics import wrap_angle
-from gp_overtake_env.frenet import grip_speed_profile, periodic_lerp
+from gp_overtake_env.frenet import ev_advance_frenet, ev_advance_tabulated, grip_speed_profile, periodic_lerp
 from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap
 
 if TYPE_CHECKING:  # the track data are loaded only for a circuit
@@ -72,6 +72,8 @@ class CircuitRoad:
     tv_speed_table: list[float]
     tv_half_width_table: list[float]
     corner_table: list[float]
+    kappa_table: tuple[list[float], float, float] | None = field(default=None, repr=False)
+    """``track.kappa_table()``: the curvature look-up :meth:`ev_advance` writes out."""
 
     @classmethod
     def build(
@@ -97,6 +99,26 @@ class CircuitRoad:
     def kappa(self, s: float) -> float:
         """``κ(s)`` [1/m], positive turning left."""
         return self.track.kappa_at(s)
+
+    def ev_advance(
+        self,
+        s: float,
+        d: float,
+        phi: float,
+        v: float,
+        a: float,
+        delta: float,
+        dt: float,
+        substeps: int,
+        l_f: float,
+        l_r: float,
+    ) -> tuple[float, float, float, float]:
+        """The EV's ``(s, d, phi, v)`` after ``dt``: :func:`~gp_overtake_env.frenet.ev_advance_frenet`
+        with ``kappa = self.kappa``, through the faster, bit-identical ``ev_advance_tabulated``."""
+        table = self.kappa_table
+        if table is None:
+            return ev_advance_frenet(s, d, phi, v, a, delta, dt, substeps, l_f, l_r, self.track.kappa_at)
+        return ev_advance_tabulated(s, d, phi, v, a, delta, dt, substeps, l_f, l_r, table)
 
     def ev_limits(self, s: float) -> tuple[float, float]:
         """``(d_lo, d_hi)``: the offsets a vehicle centre may take at ``s`` and stay on the road."""
@@ -176,6 +198,7 @@ def _build(
         tv_speed_table=speed.tolist(),
         tv_half_width_table=np.maximum(half_window, 0.0).tolist(),
         corner_table=corner.tolist(),
+        kappa_table=track.kappa_table(),
     )
 
 

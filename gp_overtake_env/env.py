@@ -15,7 +15,7 @@ from gymnasium.error import ResetNeeded
 from gp_overtake_env.circuit import CircuitRoad, circuit_road
 from gp_overtake_env.config import ConfigError, OvertakeConfig, RewardWeights
 from gp_overtake_env.dynamics import ev_advance, tv_advance, wrap_angle
-from gp_overtake_env.frenet import ev_advance_frenet, steering_limit_for_grip
+from gp_overtake_env.frenet import steering_limit_for_grip
 from gp_overtake_env.overlay import Overlay
 from gp_overtake_env.rewards import mean_x, reward_terms
 from gp_overtake_env.scenarios import Scenario, check_not_drawn, get_scenario
@@ -330,9 +330,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         if road is None:
             s, d, phi, v = ev_advance(*ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
         else:
-            s, d, phi, v = ev_advance_frenet(
-                *ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r, road.track.kappa_at
-            )
+            s, d, phi, v = road.ev_advance(*ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
         ev = self._ev = (s, d, wrap_angle(phi), v)
         tvs = self._tvs = tuple(
             tv_advance(*tv, ux, uy, cfg.dt) for tv, (ux, uy) in zip(tvs_before, tv_inputs, strict=True)

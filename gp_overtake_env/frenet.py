@@ -28,6 +28,8 @@ straight-road one of :mod:`~gp_overtake_env.dynamics`.
   delegates to ``ev_advance``; a ``kappa`` that returns 0.0 gives the same bits too (the
   curvature terms enter as ``x / 1.0`` and ``x - 0.0 * y``, exact in IEEE arithmetic, and the
   operations are ordered as in ``ev_advance``).
+* :func:`ev_advance_tabulated` is the same on a track's curvature table, the look-up of
+  :meth:`Track.kappa_at <gp_overtake_env.tracks.track.Track.kappa_at>` written out (bit for bit).
 * :func:`ev_derivative_frenet` is the continuous right-hand side, :func:`ev_jacobians_frenet`
   its Jacobians (for an MPC's linearisation; they need ``dkappa/ds`` for ``ds'/ds``).
 * :func:`steering_limit_for_grip` is the grip limit of SPEC §9: the largest ``|delta|`` with
@@ -148,6 +150,100 @@ def ev_advance_frenet(
             v = v_end
         if stops:
             v = 0.0  # braking at standstill does not reverse the car: nothing moves any more
+            break
+    return s, d, phi, max(v, 0.0)
+
+
+def ev_advance_tabulated(
+    s: float,
+    d: float,
+    phi: float,
+    v: float,
+    a: float,
+    delta: float,
+    dt: float,
+    substeps: int,
+    l_f: float,
+    l_r: float,
+    kappa_table: tuple[Sequence[float], float, float],
+) -> tuple[float, float, float, float]:
+    """:func:`ev_advance_frenet` with ``kappa = track.kappa_at`` (``kappa_table`` is
+    ``track.kappa_table()``), bit for bit: the look-up is written out at each RK4 stage.
+
+    The env's hot path on a circuit (four look-ups per substep: as calls they cost a quarter of a
+    step). The stage arithmetic is ``ev_advance_frenet``'s, and each look-up is
+    :meth:`~gp_overtake_env.tracks.track.Track.kappa_at`'s, operation for operation; keep the three
+    in step (``tests/env/test_frenet.py`` compares them).
+    """
+    nodes, inv_ds, length = kappa_table
+    floor, cos, sin = math.floor, math.cos, math.sin
+    eps = MIN_FRENET_DENOMINATOR
+    alpha = math.atan(l_r / (l_r + l_f) * math.tan(delta))
+    yaw = sin(alpha) / l_r
+    h = dt / substeps
+    for _ in range(substeps):
+        tau, stops = h, False
+        if a < 0.0 and v + a * h <= 0.0:
+            tau, stops = -v / a, True
+        if tau > 0.0:
+            half = 0.5 * tau
+            v_mid, v_end = v + 0.5 * a * tau, v + a * tau
+            p_mid = v_mid * yaw
+            h1 = phi + alpha
+            c1, n1 = cos(h1), sin(h1)
+            # kappa(s): u the position in node spacings, i its node, k0 the node's value.
+            u = (s % length) * inv_ds
+            i = floor(u)
+            k0 = nodes[i]
+            k = k0 + (u - i) * (nodes[i + 1] - k0)
+            den = 1.0 - k * d
+            if den < eps:
+                den = eps
+            q1 = v * c1 / den
+            p1 = v * yaw - k * q1
+            e1 = v * n1
+            h2 = h1 + half * p1
+            c2, n2 = cos(h2), sin(h2)
+            u = ((s + half * q1) % length) * inv_ds  # kappa(s + half * q1)
+            i = floor(u)
+            k0 = nodes[i]
+            k = k0 + (u - i) * (nodes[i + 1] - k0)
+            den = 1.0 - k * (d + half * e1)
+            if den < eps:
+                den = eps
+            r2 = c2 / den
+            q2 = v_mid * r2
+            p2 = p_mid - k * q2
+            h3 = h1 + half * p2
+            c3, n3 = cos(h3), sin(h3)
+            u = ((s + half * q2) % length) * inv_ds  # kappa(s + half * q2)
+            i = floor(u)
+            k0 = nodes[i]
+            k = k0 + (u - i) * (nodes[i + 1] - k0)
+            den = 1.0 - k * (d + half * (v_mid * n2))
+            if den < eps:
+                den = eps
+            r3 = c3 / den
+            q3 = v_mid * r3
+            p3 = p_mid - k * q3
+            h4 = h1 + tau * p3
+            c4, n4 = cos(h4), sin(h4)
+            u = ((s + tau * q3) % length) * inv_ds  # kappa(s + tau * q3)
+            i = floor(u)
+            k0 = nodes[i]
+            k = k0 + (u - i) * (nodes[i + 1] - k0)
+            den = 1.0 - k * (d + tau * (v_mid * n3))
+            if den < eps:
+                den = eps
+            q4 = v_end * c4 / den
+            p4 = v_end * yaw - k * q4
+            w = tau / 6.0
+            s += w * (q1 + 2.0 * v_mid * (r2 + r3) + q4)
+            d += w * (e1 + 2.0 * v_mid * (n2 + n3) + v_end * n4)
+            phi += w * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
+            v = v_end
+        if stops:
+            v = 0.0
             break
     return s, d, phi, max(v, 0.0)
 

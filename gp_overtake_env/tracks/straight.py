@@ -74,6 +74,9 @@ class StraightTrack(Track):
     def kappa_at(self, s: float) -> float:
         return 0.0
 
+    def kappa_table(self) -> None:
+        return None  # kappa_at is the closed form 0.0, no look-up
+
     def widths_at(self, s: float) -> tuple[float, float]:
         return self._w_left, self._w_right
 

@@ -170,6 +170,13 @@ class Track:
         a = k[i]
         return a + (u - i) * (k[i + 1] - a)
 
+    def kappa_table(self) -> tuple[list[float], float, float] | None:
+        """What :meth:`kappa_at` interpolates: ``(nodes, 1 / ds, length)``, the node curvatures
+        extended periodically by two nodes (a plain list), so that a hot loop can write the look-up
+        out with the same arithmetic (:func:`gp_overtake_env.frenet.ev_advance_tabulated`).
+        ``None`` where :meth:`kappa_at` is no such look-up (the straight road's closed form)."""
+        return self._k_list, self._inv_ds, self.length
+
     def widths_at(self, s: float) -> tuple[float, float]:
         """Fast scalar ``(w_left(s), w_right(s))``: pure Python, equal to the vectorised ones."""
         u = (s % self.length) * self._inv_ds

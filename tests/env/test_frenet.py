@@ -10,6 +10,7 @@ from gp_overtake_env.dynamics import ev_advance, ev_derivative, ev_jacobians, sl
 from gp_overtake_env.frenet import (
     MIN_FRENET_DENOMINATOR,
     ev_advance_frenet,
+    ev_advance_tabulated,
     ev_derivative_frenet,
     ev_jacobians_frenet,
     grip_speed_profile,
@@ -37,6 +38,30 @@ def test_straight_track_reproduces_ev_advance_bit_for_bit(kappa):
         state, u, dt, substeps, l_f, l_r = _random_case(rng)
         expected = ev_advance(*state, *u, dt, substeps, l_f, l_r)
         assert ev_advance_frenet(*state, *u, dt, substeps, l_f, l_r, kappa) == expected
+
+
+@pytest.mark.parametrize("name", ["Monza", "procedural:3"])
+def test_tabulated_curvature_reproduces_kappa_at_bit_for_bit(name):
+    """ev_advance_tabulated writes Track.kappa_at out: the same bits as calling it, on any s
+    (negative, far laps ahead, at the lap's end) and through standstills."""
+    from gp_overtake_env.tracks import load
+
+    track = load(name)
+    table = track.kappa_table()
+    assert table is not None
+    rng = np.random.default_rng(11)
+    for n in range(3000):
+        state, u, dt, substeps, l_f, l_r = _random_case(rng)
+        s = state[0] + rng.choice([0.0, track.length, -track.length, 7.0 * track.length])
+        state = (track.length * (n % 3) if n % 50 == 0 else s, *state[1:])
+        expected = ev_advance_frenet(*state, *u, dt, substeps, l_f, l_r, track.kappa_at)
+        assert ev_advance_tabulated(*state, *u, dt, substeps, l_f, l_r, table) == expected
+
+
+def test_the_straight_track_has_no_curvature_table():
+    from gp_overtake_env.tracks import load
+
+    assert load("straight").kappa_table() is None
 
 
 def test_zero_curvature_derivative_and_jacobians_are_the_straight_ones_exactly():

@@ -100,6 +100,9 @@ class LateralGovernor:
             (k[1][2], k[1][3], -uy_hi, -uy_lo, config.dt, e_max),  # moving right (mirrored)
         )
         self.e_max = e_max
+        # The two tables of `tables`, fetched on first use: the lru cache's key, six floats,
+        # costs more to hash on every look-up than the look-up itself.
+        self._overshoot: list[tuple[list[list[float]], list[list[float]]] | None] = [None, None]
 
     def __call__(self, target: float, safe: float, tv_state: tuple[float, ...], ratchet: int) -> float:
         """``target`` if holding it keeps the TV on the road, else the furthest safe value towards it.
@@ -132,11 +135,17 @@ class LateralGovernor:
         lead, speed = (ref - y) * way, vy * way
         if abs(speed) >= _TABLE_VMAX or lead >= self.e_max:
             return None
-        past, back = _overshoot_table(*self.tables[0 if way > 0.0 else 1])
+        side = 0 if way > 0.0 else 1
+        tables = self._overshoot[side]
+        if tables is None:
+            tables = self._overshoot[side] = _overshoot_table(*self.tables[side])
+        past, back = tables
         # The worst of the four corners of the table cell around (lead, speed).
         i, j = int(lead / _TABLE_DE), int((speed + _TABLE_VMAX) / _TABLE_DV)
-        over = max(past[i][j], past[i][j + 1], past[i + 1][j], past[i + 1][j + 1])
-        under = max(back[i][j], back[i][j + 1], back[i + 1][j], back[i + 1][j + 1])
+        row, below = past[i], past[i + 1]
+        over = max(row[j], row[j + 1], below[j], below[j + 1])
+        row, below = back[i], back[i + 1]
+        under = max(row[j], row[j + 1], below[j], below[j + 1])
         return (
             ref * way + over + _TABLE_MARGIN <= self.limit and y * way - under - _TABLE_MARGIN >= -self.limit
         )

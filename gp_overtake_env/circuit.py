@@ -135,10 +135,20 @@ class CircuitRoad:
         i, _ = self._index(x)
         return self.tv_half_width_table[i % len(self.tv_half_width_table)]
 
+    def tv_limits(self, x: float) -> tuple[float, float]:
+        """``(tv_speed(x), tv_half_width(x))``, bit for bit, sharing the look-up's index (the TV's
+        behaviour asks for both every step)."""
+        u = (x % self.length) / self.ds  # as _index and periodic_lerp compute it
+        i = int(u)
+        speeds, half_widths = self.tv_speed_table, self.tv_half_width_table
+        n = len(speeds)
+        low = speeds[i % n]
+        return low + (u - i) * (speeds[(i + 1) % n] - low), half_widths[i % len(half_widths)]
+
     def corner_ahead(self, x: float) -> float:
         """Signed ``κ`` of the sharpest corner within the look-ahead (0 if none is sharp enough)."""
-        i, _ = self._index(x)
-        return self.corner_table[i % len(self.corner_table)]
+        corners = self.corner_table
+        return corners[int((x % self.length) / self.ds) % len(corners)]  # _index(x)'s i, written out
 
     def ev_pose_world(self, s: float, d: float, phi: float) -> tuple[float, float, float]:
         """World ``(X, Y, ψ)`` of an EV pose."""

@@ -190,6 +190,10 @@ class TVBehavior:
         self.y_limit = config.tv_y_limit
         self.d_max = config.d_max
         self.governed = LateralGovernor(config, self.vx_ref)
+        # Read every step: looked up once (the config is frozen; d_max and tv_y_limit are properties).
+        self._road_margin = config.tv_road_margin
+        self._gain, self._dt = config.tv_gain, config.dt
+        self._u_min, self._u_max = config.tv_u_min, config.tv_u_max
         self.line = 0.0
         self.y_ref = 0.0
         self.step_count = 0
@@ -218,26 +222,27 @@ class TVBehavior:
             return
         # The speed loop lags a braking ramp by ~a_brake / |K_vx| (11 m/s); control() adds a
         # feed-forward of the profile along the next step, so the reference is the profile here.
-        self.vx_ref = min(self.top_speed, road.tv_speed(x))
-        self.d_max = road.tv_half_width(x)
-        self.y_limit = max(self.d_max - self.config.tv_road_margin, 0.0)
-        self.governed.vx_ref, self.governed.limit = self.vx_ref, self.d_max
+        speed, half_width = road.tv_limits(x)
+        self.vx_ref = vx_ref = min(self.top_speed, speed)
+        self.d_max = half_width
+        self.y_limit = max(half_width - self._road_margin, 0.0)
+        self.governed.vx_ref, self.governed.limit = vx_ref, half_width
 
     def control(self, ev_state: tuple[float, ...], tv_state: tuple[float, ...]) -> tuple[float, float]:
         """The TV input ``[ux, uy]`` for this step (also advances the behaviour's memory)."""
         self.follow_road(tv_state[0], tv_state[1])
-        self.y_ref = self.lateral_reference(ev_state, tv_state)
+        self.y_ref = y_ref = self.lateral_reference(ev_state, tv_state)
         self.step_count += 1
-        cfg = self.config
-        ref = (tv_state[0], self.vx_ref, self.y_ref, 0.0)
-        ux, uy = tv_feedback(tv_state, ref, cfg.tv_gain, cfg.tv_u_min, cfg.tv_u_max)
+        x, vx = tv_state[0], tv_state[1]
+        u_min, u_max = self._u_min, self._u_max
+        ux, uy = tv_feedback(tv_state, (x, self.vx_ref, y_ref, 0.0), self._gain, u_min, u_max)
         road = self.road
         if road is not None:
             # Feed-forward of the profile over the coming step: with the P loop alone the TV
             # lags a 6 m/s² braking ramp by 6 / 0.55 = 11 m/s and corners far above its grip.
-            x, vx = tv_state[0], tv_state[1]
-            ahead = min(self.top_speed, road.tv_speed(x + vx * cfg.dt))
-            ux = min(max(ux + (ahead - self.vx_ref) / cfg.dt, cfg.tv_u_min[0]), cfg.tv_u_max[0])
+            dt = self._dt
+            ahead = min(self.top_speed, road.tv_speed(x + vx * dt))
+            ux = min(max(ux + (ahead - self.vx_ref) / dt, u_min[0]), u_max[0])
         return ux, uy
 
 

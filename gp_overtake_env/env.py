@@ -17,9 +17,9 @@ from gp_overtake_env.config import ConfigError, OvertakeConfig, RewardWeights
 from gp_overtake_env.dynamics import ev_advance, tv_advance, wrap_angle
 from gp_overtake_env.frenet import steering_limit_for_grip
 from gp_overtake_env.overlay import Overlay
-from gp_overtake_env.rewards import mean_x, reward_terms
+from gp_overtake_env.rewards import RewardTerms, mean_x
 from gp_overtake_env.scenarios import Scenario, check_not_drawn, get_scenario
-from gp_overtake_env.step_io import check_drawn_start, ev_hits_tv, step_info, validate_action
+from gp_overtake_env.step_io import check_drawn_start, checked_action, ev_hits_tv, step_info
 from gp_overtake_env.traffic import Traffic
 
 if TYPE_CHECKING:
@@ -228,6 +228,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._seen = (False, False)  # collision, off_road happened this episode (the overtake: _passed)
         self._passed = [False] * count  # each opponent passed this episode (its share of the reward paid)
         self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
+        self._rewards = RewardTerms(cfg, self._d_max)
         self._noise_std: float | tuple[float, ...] | None = None
         self._step = 0
         self._history: deque[tuple[State, tuple[State, ...]]] = deque(maxlen=30)
@@ -259,6 +260,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.config = cfg
         # Per-episode constants of step(), read once here instead of from the config each step.
         self._u_lo, self._u_hi, self._d_max = cfg.ev_u_min, cfg.ev_u_max, cfg.d_max
+        self._rewards = RewardTerms(cfg, self._d_max)
         self._noise_std = cfg.sensor_noise_std if np.any(np.asarray(cfg.sensor_noise_std) > 0.0) else None
         count = cfg.opponent_count
         if count != self.opponent_count:  # the spaces are sized at gym.make
@@ -306,14 +308,14 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         if ev_before is None:
             raise ResetNeeded("Cannot call env.step() before calling env.reset()")
         cfg = self.config
-        action_raw = validate_action(action)
+        action_raw, a_raw, delta_raw = checked_action(action)
         if tv_actions is not None and len(tv_actions) != len(tvs_before):
             raise ValueError(
                 f"tv_actions must hold one [ux, uy] per opponent ({len(tvs_before)}), got {len(tv_actions)}"
             )
         (a_lo, delta_lo), (a_hi, delta_hi) = self._u_lo, self._u_hi
-        a = min(max(float(action_raw[0]), a_lo), a_hi)
-        delta = min(max(float(action_raw[1]), delta_lo), delta_hi)
+        a = min(max(a_raw, a_lo), a_hi)
+        delta = min(max(delta_raw, delta_lo), delta_hi)
         if cfg.enforce_input_rate:
             (a_prev, delta_prev), (da, ddelta) = self._last_action, cfg.ev_du_max
             a = min(max(a, a_prev - da), a_prev + da)
@@ -325,15 +327,16 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
             delta = min(max(delta, -grip), grip)
 
         # The TVs react to the current states; then every car moves over one period.
-        road = self.road
+        road, dt = self.road, cfg.dt
         tv_inputs = self.traffic.inputs(ev_before, tvs_before, tv_actions)
         if road is None:
-            s, d, phi, v = ev_advance(*ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
+            s, d, phi, v = ev_advance(*ev_before, a, delta, dt, cfg.substeps, cfg.l_f, cfg.l_r)
         else:
-            s, d, phi, v = road.ev_advance(*ev_before, a, delta, cfg.dt, cfg.substeps, cfg.l_f, cfg.l_r)
+            s, d, phi, v = road.ev_advance(*ev_before, a, delta, dt, cfg.substeps, cfg.l_f, cfg.l_r)
         ev = self._ev = (s, d, wrap_angle(phi), v)
+        # (List comprehensions, not generators, in this hot path: the same values, half the overhead.)
         tvs = self._tvs = tuple(
-            tv_advance(*tv, ux, uy, cfg.dt) for tv, (ux, uy) in zip(tvs_before, tv_inputs, strict=True)
+            [tv_advance(*tv, ux, uy, dt) for tv, (ux, uy) in zip(tvs_before, tv_inputs, strict=True)]
         )
         self._last_action = (a, delta)
         self._step += 1
@@ -341,7 +344,11 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
 
         ev_pose = (s, d, phi)  # phi as integrated (unwrapped), as the collision check always took it
         collided_with = tuple(
-            i for i in range(len(tvs)) if ev_hits_tv(cfg, road, ev_before, ev, ev_pose, tvs_before[i], tvs[i])
+            [
+                i
+                for i in range(len(tvs))
+                if ev_hits_tv(cfg, road, ev_before, ev, ev_pose, tvs_before[i], tvs[i])
+            ]
         )
         if road is None:
             off_road = abs(d) > self._d_max
@@ -352,19 +359,20 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
                 # The step's crossing time, by linear interpolation of s over the step.
                 before = ev_before[0] - self._lap_start
                 self._lap_time = cfg.dt * (self._step - 1 + (road.length - before) / (s - ev_before[0]))
-        passed = [s - tv[0] >= cfg.veh_length for tv in tvs]
+        veh_length = cfg.veh_length
+        passed = [s - tv[0] >= veh_length for tv in tvs]
         collision, overtaken = bool(collided_with), all(passed)
         # Each event's term is paid on the first step of the episode on which it holds; the
         # overtake term in shares, 1/K for each opponent the first time it is passed.
         seen = self._seen
-        newly = sum(1 for i, p in enumerate(passed) if p and not self._passed[i])
+        newly = sum(1 for i, p in enumerate(passed) if p and not self._passed[i]) if True in passed else 0
         if newly:
             self._passed = [p or q for p, q in zip(self._passed, passed, strict=True)]
         first = (collision and not seen[0], off_road and not seen[1], newly / len(tvs))
         if collision or off_road:
             self._seen = (seen[0] or collision, seen[1] or off_road)
         x_now, x_before = mean_x(tvs), mean_x(tvs_before)
-        rewards = reward_terms(cfg, ev, x_now, ev_before[0] - x_before, a, delta, self._d_max, *first)
+        rewards = self._rewards(ev, x_now, ev_before[0] - x_before, a, delta, *first)
         terminated = (
             (collision and cfg.terminate_on_collision)
             or (off_road and cfg.terminate_on_off_road)

@@ -15,19 +15,31 @@ from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overla
 State = tuple[float, float, float, float]
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def validate_action(action: object) -> np.ndarray:
     """The EV action as a fresh float64 ``[a, delta]``; ``ValueError`` if non-numeric, misshaped or non-finite."""
-    if isinstance(action, np.ndarray) and action.dtype.kind == "c":  # numpy would drop the imaginary part
-        raise ValueError(f"action must be real [a, delta], got complex {action!r}")
-    try:
-        arr = np.array(action, dtype=np.float64)  # a copy: info["action_raw"] is ours
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"action must be numeric [a, delta], got {action!r}") from exc
+    return checked_action(action)[0]
+
+
+def checked_action(action: object) -> tuple[np.ndarray, float, float]:
+    """:func:`validate_action`'s array and its two entries as Python floats ``(arr, a, delta)``."""
+    if type(action) is np.ndarray and action.dtype is _FLOAT64:
+        arr = action.copy()  # the common case: what np.array(action, dtype=np.float64) gives, faster
+    else:
+        if isinstance(action, np.ndarray) and action.dtype.kind == "c":  # numpy would drop the imaginary part
+            raise ValueError(f"action must be real [a, delta], got complex {action!r}")
+        try:
+            arr = np.array(action, dtype=np.float64)  # a copy: info["action_raw"] is ours
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be numeric [a, delta], got {action!r}") from exc
     if arr.shape != (2,):
         raise ValueError(f"action must have shape (2,) = [a, delta], got shape {arr.shape}")
-    if not (math.isfinite(arr[0]) and math.isfinite(arr[1])):
+    a, delta = arr.tolist()
+    if not (math.isfinite(a) and math.isfinite(delta)):
         raise ValueError(f"action must be finite, got {arr.tolist()}")
-    return arr
+    return arr, a, delta
 
 
 def check_drawn_start(

@@ -236,6 +236,7 @@ class Traffic:
         self.policies: list[OpponentPolicy] = []
         self.order: tuple[int, ...] = ()
         self.road: CircuitRoad | None = None
+        self._builtin = False  # every policy a built-in behaviour (the fast path of inputs)
 
     def reset(
         self,
@@ -246,6 +247,7 @@ class Traffic:
     ) -> None:
         self.configs = config.opponent_configs
         self.policies = [self._policy(i, c.tv_behavior) for i, c in enumerate(self.configs)]
+        self._builtin = all(isinstance(policy, BehaviorPolicy) for policy in self.policies)
         for policy, opponent, seed in zip(self.policies, self.configs, seeds, strict=True):
             policy.reset(seed, opponent)
         self.road, self.dt = road, config.dt
@@ -264,6 +266,8 @@ class Traffic:
         self, ev_state: State, tv_states: Sequence[State], external: Sequence[Sequence[float]] | None = None
     ) -> list[tuple[float, float]]:
         """Each opponent's input ``(ux, uy)`` for this step; ``external`` replaces the policies' own."""
+        if external is None and self._builtin and len(self.policies) == 1:  # the common case, briefly
+            return [self.policies[0].control(ev_state, tv_states[0])]  # type: ignore[attr-defined]
         raw: list[tuple[float, float]] = []
         for i, (policy, opponent) in enumerate(zip(self.policies, self.configs, strict=True)):
             if external is None and isinstance(policy, BehaviorPolicy):

@@ -36,6 +36,7 @@ from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overla
 if TYPE_CHECKING:  # the track data are loaded only for a circuit
     from gp_overtake_env.config import OvertakeConfig
     from gp_overtake_env.tracks import Track
+    from gp_overtake_env.tracks.track import CurvatureTable
 
 NEAR = 3.0
 """On a circuit the bodies are compared in world coordinates only when the cars are within
@@ -72,7 +73,7 @@ class CircuitRoad:
     tv_speed_table: list[float]
     tv_half_width_table: list[float]
     corner_table: list[float]
-    kappa_table: tuple[list[float], float, float] | None = field(default=None, repr=False)
+    kappa_table: CurvatureTable | None = field(default=None, repr=False)
     """``track.kappa_table()``: the curvature look-up :meth:`ev_advance` writes out."""
 
     @classmethod

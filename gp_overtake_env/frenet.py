@@ -51,10 +51,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gp_overtake_env.dynamics import ArrayLike, ev_advance, slip_angle
+
+if TYPE_CHECKING:
+    from gp_overtake_env.tracks.track import CurvatureTable
 
 Curvature = Callable[[float], float]
 
@@ -165,37 +169,45 @@ def ev_advance_tabulated(
     substeps: int,
     l_f: float,
     l_r: float,
-    kappa_table: tuple[Sequence[float], float, float],
+    kappa_table: CurvatureTable,
 ) -> tuple[float, float, float, float]:
     """:func:`ev_advance_frenet` with ``kappa = track.kappa_at`` (``kappa_table`` is
     ``track.kappa_table()``), bit for bit: the look-up is written out at each RK4 stage.
 
-    The env's hot path on a circuit (four look-ups per substep: as calls they cost a quarter of a
-    step). The stage arithmetic is ``ev_advance_frenet``'s, and each look-up is
-    :meth:`~gp_overtake_env.tracks.track.Track.kappa_at`'s, operation for operation; keep the three
-    in step (``tests/env/test_frenet.py`` compares them).
+    The env's hot path on a circuit. The stage arithmetic is ``ev_advance_frenet``'s and each
+    look-up :meth:`~gp_overtake_env.tracks.track.Track.kappa_at`'s, operation for operation
+    (``tests/env/test_frenet.py`` compares them); the products a full substep repeats
+    (``0.5 * a * h``, ``a * h``, ``0.5 * h``, ``h / 6``) are taken once, with the same operands.
     """
-    nodes, inv_ds, length = kappa_table
+    nodes, slopes, inv_ds, length = kappa_table
     floor, cos, sin = math.floor, math.cos, math.sin
     eps = MIN_FRENET_DENOMINATOR
     alpha = math.atan(l_r / (l_r + l_f) * math.tan(delta))
     yaw = sin(alpha) / l_r
     h = dt / substeps
+    half_h, w_h, dv_mid, dv = 0.5 * h, h / 6.0, 0.5 * a * h, a * h
     for _ in range(substeps):
-        tau, stops = h, False
-        if a < 0.0 and v + a * h <= 0.0:
-            tau, stops = -v / a, True
-        if tau > 0.0:
+        stops = a < 0.0 and v + dv <= 0.0
+        if stops:
+            tau = -v / a  # reaches standstill within this substep
             half = 0.5 * tau
-            v_mid, v_end = v + 0.5 * a * tau, v + a * tau
+            v_mid = v + 0.5 * a * tau
+            v_end = v + a * tau
+            w = tau / 6.0
+        else:
+            tau = h
+            half = half_h
+            v_mid = v + dv_mid
+            v_end = v + dv
+            w = w_h
+        if tau > 0.0:
             p_mid = v_mid * yaw
             h1 = phi + alpha
             c1, n1 = cos(h1), sin(h1)
-            # kappa(s): u the position in node spacings, i its node, k0 the node's value.
+            # kappa(s): u the position in node spacings, i its node.
             u = (s % length) * inv_ds
             i = floor(u)
-            k0 = nodes[i]
-            k = k0 + (u - i) * (nodes[i + 1] - k0)
+            k = nodes[i] + (u - i) * slopes[i]
             den = 1.0 - k * d
             if den < eps:
                 den = eps
@@ -206,8 +218,7 @@ def ev_advance_tabulated(
             c2, n2 = cos(h2), sin(h2)
             u = ((s + half * q1) % length) * inv_ds  # kappa(s + half * q1)
             i = floor(u)
-            k0 = nodes[i]
-            k = k0 + (u - i) * (nodes[i + 1] - k0)
+            k = nodes[i] + (u - i) * slopes[i]
             den = 1.0 - k * (d + half * e1)
             if den < eps:
                 den = eps
@@ -218,8 +229,7 @@ def ev_advance_tabulated(
             c3, n3 = cos(h3), sin(h3)
             u = ((s + half * q2) % length) * inv_ds  # kappa(s + half * q2)
             i = floor(u)
-            k0 = nodes[i]
-            k = k0 + (u - i) * (nodes[i + 1] - k0)
+            k = nodes[i] + (u - i) * slopes[i]
             den = 1.0 - k * (d + half * (v_mid * n2))
             if den < eps:
                 den = eps
@@ -230,14 +240,12 @@ def ev_advance_tabulated(
             c4, n4 = cos(h4), sin(h4)
             u = ((s + tau * q3) % length) * inv_ds  # kappa(s + tau * q3)
             i = floor(u)
-            k0 = nodes[i]
-            k = k0 + (u - i) * (nodes[i + 1] - k0)
+            k = nodes[i] + (u - i) * slopes[i]
             den = 1.0 - k * (d + tau * (v_mid * n3))
             if den < eps:
                 den = eps
             q4 = v_end * c4 / den
             p4 = v_end * yaw - k * q4
-            w = tau / 6.0
             s += w * (q1 + 2.0 * v_mid * (r2 + r3) + q4)
             d += w * (e1 + 2.0 * v_mid * (n2 + n3) + v_end * n4)
             phi += w * (p1 + 2.0 * p2 + 2.0 * p3 + p4)

@@ -22,13 +22,25 @@ Tracks are immutable: the tables are read-only arrays. The straight road is
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 _floor = math.floor
+
+
+class CurvatureTable(NamedTuple):
+    """What :meth:`Track.kappa_at` interpolates, for hot loops that write the look-up out:
+    ``κ(s) = nodes[i] + (u - i) * slopes[i]`` with ``u = (s % length) * inv_ds`` and ``i = floor(u)``."""
+
+    nodes: list[float]
+    """``κ`` at the nodes, extended periodically by two nodes."""
+    slopes: list[float]
+    """``nodes[i + 1] - nodes[i]``: the very differences ``kappa_at`` takes (the same bits)."""
+    inv_ds: float
+    length: float
 
 
 def _out(value: FloatArray, like: Any) -> Any:
@@ -99,6 +111,8 @@ class Track:
         self._wr_ext = np.append(self._wr, self._wr[:2])
         # Plain lists for the pure-Python scalar paths (kappa_at, widths_at, to_world of one point).
         self._k_list: list[float] = self._k_ext.tolist()
+        slopes = [b - a for a, b in zip(self._k_list, self._k_list[1:], strict=False)]
+        self._kappa_table = CurvatureTable(self._k_list, slopes, self._inv_ds, self.length)
         self._wl_list: list[float] = self._wl_ext.tolist()
         self._wr_list: list[float] = self._wr_ext.tolist()
         self._px_list: list[float] = self._px.tolist()
@@ -170,12 +184,11 @@ class Track:
         a = k[i]
         return a + (u - i) * (k[i + 1] - a)
 
-    def kappa_table(self) -> tuple[list[float], float, float] | None:
-        """What :meth:`kappa_at` interpolates: ``(nodes, 1 / ds, length)``, the node curvatures
-        extended periodically by two nodes (a plain list), so that a hot loop can write the look-up
-        out with the same arithmetic (:func:`gp_overtake_env.frenet.ev_advance_tabulated`).
-        ``None`` where :meth:`kappa_at` is no such look-up (the straight road's closed form)."""
-        return self._k_list, self._inv_ds, self.length
+    def kappa_table(self) -> CurvatureTable | None:
+        """The tables :meth:`kappa_at` interpolates, so that a hot loop can write the look-up out
+        with the same arithmetic (:func:`gp_overtake_env.frenet.ev_advance_tabulated`); ``None``
+        where :meth:`kappa_at` is no such look-up (the straight road's closed form)."""
+        return self._kappa_table
 
     def widths_at(self, s: float) -> tuple[float, float]:
         """Fast scalar ``(w_left(s), w_right(s))``: pure Python, equal to the vectorised ones."""

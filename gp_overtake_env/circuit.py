@@ -32,6 +32,7 @@ import numpy as np
 from gp_overtake_env.dynamics import wrap_angle
 from gp_overtake_env.frenet import ev_advance_frenet, ev_advance_tabulated, grip_speed_profile, periodic_lerp
 from gp_overtake_env.geometry import rectangles_overlap, swept_rectangles_overlap
+from gp_overtake_env.scalars import larger, smaller
 
 if TYPE_CHECKING:  # the track data are loaded only for a circuit
     from gp_overtake_env.config import OvertakeConfig
@@ -247,9 +248,9 @@ def bodies_collide(
     gap_before, gap = ev_before[0] - tv_before[0], ev[0] - tv[0]
     # At offset d an arc length Δs spans (1 - κ d) Δs of road: near the centre of curvature
     # (inside a tight corner) the bodies may touch further apart than NEAR lengths in s.
-    den = 1.0 - road.max_kappa * max(abs(ev[1]), abs(tv[2]), abs(ev_before[1]), abs(tv_before[2]))
-    near = NEAR * length / max(den, _MIN_DENOMINATOR)
-    if min(abs(gap_before), abs(gap)) > near and (gap_before > 0.0) == (gap > 0.0):
+    widest = larger(larger(larger(abs(ev[1]), abs(tv[2])), abs(ev_before[1])), abs(tv_before[2]))
+    near = NEAR * length / larger(1.0 - road.max_kappa * widest, _MIN_DENOMINATOR)
+    if smaller(abs(gap_before), abs(gap)) > near and (gap_before > 0.0) == (gap > 0.0):
         return False  # far apart along the lap all step long
     ev_now, tv_now = road.ev_pose_world(*ev[:3]), road.tv_pose_world(tv)
     if rectangles_overlap(ev_now, tv_now, length, width):

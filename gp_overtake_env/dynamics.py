@@ -29,6 +29,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from gp_overtake_env.scalars import clip, larger
+
 ArrayLike = Sequence[float] | np.ndarray
 
 
@@ -104,7 +106,7 @@ def ev_advance(
         if stops:
             v = 0.0  # braking at standstill does not reverse the car: nothing moves any more
             break
-    return s, d, phi, max(v, 0.0)
+    return s, d, phi, larger(v, 0.0)
 
 
 def ev_jacobians(state: ArrayLike, u: ArrayLike, l_f: float, l_r: float) -> tuple[np.ndarray, np.ndarray]:
@@ -172,7 +174,7 @@ def tv_feedback(
     k0, k1 = gain[0], gain[1]
     ux = k0[0] * e0 + k0[1] * e1 + k0[2] * e2 + k0[3] * e3
     uy = k1[0] * e0 + k1[1] * e1 + k1[2] * e2 + k1[3] * e3
-    return min(max(ux, u_min[0]), u_max[0]), min(max(uy, u_min[1]), u_max[1])
+    return clip(ux, u_min[0], u_max[0]), clip(uy, u_min[1], u_max[1])
 
 
 def wrap_angle(angle: float) -> float:

@@ -18,6 +18,7 @@ from gp_overtake_env.dynamics import ev_advance, tv_advance, wrap_angle
 from gp_overtake_env.frenet import steering_limit_for_grip
 from gp_overtake_env.overlay import Overlay
 from gp_overtake_env.rewards import RewardTerms, mean_x
+from gp_overtake_env.scalars import clip, larger, smaller
 from gp_overtake_env.scenarios import Scenario, check_not_drawn, get_scenario
 from gp_overtake_env.step_io import check_drawn_start, checked_action, ev_hits_tv, step_info
 from gp_overtake_env.traffic import Traffic
@@ -314,17 +315,17 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"tv_actions must hold one [ux, uy] per opponent ({len(tvs_before)}), got {len(tv_actions)}"
             )
         (a_lo, delta_lo), (a_hi, delta_hi) = self._u_lo, self._u_hi
-        a = min(max(a_raw, a_lo), a_hi)
-        delta = min(max(delta_raw, delta_lo), delta_hi)
+        a = clip(a_raw, a_lo, a_hi)
+        delta = clip(delta_raw, delta_lo, delta_hi)
         if cfg.enforce_input_rate:
             (a_prev, delta_prev), (da, ddelta) = self._last_action, cfg.ev_du_max
-            a = min(max(a, a_prev - da), a_prev + da)
-            delta = min(max(delta, delta_prev - ddelta), delta_prev + ddelta)
+            a = clip(a, a_prev - da, a_prev + da)
+            delta = clip(delta, delta_prev - ddelta, delta_prev + ddelta)
 
         if cfg.ev_a_lat_max is not None:  # grip: the car understeers, it does not turn tighter
-            lock = min(max(-delta_lo, delta_hi), _FULL_LOCK)
+            lock = smaller(larger(-delta_lo, delta_hi), _FULL_LOCK)
             grip = steering_limit_for_grip(ev_before[3], cfg.ev_a_lat_max, cfg.l_f, cfg.l_r, lock)
-            delta = min(max(delta, -grip), grip)
+            delta = clip(delta, -grip, grip)
 
         # The TVs react to the current states; then every car moves over one period.
         road, dt = self.road, cfg.dt

@@ -56,6 +56,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gp_overtake_env.dynamics import ArrayLike, ev_advance, slip_angle
+from gp_overtake_env.scalars import larger
 
 if TYPE_CHECKING:
     from gp_overtake_env.tracks.track import CurvatureTable
@@ -155,7 +156,7 @@ def ev_advance_frenet(
         if stops:
             v = 0.0  # braking at standstill does not reverse the car: nothing moves any more
             break
-    return s, d, phi, max(v, 0.0)
+    return s, d, phi, larger(v, 0.0)
 
 
 def ev_advance_tabulated(
@@ -253,7 +254,7 @@ def ev_advance_tabulated(
         if stops:
             v = 0.0
             break
-    return s, d, phi, max(v, 0.0)
+    return s, d, phi, larger(v, 0.0)
 
 
 def ev_derivative_frenet(

@@ -12,6 +12,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from gp_overtake_env.scalars import clip, smaller
+
 
 def ev_pose(ev_state: Sequence[float] | np.ndarray) -> tuple[float, float, float]:
     """The EV's pose ``(s, d, phi)`` from its state ``[s, d, phi, v]``."""
@@ -98,11 +100,11 @@ def swept_rectangles_overlap(
     moved2 = rel_s * rel_s + rel_d * rel_d
     # Cheap rejection: the centres never come within twice the half-diagonal during the step.
     t_close = -(p_s * rel_s + p_d * rel_d) / moved2 if moved2 > 0.0 else 0.0
-    t = min(max(t_close, 0.0), 1.0)
+    t = clip(t_close, 0.0, 1.0)
     if (p_s + t * rel_s) ** 2 + (p_d + t * rel_d) ** 2 >= 4.0 * half_diagonal * half_diagonal:
         return False
     full_turn = 2.0 * math.pi
-    turn = (min(abs(a1[2] - a0[2]), full_turn) + min(abs(b1[2] - b0[2]), full_turn)) * half_diagonal
+    turn = (smaller(abs(a1[2] - a0[2]), full_turn) + smaller(abs(b1[2] - b0[2]), full_turn)) * half_diagonal
     n = math.ceil((math.sqrt(moved2) + turn) / width)
     first, last = 1, n - 1
     if moved2 > 0.0:

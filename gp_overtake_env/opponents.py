@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gp_overtake_env.dynamics import tv_feedback
+from gp_overtake_env.scalars import clip, larger, smaller
 
 if TYPE_CHECKING:  # config imports this module for BEHAVIORS
     from gp_overtake_env.circuit import CircuitRoad
@@ -44,7 +45,10 @@ _TABLE_DE, _TABLE_DV, _TABLE_VMAX, _TABLE_MARGIN = 0.05, 0.05, 3.0, 0.1
 
 
 def _clip(value: float, limit: float) -> float:
-    return min(max(value, -limit), limit)
+    """``min(max(value, -limit), limit)``, as :func:`~gp_overtake_env.scalars.clip` takes it."""
+    low = -limit
+    value = low if low > value else value
+    return limit if limit < value else value
 
 
 @functools.lru_cache(maxsize=32)
@@ -143,9 +147,9 @@ class LateralGovernor:
         # The worst of the four corners of the table cell around (lead, speed).
         i, j = int(lead / _TABLE_DE), int((speed + _TABLE_VMAX) / _TABLE_DV)
         row, below = past[i], past[i + 1]
-        over = max(row[j], row[j + 1], below[j], below[j + 1])
+        over = larger(larger(larger(row[j], row[j + 1]), below[j]), below[j + 1])
         row, below = back[i], back[i + 1]
-        under = max(row[j], row[j + 1], below[j], below[j + 1])
+        under = larger(larger(larger(row[j], row[j + 1]), below[j]), below[j + 1])
         return (
             ref * way + over + _TABLE_MARGIN <= self.limit and y * way - under - _TABLE_MARGIN >= -self.limit
         )
@@ -165,8 +169,8 @@ class LateralGovernor:
             if ratchet > 0 and y > ref or ratchet < 0 and y < ref:
                 ref = y
             ev, ey = vx - vx_ref, y - ref
-            ux = min(max(kx_v * ev + kx_y * ey + kx_vy * vy, ux_lo), ux_hi)
-            uy = min(max(ky_v * ev + ky_y * ey + ky_vy * vy, uy_lo), uy_hi)
+            ux = clip(kx_v * ev + kx_y * ey + kx_vy * vy, ux_lo, ux_hi)
+            uy = clip(ky_v * ev + ky_y * ey + ky_vy * vy, uy_lo, uy_hi)
             y += dt * vy + half * uy
             vy += dt * uy
             vx += dt * ux
@@ -223,9 +227,9 @@ class TVBehavior:
         # The speed loop lags a braking ramp by ~a_brake / |K_vx| (11 m/s); control() adds a
         # feed-forward of the profile along the next step, so the reference is the profile here.
         speed, half_width = road.tv_limits(x)
-        self.vx_ref = vx_ref = min(self.top_speed, speed)
+        self.vx_ref = vx_ref = smaller(self.top_speed, speed)
         self.d_max = half_width
-        self.y_limit = max(half_width - self._road_margin, 0.0)
+        self.y_limit = larger(half_width - self._road_margin, 0.0)
         self.governed.vx_ref, self.governed.limit = vx_ref, half_width
 
     def control(self, ev_state: tuple[float, ...], tv_state: tuple[float, ...]) -> tuple[float, float]:
@@ -241,8 +245,8 @@ class TVBehavior:
             # Feed-forward of the profile over the coming step: with the P loop alone the TV
             # lags a 6 m/s² braking ramp by 6 / 0.55 = 11 m/s and corners far above its grip.
             dt = self._dt
-            ahead = min(self.top_speed, road.tv_speed(x + vx * dt))
-            ux = min(max(ux + (ahead - self.vx_ref) / dt, u_min[0]), u_max[0])
+            ahead = smaller(self.top_speed, road.tv_speed(x + vx * dt))
+            ux = clip(ux + (ahead - self.vx_ref) / dt, u_min[0], u_max[0])
         return ux, uy
 
 
@@ -292,13 +296,13 @@ class PaperBlocker(TVBehavior):
         # The ratchet: never back towards the other side, neither of the last reference nor
         # of the TV's own position (the saturated feedback overshoots; following it back
         # would be a swing back). Past the reference limit it may only hold its own y.
-        bound = max(self.y_limit, min(abs(y), self.d_max))
+        bound = larger(self.y_limit, smaller(abs(y), self.d_max))
         if self.direction > 0:
-            hold = _clip(max(self.y_ref, y), bound)
-            ref = max(hold, wanted)
+            hold = _clip(larger(self.y_ref, y), bound)
+            ref = larger(hold, wanted)
         else:
-            hold = _clip(min(self.y_ref, y), bound)
-            ref = min(hold, wanted)
+            hold = _clip(smaller(self.y_ref, y), bound)
+            ref = smaller(hold, wanted)
         return self.governed(ref, hold, tv_state, self.direction)
 
 

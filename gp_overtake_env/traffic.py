@@ -42,6 +42,7 @@ import numpy as np
 
 from gp_overtake_env.dynamics import tv_advance
 from gp_overtake_env.policies import BehaviorPolicy, OpponentPolicy, make_policy
+from gp_overtake_env.scalars import clip, larger, smaller
 
 if TYPE_CHECKING:  # the config imports this module
     from gp_overtake_env.circuit import CircuitRoad
@@ -99,8 +100,8 @@ def arc_factor(
     worst = 1.0
     for x in (x_back, 0.5 * (x_back + x_front), x_front):
         k = kappa(x)
-        worst = min(worst, 1.0 - k * y_back, 1.0 - k * y_front)
-    return max(worst, MIN_ARC_FACTOR)
+        worst = smaller(smaller(worst, 1.0 - k * y_back), 1.0 - k * y_front)
+    return larger(worst, MIN_ARC_FACTOR)
 
 
 def spacing_margin(
@@ -117,10 +118,10 @@ def spacing_margin(
 
     ``factor``: the gap's :func:`arc_factor`, if already known (else sampled from ``kappa``).
     """
-    v_b, v_f = max(back[1], 0.0), max(front[1], 0.0)
+    v_b, v_f = larger(back[1], 0.0), larger(front[1], 0.0)
     if factor is None:
         factor = arc_factor(kappa, back[0], front[0], back[2], front[2])
-    stopping = max(0.0, v_b * v_b / (2.0 * b_back) - v_f * v_f / (2.0 * b_front))
+    stopping = larger(0.0, v_b * v_b / (2.0 * b_back) - v_f * v_f / (2.0 * b_front))
     return (front[0] - back[0]) * factor - gap_min - HEADWAY * v_b - stopping
 
 
@@ -193,12 +194,12 @@ def keep_on_road(tv_state: State, uy: float, uy_lo: float, uy_hi: float, limit: 
 def top_speed(vx: float, ux: float, v_top: float, ux_lo: float, dt: float) -> float:
     """``ux`` capped so that the speed after the step is at most ``v_top`` (above it, the car brakes
     towards it, at most at full braking ``ux_lo``)."""
-    return min(ux, max((v_top - vx) / dt, ux_lo))
+    return smaller(ux, larger((v_top - vx) / dt, ux_lo))
 
 
 def no_reverse(vx: float, ux: float, dt: float) -> float:
     """``ux`` raised so that the speed after the step is not below 0 (a car brakes to a stop, no further)."""
-    return max(ux, -max(vx, 0.0) / dt)
+    return larger(ux, -larger(vx, 0.0) / dt)
 
 
 def spacing_problems(
@@ -287,12 +288,15 @@ class Traffic:
         """Clip to the bounds, keep on the road, no reversing, the top speed (inputs not from a
         built-in behaviour)."""
         (ux_lo, uy_lo), (ux_hi, uy_hi) = opponent.tv_u_min, opponent.tv_u_max
-        ux, uy = min(max(u[0], ux_lo), ux_hi), min(max(u[1], uy_lo), uy_hi)
+        ux, uy = clip(u[0], ux_lo, ux_hi), clip(u[1], uy_lo, uy_hi)
         x, vx = tv[0], tv[1]
         if self.road is None:
             limit, top = opponent.d_max, opponent.tv_reference_speed
         else:  # the grip-limited profile caps it too (the TV's own braking for corners)
-            limit, top = self.road.tv_half_width(x), min(opponent.tv_reference_speed, self.road.tv_speed(x))
+            limit, top = (
+                self.road.tv_half_width(x),
+                smaller(opponent.tv_reference_speed, self.road.tv_speed(x)),
+            )
         uy = keep_on_road(tv, uy, uy_lo, uy_hi, limit, self.dt)
         return no_reverse(vx, top_speed(vx, ux, top, ux_lo, self.dt), self.dt), uy
 
@@ -306,7 +310,7 @@ class Traffic:
         dv = self.ev_brake * self.dt  # the EV's hardest braking over the step: its worst next state
         ev_worst = (
             s + self.dt * (v - 0.5 * dv) if v > dv else s + 0.5 * v * v / self.ev_brake,
-            max(v - dv, 0.0),
+            larger(v - dv, 0.0),
             d,
             0.0,
         )

@@ -330,27 +330,20 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
         # The TVs react to the current states; then every car moves over one period.
         road, dt = self.road, cfg.dt
         tv_inputs = self.traffic.inputs(ev_before, tvs_before, tv_actions)
-        if road is None:
-            s, d, phi, v = ev_advance(*ev_before, a, delta, dt, cfg.substeps, cfg.l_f, cfg.l_r)
-        else:
-            s, d, phi, v = road.ev_advance(*ev_before, a, delta, dt, cfg.substeps, cfg.l_f, cfg.l_r)
+        advance = ev_advance if road is None else road.ev_advance  # the straight road, or Frenet with κ(s)
+        s, d, phi, v = advance(*ev_before, a, delta, dt, cfg.substeps, cfg.l_f, cfg.l_r)
         ev = self._ev = (s, d, wrap_angle(phi), v)
         # (List comprehensions, not generators, in this hot path: the same values, half the overhead.)
-        tvs = self._tvs = tuple(
-            [tv_advance(*tv, ux, uy, dt) for tv, (ux, uy) in zip(tvs_before, tv_inputs, strict=True)]
-        )
+        moved = [tv_advance(*tv, ux, uy, dt) for tv, (ux, uy) in zip(tvs_before, tv_inputs, strict=True)]
+        tvs = self._tvs = tuple(moved)
         self._last_action = (a, delta)
         self._step += 1
         self._history.append((ev, tvs))
 
         ev_pose = (s, d, phi)  # phi as integrated (unwrapped), as the collision check always took it
-        collided_with = tuple(
-            [
-                i
-                for i in range(len(tvs))
-                if ev_hits_tv(cfg, road, ev_before, ev, ev_pose, tvs_before[i], tvs[i])
-            ]
-        )
+        pairs = zip(tvs_before, tvs, strict=True)
+        hits = [ev_hits_tv(cfg, road, ev_before, ev, ev_pose, was, now) for was, now in pairs]
+        collided_with = tuple([i for i, hit in enumerate(hits) if hit])
         if road is None:
             off_road = abs(d) > self._d_max
         else:
@@ -360,8 +353,7 @@ class OvertakeEnv(gym.Env[np.ndarray, np.ndarray]):
                 # The step's crossing time, by linear interpolation of s over the step.
                 before = ev_before[0] - self._lap_start
                 self._lap_time = cfg.dt * (self._step - 1 + (road.length - before) / (s - ev_before[0]))
-        veh_length = cfg.veh_length
-        passed = [s - tv[0] >= veh_length for tv in tvs]
+        passed = [s - tv[0] >= cfg.veh_length for tv in tvs]
         collision, overtaken = bool(collided_with), all(passed)
         # Each event's term is paid on the first step of the episode on which it holds; the
         # overtake term in shares, 1/K for each opponent the first time it is passed.

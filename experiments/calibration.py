@@ -79,7 +79,7 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
 def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> argparse.Namespace:
     p = build_parser(prog)
     args = p.parse_args(argv)
-    check_run_flags(p, args)
+    check_run_flags(p, args, REGION)
     if not args.agents or not args.families:
         p.error("--agents and --families must name at least one each")
     unknown = [f for f in args.families if f not in FAMILIES]

@@ -178,7 +178,7 @@ def parse_args(
 ) -> tuple[argparse.Namespace, list[Cell]]:
     p = build_parser(prog)
     args = p.parse_args(argv)
-    check_run_flags(p, args)
+    check_run_flags(p, args, REGION)
     if not (args.dv and args.uy and args.opponents and args.agents):
         p.error("--dv, --uy, --opponents and --agents must name at least one each")
     unknown = [f for f in args.opponents if f not in FAMILIES]

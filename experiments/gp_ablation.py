@@ -120,6 +120,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--variants", default="", help="comma-separated subset of the variants")
     p.add_argument("--readme", type=Path, default=None, help="also write the README's marked region")
     args = p.parse_args(argv)
+    from experiments.readme import region_problem, write_region
+
+    problem = None if args.readme is None else region_problem(args.readme, REGION)
+    if problem:
+        p.error(problem)
     chosen = [v for v in args.variants.split(",") if v]
     unknown = sorted(set(chosen) - set(variants()))
     if unknown:
@@ -134,9 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     table = markdown(ablation(corpus, chosen))
     print(table)
     if args.readme is not None:
-        from gp_overtake_env.docs import replace_region
-
-        args.readme.write_text(replace_region(args.readme.read_text(), REGION, table))
+        write_region(args.readme, REGION, table)
     return 0
 
 

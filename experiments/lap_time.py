@@ -140,6 +140,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--readme", type=Path, default=None, help="also write the table into README's region")
     args = parser.parse_args(argv)
+    from experiments.readme import region_problem, write_region
+
+    problem = None if args.readme is None else region_problem(args.readme, REGION)
+    if problem:
+        parser.error(problem)
     from experiments.benchmark.cli import csv_list
     from experiments.headless import headless_defaults
 
@@ -148,8 +153,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     table = lap_table(csv_list(args.agents), tracks)
     print(table)
     if args.readme is not None:
-        from experiments.readme import write_region
-
         write_region(args.readme, REGION, table)
         print(f"wrote the {REGION!r} region of {args.readme}")
     return 0

@@ -21,7 +21,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from experiments.benchmark.families import family_table
-from gp_overtake_env.docs import replace_region
+from gp_overtake_env.docs import find_region, markers, replace_region
 
 
 def _ablations() -> str:
@@ -32,7 +32,15 @@ def _ablations() -> str:
 
 REGIONS: dict[str, Callable[[], str]] = {"families": family_table, "paper-ablations": _ablations}
 SLOW = ("paper-ablations",)
-__all__ = ["REGEN_COMMAND", "REGIONS", "RESULT_REGIONS", "main", "replace_region", "write_region"]
+__all__ = [
+    "REGEN_COMMAND",
+    "REGIONS",
+    "RESULT_REGIONS",
+    "main",
+    "region_problem",
+    "replace_region",
+    "write_region",
+]
 REGEN_COMMAND = "python -m experiments.readme --write README.md"
 RESULT_REGIONS: dict[str, str] = {
     "calibration": "gp-overtake calibrate --readme README.md",
@@ -49,6 +57,20 @@ RESULT_REGIONS: dict[str, str] = {
     ),
 }
 """Regions written by a study's run (name -> the command that writes them), not by this module."""
+
+
+def region_problem(path: Path, name: str) -> str | None:
+    """Why the file ``path`` cannot take the marked region ``name`` (unreadable, or without the
+    markers), or None. The studies check their ``--readme`` with it before they run, so that a bad
+    one fails in a second, not after minutes of episodes."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        return f"--readme {path} cannot be read: {exc}"
+    if find_region(text, name) is None:
+        begin, end = markers(name)
+        return f"--readme {path} has no marked region {begin} ... {end}; add the markers first"
+    return None
 
 
 def write_region(path: Path, name: str, content: str) -> None:

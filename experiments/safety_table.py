@@ -22,6 +22,7 @@ from pathlib import Path
 
 from experiments.benchmark.rollout import EpisodeRecord
 from experiments.benchmark.store import read_records
+from experiments.readme import region_problem, write_region
 from experiments.usage import as_usage_error
 
 REGION = "safety-rows"
@@ -71,14 +72,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--readme", type=Path, default=None, help="also write the README's marked region")
     p.add_argument("--region", default=REGION, help=f"the README region to write (default {REGION})")
     args = p.parse_args(argv)
+    problem = None if args.readme is None else region_problem(args.readme, args.region)
+    if problem:
+        p.error(problem)
     records = read_records(args.out) if args.out.is_dir() else []
     if not records:
         p.error(f"{args.out} is no benchmark run with episodes (gp-overtake bench --out DIR writes one)")
     table = safety_table(records)
     print(table)
     if args.readme is not None:
-        from experiments.readme import write_region
-
         write_region(args.readme, args.region, table)
     return 0
 

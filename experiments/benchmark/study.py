@@ -104,8 +104,12 @@ def add_run_flags(p: argparse.ArgumentParser, out: str, episodes: int, seed: int
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def check_run_flags(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """The checks of :func:`add_run_flags`' values (``p.error`` on the first bad one)."""
+def check_run_flags(p: argparse.ArgumentParser, args: argparse.Namespace, region: str) -> None:
+    """The checks of :func:`add_run_flags`' values (``p.error`` on the first bad one); ``region``: the
+    README region the study writes with ``--readme``."""
+    from experiments.readme import region_problem
+
+    readme_problem = None if args.readme is None else region_problem(args.readme, region)
     for bad, message in (
         (args.episodes < 1, "--episodes must be >= 1"),
         (args.seed < 0, "--seed must be >= 0"),
@@ -116,7 +120,7 @@ def check_run_flags(p: argparse.ArgumentParser, args: argparse.Namespace) -> Non
             args.report_only and (args.resume or args.overwrite),
             "--report-only runs nothing: no --resume or --overwrite",
         ),
-        (args.readme is not None and not args.readme.is_file(), f"--readme {args.readme} is not a file"),
+        (readme_problem is not None, str(readme_problem)),
     ):
         if bad:
             p.error(message)

@@ -171,6 +171,7 @@ class SMPCAgent(PlanRecovery, Agent):
             "fallback_follow": 0,
             "fallback_brake": 0,
             "fallback_least_violation": 0,
+            "fallback_tolerated": 0,
             "relinearized": 0,
             "relinearize_failed": 0,
         }
@@ -271,7 +272,7 @@ class SMPCAgent(PlanRecovery, Agent):
             result, rows, recovery = self._recover(ev, ev_expected, tracked, sets, reach_cap, rows, result)
         if result.solved:
             result, road_check = self._kept_on_road(
-                ev, rows, result, min_violation=recovery == "least_violation"
+                ev, rows, result, min_violation=recovery == "least_violation", soften=recovery == "tolerated"
             )
         if result.solved:
             self._plan_states, self._plan_inputs, self._plan_age = result.states, result.inputs, 0

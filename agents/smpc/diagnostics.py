@@ -15,7 +15,8 @@ class SMPCDiagnostics(Diagnostics):
     """What one control step of an MPC agent did (``agent.diagnostics``).
 
     ``counters`` holds the episode totals ``qp_failures``, ``fallback_shifted``, ``fallback_safe``
-    and, with several opponents, ``fallback_follow``, ``fallback_least_violation``, ``fallback_brake``;
+    and, from the recovery (hard rows, or several opponents), ``fallback_follow``,
+    ``fallback_least_violation``, ``fallback_brake``, ``fallback_tolerated``;
     ``timings_ms`` the phases ``gp_update``, ``sampling``, ``constraints``, ``qp``, ``total``.
     """
 
@@ -54,8 +55,8 @@ class SMPCDiagnostics(Diagnostics):
     solver_status: str
     solved: bool
     fallback: str
-    """``none``, ``shifted_plan``, ``safe``, or (several opponents) ``follow``, ``least_violation``, ``brake``
-    (:data:`agents.smpc.recovery.FALLBACKS`)."""
+    """``none``, ``shifted_plan``, ``safe``, or (the recovery) ``follow``, ``least_violation``, ``brake``,
+    ``tolerated`` (:data:`agents.smpc.recovery.FALLBACKS`)."""
     slack: np.ndarray
     """``(N,)`` the QP's collision-row slacks [m] (NaN when not solved)."""
     recovery_status: str = ""

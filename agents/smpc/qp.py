@@ -120,6 +120,7 @@ class OvertakeQP:
         stages: CircuitStages | None = None,
         min_violation: bool = False,
         speed_cap: np.ndarray | None = None,
+        soften: bool = False,
     ) -> np.ndarray:
         n = self.tuning.horizon
         q = np.zeros(self.n_var)
@@ -149,7 +150,7 @@ class OvertakeQP:
         if min_violation:
             q[self.n_x + self.n_u :] = MIN_VIOLATION_PENALTY
         else:
-            q[self.n_x + self.n_u :] = self.tuning.slack_linear if self.soft_collision else 0.0
+            q[self.n_x + self.n_u :] = self.tuning.slack_linear if self.soft_collision or soften else 0.0
         return q
 
     # --- constraints -----------------------------------------------------------------------
@@ -239,6 +240,7 @@ class OvertakeQP:
         road: np.ndarray | None = None,
         stages: CircuitStages | None = None,
         min_violation: bool = False,
+        soften: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         n = self.tuning.horizon
         lo, hi = np.empty(self.n_con), np.empty(self.n_con)
@@ -282,7 +284,9 @@ class OvertakeQP:
             lo[delta : b + self.n_x + self.n_u : NU] = np.maximum(u_lo, -boxed)
             hi[delta : b + self.n_x + self.n_u : NU] = np.minimum(u_hi, boxed)
         lo[b + self.n_x + self.n_u : b + self.n_var] = 0.0
-        hi[b + self.n_x + self.n_u : b + self.n_var] = inf if self.soft_collision or min_violation else 0.0
+        hi[b + self.n_x + self.n_u : b + self.n_var] = (
+            inf if self.soft_collision or min_violation or soften else 0.0
+        )
         du = np.asarray(self.limits.du_max)
         r = self._rate_rows
         lo[r : r + NU], hi[r : r + NU] = u_prev - du, u_prev + du
@@ -345,6 +349,7 @@ class OvertakeQP:
         min_violation: bool = False,
         speed_cap: np.ndarray | None = None,
         iteration_cap: int | None = None,
+        soften: bool = False,
     ) -> QPResult:
         """Solve about the current state ``xi0`` given the last applied input and ``(K N, 3)`` rows.
 
@@ -359,7 +364,8 @@ class OvertakeQP:
         ``xi_1..xi_N`` capped there (following a car: its speed, so that braking to it costs
         nothing; otherwise only slowing down in other ways would, e.g. swerving).
         ``iteration_cap``: at most this many OSQP iterations (below the mode's own cap), for a solve
-        the caller expects to fail (``QPTuning.retry_max_iter``).
+        the caller expects to fail (``QPTuning.retry_max_iter``). ``soften``: the rows soft for this
+        solve, at the mode's own exact penalty (``QPTuning.tolerated_slack``).
         """
         if self._solver is None:
             self.reset(xi0, u_prev)
@@ -394,16 +400,17 @@ class OvertakeQP:
                 raise ValueError(
                     f"road_bounds must be (N,) = ({self.tuning.horizon},) and >= 0, got {road!r}"
                 )
-        lo, hi = self._bounds(model, u_prev, rows, road, stages, min_violation)
+        lo, hi = self._bounds(model, u_prev, rows, road, stages, min_violation, soften)
         if self._solver is None:
             raise RuntimeError("OvertakeQP.solve before reset(): OSQP is set up in reset")
         q, a_values = (
-            self._linear_cost(u_prev, stages, min_violation, speed_cap),
+            self._linear_cost(u_prev, stages, min_violation, speed_cap, soften),
             self._constraint_values(model, rows, stages),
         )
         self._solver.update(q=q, Ax=a_values, l=lo, u=hi)
         tuning = self.tuning
-        several_hard = self.opponents > 1 and not self.soft_collision and not min_violation and stages is None
+        hard = not (self.soft_collision or min_violation or soften)
+        several_hard = self.opponents > 1 and hard and stages is None
         rescue_by_default = stages is not None or (self.opponents == 1 and not self.soft_collision)
         max_iter, rescue = tuning.solve_limits(several_hard, rescue_by_default, iteration_cap)
         if max_iter != self._max_iter:

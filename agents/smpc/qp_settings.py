@@ -47,6 +47,18 @@ class QPTuning:
     nearest opponent ahead dropped back behind: its follow rows from the step the EV's hardest
     braking gets it behind, its chosen rows before (:meth:`~agents.smpc.recovery.PlanRecovery._drop_back`;
     False: 0.12.6)."""
+    tolerated_slack: float = 0.0
+    """[m] With hard rows, a QP without solution is first solved again with soft rows (the exact
+    penalty ``slack_linear``); if no step of that plan needs more slack than this, it is kept
+    (fallback ``tolerated``: a counted QP failure, and a planned violation above 0.05 m) before the
+    recovery's follow / least-violation plans. 0 (default): never — the hard rows as they are.
+    Measured with 0.1 m (0.13.0, one opponent on the straight road): against the unseen
+    ``brake_blocker`` (60 episodes) GP-SMPC 1 collision → 0 (the recovery had dropped back behind the
+    braking blocker where the soft plan passed with 7 cm of slack), ``mpc`` 1 → 0; the difficulty
+    dial's Δv = 10 m/s cells (80 episodes) GP-SMPC 1 → 0, ``mpc`` 1 → 1; benchmark seeds 0 and 8
+    (seven families, 1400 episodes per agent) the same outcomes but one ``mpc`` off-road exit fewer,
+    with GP-SMPC's planned violations 3 → 23 and 4 → 24 (of them above 0.1 m: 2 → 1 and 3 → 1). A
+    trade of many small planned violations for a few collisions: not the default."""
     slack_linear: float = 100.0
     """Linear slack penalty ``rho_1`` per metre and step (the largest multiplier of a feasible
     hard problem seen on the benchmark was ~2, so the penalty is exact)."""
@@ -129,6 +141,7 @@ class QPTuning:
         check_bool("recover", self.recover)
         check_bool("drop_back", self.drop_back)
         check_real("slack_linear", self.slack_linear, low=0.0)
+        check_real("tolerated_slack", self.tolerated_slack, low=0.0)
         check_real("slack_quadratic", self.slack_quadratic, low=0.0)
         check_real("eps_abs", self.eps_abs, low=0.0, low_open=True, high=1.0)
         check_real("eps_rel", self.eps_rel, low=0.0, low_open=True, high=1.0)

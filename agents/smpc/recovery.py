@@ -7,8 +7,9 @@
   leaves the road is re-solved with the road bound tightened by the excess (if that fails against
   several opponents on the straight road, the step takes the fallback chain);
 * :meth:`~PlanRecovery._recover` — several opponents, or hard rows, and the QP
-  failed: follow the nearest opponent the EV can still brake behind, else the plan of least
-  violation (among them dropping back behind the nearest opponent ahead), else brake;
+  failed: (if ``QPTuning.tolerated_slack`` allows) the chosen rows' soft plan when it needs only a
+  little slack, else follow the nearest opponent the EV can still brake behind, else the plan of
+  least violation (among them dropping back behind the nearest opponent ahead), else brake;
 * :meth:`~PlanRecovery._fallback` — nothing solved: the paper's shifted plan, a relaxed re-solve,
   or braking and holding the lane;
 * :meth:`~PlanRecovery._retry_cap` — the step after a recovery gives the plan's QP
@@ -46,7 +47,7 @@ from agents.smpc.prediction_model import linearize_discretize
 from agents.smpc.qp import OvertakeQP, QPResult
 from agents.spec import ControllerSpec
 
-FALLBACKS = ("none", "shifted_plan", "safe", "follow", "brake", "least_violation")
+FALLBACKS = ("none", "shifted_plan", "safe", "follow", "brake", "least_violation", "tolerated")
 """What a control step applied: the plan (``none``) or how it recovered (module doc)."""
 REACH_MARGIN = 10.0
 """[m] Several opponents: an opponent's rows count once the plan comes this close to its rectangle's rear."""
@@ -112,6 +113,8 @@ class PlanRecovery:
         """Several opponents, or hard rows (on any road), and the QP failed: no pass that meets every
         row exists now.
 
+        0. ``tolerated`` (only with ``QPTuning.tolerated_slack`` > 0): the rows as chosen, solved soft,
+           if no step needs more slack than that (:meth:`_tolerated`);
         1. ``follow``: fall in behind the nearest opponent the EV can still brake behind
            (:func:`~agents.smpc.gap_choice.follow_instead`), those it is already beside kept on
            their sides, those beyond out of reach;
@@ -127,6 +130,9 @@ class PlanRecovery:
         chain takes over). Each recovery counts as a QP failure and as a fallback.
         """
         self._pressing, self.qp.lateral_reference = False, None  # a recovery is no time to probe
+        tolerated = self._tolerated(ev, rows)
+        if tolerated is not None:
+            return self._recovered(tolerated, rows, "tolerated")
         candidates = [rows]
         followed = follow_instead(self._mattering)
         if followed is not None:
@@ -157,6 +163,17 @@ class PlanRecovery:
             braking = QPResult(solved=True, status="brake and hold lane", inputs=inputs, states=states)
             return self._recovered(braking, rows, "brake")
         return failed, rows, "least violation failed"
+
+    def _tolerated(self, ev: np.ndarray, rows: np.ndarray) -> QPResult | None:
+        """The plan of the rows as chosen, solved soft, if none of its steps needs more slack than
+        ``QPTuning.tolerated_slack`` (0, the default: never; see there for what it trades)."""
+        tolerance = self.options.qp.tolerated_slack
+        if tolerance <= 0.0:
+            return None
+        soft = self.qp.solve(
+            ev, self._u_prev, rows, stages=self._stages, speed_cap=self._speed_cap, soften=True
+        )
+        return soft if soft.solved and float(np.max(soft.slack, initial=0.0)) <= tolerance else None
 
     def _behind(
         self,
@@ -322,7 +339,12 @@ class PlanRecovery:
         return again
 
     def _kept_on_road(
-        self, ev: np.ndarray, rows: np.ndarray, result: QPResult, min_violation: bool = False
+        self,
+        ev: np.ndarray,
+        rows: np.ndarray,
+        result: QPResult,
+        min_violation: bool = False,
+        soften: bool = False,
     ) -> tuple[QPResult, str]:
         """The solved plan, re-solved once if the EV's own model says it leaves the road.
 
@@ -340,7 +362,7 @@ class PlanRecovery:
         other outcome). No plan far from the edge pays for any of it. A least-violation plan
         (``min_violation``) is re-solved as one: with hard rows the problem it relaxed is still
         infeasible (measured: the re-solve failed at every step and the kept plans left the road,
-        ``circuit_shanghai`` 3975520962).
+        ``circuit_shanghai`` 3975520962); a tolerated one (``soften``) as a soft one.
         """
         if self._stages is not None:
             rolled = rollout_ev(ev, result.inputs, self.spec)
@@ -354,6 +376,7 @@ class PlanRecovery:
                 stages=tightened_stages,
                 speed_cap=self._speed_cap,
                 min_violation=min_violation,
+                soften=soften,
             )
             return (
                 (tightened, tightened.status) if tightened.solved else (result, f"kept: {tightened.status}")
@@ -366,8 +389,9 @@ class PlanRecovery:
             return result, ""
         bounds = np.maximum(limit - np.maximum(excess, 0.0), 0.0)
         tightened = self.qp.solve(
-            ev, self._u_prev, rows, road_bounds=bounds, speed_cap=self._speed_cap, min_violation=min_violation
-        )
+            ev, self._u_prev, rows, road_bounds=bounds, speed_cap=self._speed_cap,
+            min_violation=min_violation, soften=soften,
+        )  # fmt: skip
         if tightened.solved:
             return tightened, tightened.status
         if len(self.opponent_models) > 1:  # the fallback chain, not a plan known to leave the road

@@ -279,3 +279,35 @@ def test_a_plan_whose_road_check_fails_against_several_opponents_falls_back_not_
     assert episode.outcome == "overtaken"
     assert run_episode(env, agents.make("gp_smpc", env), seed=3481963884).outcome == "overtaken"
     env.close()
+
+
+@pytest.mark.parametrize(("family", "seed"), [("blocking", 187625015), ("noisy", 1267459707)])
+def test_a_tolerated_slack_keeps_the_chosen_sides_soft_plan_and_counts_it(family, seed):
+    """``tolerated_slack`` > 0: where the hard QP has no solution but the chosen rows' soft plan needs
+    at most that slack, that plan is applied (``tolerated``), counted as a QP failure and a fallback;
+    by default (0) the same episode never takes it."""
+
+    def run(**options):
+        env = get_family(family).make_env()
+        agent = agents.make("gp_smpc", env, **options)
+        return agent, run_episode(env, agent, seed, keep_diagnostics=True)
+
+    plain_agent, plain = run()
+    assert plain_agent.counters["qp_failures"] > 0, "the hard QP fails somewhere in this episode"
+    assert all(d.fallback != "tolerated" for d in plain.diagnostics)
+    assert plain_agent.counters["fallback_tolerated"] == 0
+
+    agent, episode = run(tolerated_slack=0.1)
+    tolerated = [d for d in episode.diagnostics if d.fallback == "tolerated"]
+    assert tolerated, "the soft plan needed little slack at some failed step"
+    assert all(float(np.max(d.slack)) <= 0.1 + 1e-9 for d in tolerated)
+    assert agent.counters["fallback_tolerated"] == len(tolerated)
+    assert agent.counters["qp_failures"] == sum(d.fallback != "none" for d in episode.diagnostics)
+    assert episode.outcome == "overtaken"
+
+
+def test_a_negative_tolerated_slack_is_refused():
+    env = get_family("paper").make_env()
+    with pytest.raises(agents.AgentOptionError, match="tolerated_slack"):
+        agents.make("gp_smpc", env, tolerated_slack=-0.1)
+    assert "tolerated" in FALLBACKS

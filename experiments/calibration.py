@@ -36,8 +36,8 @@ from experiments.benchmark.calibration_report import (
     overview_markdown,
     verdicts,
 )
-from experiments.benchmark.cli import csv_list
-from experiments.benchmark.entries import AgentEntryError, resolve_entries
+from experiments.benchmark.cli import csv_list, select_entries
+from experiments.benchmark.entries import AgentEntryError
 from experiments.benchmark.errors import SetupError
 from experiments.benchmark.families import FAMILIES
 from experiments.benchmark.metrics import Summary, summarize
@@ -124,7 +124,7 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     name = prog or "gp-overtake calibrate"
     headless_defaults()
     try:
-        entries = resolve_entries(args.agents)
+        entries = select_entries(args)  # names and --agent-options checked
         records, wall = run_study(entries, args.families, RunOptions.from_args(args), name)
     except (SetupError, AgentEntryError) as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)

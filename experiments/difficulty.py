@@ -43,8 +43,8 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from experiments.benchmark.cli import csv_list
-from experiments.benchmark.entries import AgentEntryError, resolve_entries
+from experiments.benchmark.cli import csv_list, select_entries
+from experiments.benchmark.entries import AgentEntryError
 from experiments.benchmark.errors import SetupError
 from experiments.benchmark.families import FAMILIES, Family, get_family
 from experiments.benchmark.report import write_report
@@ -203,7 +203,7 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     headless_defaults()
     families = [c.family() for c in cells]
     try:
-        entries = resolve_entries(args.agents)
+        entries = select_entries(args)  # names and --agent-options checked
         records, wall = run_study(entries, families, RunOptions.from_args(args), name)
     except (SetupError, AgentEntryError) as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)

@@ -83,7 +83,8 @@ def csv_list(text: str) -> list[str]:
     return [item.strip() for item in text.split(",") if item.strip()]
 
 
-def _json_object(text: str) -> Any:
+def json_value(text: str) -> Any:
+    """argparse ``type=``: the JSON of a flag such as ``--agent-options``."""
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
@@ -129,7 +130,7 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
         "--out", type=Path, default=Path("outputs/bench"), help="output directory (default outputs/bench)"
     )
     p.add_argument(
-        "--agent-options", type=_json_object, default=None, help='JSON: {"agent": {"option": value}}'
+        "--agent-options", type=json_value, default=None, help='JSON: {"agent": {"option": value}}'
     )
     p.add_argument("--chunk-size", type=int, default=None, help="episodes per task (default: automatic)")
     p.add_argument(
@@ -183,12 +184,16 @@ def parse_args(argv: Sequence[str] | None = None, prog: str | None = None) -> ar
     bad_families = [f for f in args.families or [] if f not in FAMILIES]
     if bad_families:
         p.error(f"unknown family {', '.join(bad_families)}; valid families are: {', '.join(FAMILIES)}")
-    options = args.agent_options
+    check_agent_options(p, args.agent_options)
+    return args
+
+
+def check_agent_options(p: argparse.ArgumentParser, options: Any) -> None:
+    """``p.error`` unless ``--agent-options`` (parsed JSON, or None) is an object of objects."""
     if options is not None and (
         not isinstance(options, dict) or not all(isinstance(v, dict) for v in options.values())
     ):
         p.error('--agent-options must be a JSON object of objects, e.g. \'{"gp_smpc": {"beta": 0.99}}\'')
-    return args
 
 
 def select_entries(args: argparse.Namespace) -> list[AgentEntry]:

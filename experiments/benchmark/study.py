@@ -100,6 +100,12 @@ def add_run_flags(p: argparse.ArgumentParser, out: str, episodes: int, seed: int
         "--report-only", action="store_true",
         help="run nothing: rewrite the outputs from the episodes already in --out (e.g. after the code changed)",
     )  # fmt: skip
+    from experiments.benchmark.cli import json_value
+
+    p.add_argument(
+        "--agent-options", type=json_value, default=None,
+        help='JSON: {"agent": {"option": value}}, keyed by agent or entry (gp_smpc:soft), as for bench',
+    )  # fmt: skip
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -107,8 +113,10 @@ def add_run_flags(p: argparse.ArgumentParser, out: str, episodes: int, seed: int
 def check_run_flags(p: argparse.ArgumentParser, args: argparse.Namespace, region: str) -> None:
     """The checks of :func:`add_run_flags`' values (``p.error`` on the first bad one); ``region``: the
     README region the study writes with ``--readme``."""
+    from experiments.benchmark.cli import check_agent_options
     from experiments.readme import region_problem
 
+    check_agent_options(p, args.agent_options)
     readme_problem = None if args.readme is None else region_problem(args.readme, region)
     for bad, message in (
         (args.episodes < 1, "--episodes must be >= 1"),

@@ -201,7 +201,12 @@ class TrackGeometry:
         self.left = np.column_stack(track.to_world(s, w_left)[:2])
         self.right = np.column_stack(track.to_world(s, -w_right)[:2])
         self.total_width = w_left + w_right
-        cuts = np.searchsorted(s, np.arange(0.0, track.length, PIECE_LENGTH))
+        starts = np.arange(0.0, track.length, PIECE_LENGTH)
+        if len(starts) > 1 and track.length - starts[-1] < 0.5 * PIECE_LENGTH:
+            # The lap's last few metres join the piece before: highway-env's spline refuses a lane
+            # shorter than a metre (BrandsHatch's last 0.5 m raised when the camera came there).
+            starts = starts[:-1]
+        cuts = np.searchsorted(s, starts)
         self.bounds = sorted({*np.minimum(cuts, n - 1).tolist(), n})
         pts = np.concatenate([self.left, self.right], axis=0)
         half = n + 1

@@ -359,3 +359,18 @@ def test_circuit_overview_writes_a_png(circle_csv, tmp_path):
         trace_xy(track, np.zeros((3, 3)))
     assert main(["--track", circle_csv, "--out", str(tmp_path / "bare")]) == 0
     assert list((tmp_path / "bare").glob("circuit_*.png"))
+
+
+@pytest.mark.parametrize("name", ["BrandsHatch", "procedural:17"])
+def test_every_piece_of_the_lap_can_be_drawn(name):
+    """Each piece's centre and edges are long enough for highway-env's spline (>= 1 m): the lap's
+    last piece used to be the left-over 0.5 m of BrandsHatch and ``procedural:17``, and drawing it
+    raised once the camera came there (a flaky ``check_env`` of the circuit preset)."""
+    from gp_overtake_env.rendering.circuit_road import PIECE_LENGTH, TrackGeometry
+
+    geometry = TrackGeometry(tracks.load(name))
+    for k in range(len(geometry.bounds) - 1):
+        piece = geometry.piece(k)
+        for line in (geometry.center[piece], geometry.left[piece], geometry.right[piece]):
+            assert np.hypot(*np.diff(line, axis=0).T).sum() > 0.4 * PIECE_LENGTH, (name, k)
+        geometry.lane(k)  # highway-env's PolyLane builds

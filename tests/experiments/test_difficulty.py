@@ -136,13 +136,54 @@ def test_bad_flags_exit_2(tmp_path, capsys):
         ["--uy", "x"],
         ["--opponents", "paper"],
         ["--agents", "rule:hard", "--out", str(tmp_path / "o")],
+        [
+            "--agents",
+            "mpc",
+            "--agent-options",
+            '{"mpc": {"tolerated_slak": 0.1}}',
+            "--out",
+            str(tmp_path / "p"),
+        ],
+        ["--agents", "mpc", "--agent-options", "[1]", "--out", str(tmp_path / "q")],
     ):
         try:
             code = difficulty.main([*argv, "--episodes", "1", "--workers", "0", "--no-progress"])
         except SystemExit as exc:
             code = exc.code
         assert code == 2, argv
-    assert "no option soft_collision" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no option soft_collision" in err and "unknown option(s) ['tolerated_slak']" in err
+    assert "--agent-options must be a JSON object of objects" in err
+    assert not (tmp_path / "p" / "episodes.jsonl").exists(), "refused before any episode ran"
+
+
+def test_agent_options_reach_the_agents_and_the_run_record(tmp_path):
+    """``--agent-options`` as for ``gp-overtake bench``: per agent (or entry), recorded in run.json."""
+    import json
+
+    out = tmp_path / "run"
+    argv = ["--dv", "10", "--uy", "1.6", "--opponents", "multi_blocker", "--agents", "mpc,mpc:soft"]
+    options = '{"mpc": {"tolerated_slack": 0.1}, "mpc:soft": {"beta": 0.9}}'
+    code = difficulty.main(
+        [
+            *argv,
+            "--agent-options",
+            options,
+            "--episodes",
+            "1",
+            "--workers",
+            "0",
+            "--out",
+            str(out),
+            "--no-plots",
+        ]
+    )
+    assert code == 0
+    recorded = {a["label"]: a["options"] for a in json.loads((out / "run.json").read_text())["agents"]}
+    assert recorded == {
+        "mpc": {"tolerated_slack": 0.1},
+        "mpc[soft]": {"tolerated_slack": 0.1, "beta": 0.9, "soft_collision": True},
+    }
 
 
 @pytest.mark.slow

@@ -168,8 +168,8 @@ class PlanRecovery:
         """The plan of the rows as chosen, solved soft, if none of its steps needs more slack than
         ``QPTuning.tolerated_slack`` (0, the default: never; see there for what it trades)."""
         tolerance = self.options.qp.tolerated_slack
-        if tolerance <= 0.0:
-            return None
+        if tolerance <= 0.0 or self.qp.soft_collision:
+            return None  # off, or the solve that failed was that soft plan already
         soft = self.qp.solve(
             ev, self._u_prev, rows, stages=self._stages, speed_cap=self._speed_cap, soften=True
         )

@@ -324,7 +324,7 @@ class SMPCAgent(PlanRecovery, Agent):
             return [None] * len(tracked)
         models = self.opponent_models
         found = [
-            (i, model.gap(ev, p, var, ev_expected))
+            (i, model.gap(ev, p, var, ev_expected, float(self._u_prev[0])))
             for i, (model, (_, p, var)) in enumerate(zip(models, tracked, strict=True))
         ]
         mattering = sorted(((i, g) for i, g in found if g is not None), key=lambda item: item[1].x)

@@ -67,8 +67,6 @@ NEVER = 1 << 30
 """Steps since the last switch before any switch."""
 FOLLOW = "follow"
 """The ``side`` that asks for no pass now: stay behind the TV (rows of case F)."""
-
-
 FOLLOW_BODY_MARGIN = 1.0
 """[m] With ``follow_from_body``: bumper room beyond the TV's body that falling in behind it leaves."""
 
@@ -127,11 +125,14 @@ class ConstraintTuning:
     surely passed (:mod:`agents.smpc.escape`). Off by default: on held-out circuit seeds it traded
     one collision for slower overtakes and more planned violations (README, "Keeping the way back")."""
     follow_from_body: bool = False
-    """Falling in behind an opponent (``can_follow``) asks for braking room behind its body plus
-    :data:`FOLLOW_BODY_MARGIN`, not behind the rectangle's front extent (``l_veh + e_x +
-    front_margin``): from closer than that extent the EV could never follow, only plan through.
-    Off: measured on GP-SMPC (0.12.4), traffic seeds 23–26 collisions + off-road 14 → 9 of 480 but 17 → 16,
-    with 6 more time limits, on the never-run 27–32 (720); circuit seeds 3 → 5 (README, traffic)."""
+    """``can_follow`` asks for braking room behind the body plus :data:`FOLLOW_BODY_MARGIN`, not behind
+    the rectangle's front extent. Off: on GP-SMPC (0.12.4) traffic seeds 27–32 collisions + off-road
+    17 → 16 with 6 more time limits, circuit seeds 3 → 5 (README, traffic; ``follow_way_back`` is on)."""
+    follow_way_back: bool = True
+    """With the gap choice: where ``can_follow`` fails (the rectangle's front extent reaches the EV)
+    but braking at the rate limit still stops 1 m behind the body against the opponent's predicted
+    speeds (:func:`~agents.smpc.escape.has_way_back`), the EV may still follow, when no pass works
+    and in the recovery (:func:`~agents.smpc.gap_choice.follow_instead`). 0.14.0 (README, traffic)."""
     escape_while_learning: int = 0
     """Keep the way back (as ``keep_escape``) behind an opponent only while its GP holds fewer than
     this many points (0: never): the door that closes while the GP is still empty. Off: at 20, on circuit
@@ -152,6 +153,7 @@ class ConstraintTuning:
         check_bool("keep_escape", self.keep_escape)
         check_int("escape_while_learning", self.escape_while_learning, low=0)
         check_bool("follow_from_body", self.follow_from_body)
+        check_bool("follow_way_back", self.follow_way_back)
         check_real("escape_lateral_accel", self.escape_lateral_accel, low=0.0)
         for name in ("eps_safe", "c_a", "front_margin", "slope_margin", "block_margin", "lock_gap"):
             check_real(name, getattr(self, name), low=0.0)

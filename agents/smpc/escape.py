@@ -60,6 +60,40 @@ def stopping_room(bumper: float, closing: float, a_first: float, spec: Controlle
     return gap
 
 
+def has_way_back(
+    gap: float, ev_speed: float, a_prev: float, tv_speeds: np.ndarray, spec: ControllerSpec
+) -> bool:
+    """Can the EV, ``gap`` m behind an opponent's centre at ``ev_speed``, still stop the closing
+    :data:`ESCAPE_MARGIN` behind its body, braking from now as hard as the input-rate limit allows
+    from its last acceleration ``a_prev``, while the opponent follows its predicted speeds
+    ``tv_speeds`` (``(N + 1,)`` at steps 0..N, linear in between, then held)?
+
+    The opponent's predicted braking counts: on circuits a blocker brakes for the corner the EV is
+    closing on it into, and at constant speed the test allowed a follow that braking could not
+    make (measured: ``circuit_silverstone`` 1107311272 of circuit seed 59, 17 m behind a car
+    predicted to brake from 40 to 28 m/s). Exact for piecewise-constant accelerations."""
+    bumper = gap - spec.veh_length
+    if bumper < ESCAPE_MARGIN:
+        return False  # already closer than the margin, whatever comes next
+    dt, du, a_min = spec.dt, float(spec.ev_du_max[0]), float(spec.ev_u_min[0])
+    speeds = np.asarray(tv_speeds, dtype=float)
+    v, a = ev_speed, max(a_min, a_prev - du)
+    for k in range(MAX_BRAKING_STEPS):
+        b = (speeds[k + 1] - speeds[k]) / dt if k + 1 < len(speeds) else 0.0
+        closing, relative = v - float(speeds[min(k, len(speeds) - 1)]), a - b
+        if closing <= 0.0 and relative <= 0.0 and k + 1 >= len(speeds):
+            return True  # no longer closing, and nothing ahead changes that
+        ends_within = relative < 0.0 and 0.0 < closing < -relative * dt  # the closing ends in this step
+        if ends_within and bumper - closing * closing / (-2.0 * relative) < ESCAPE_MARGIN:
+            return False
+        bumper -= closing * dt + 0.5 * relative * dt * dt
+        if bumper < ESCAPE_MARGIN:
+            return False
+        v = max(v + a * dt, 0.0)
+        a = max(a_min, a - du)
+    return True
+
+
 def surely_past(
     ev: State, tv: State, lateral_accel: float, spec: ControllerSpec, assumed_accel: float
 ) -> bool:

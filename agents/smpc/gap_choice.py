@@ -82,6 +82,11 @@ class OpponentGap:
     locked: bool
     can_follow: bool = False
     """Can the EV still fall in behind it, braking at its limit (the generator's case F test)?"""
+    way_back: bool = False
+    """Can it still stop the closing :data:`~agents.smpc.escape.ESCAPE_MARGIN` behind the body,
+    braking from now at the input-rate limit (option ``follow_way_back``; closer in than
+    ``can_follow`` allows): a follow when no pass works (:func:`choose_sides`, :func:`follow_instead`).
+    Only computed where ``can_follow`` fails (else ``False``: it is never asked there)."""
 
 
 def combination_cost(
@@ -127,7 +132,8 @@ def choose_sides(
     opponent, and a side that misses nothing leaves the time to get there (measured: a blocker that
     closed the locked side for a corner left the other open, and the EV stayed and collided).
     When even the best one misses room or time (costs more than :data:`FOLLOW_COST`) and the EV can
-    still fall in behind the first opponent: ``(FOLLOW, None, ...)``, no pass now.
+    still fall in behind the first opponent (``can_follow``, or its ``way_back``):
+    ``(FOLLOW, None, ...)``, no pass now.
     """
     scored = {
         combo: _scored(combo, gaps, s0, d0, v0, lateral_speed)
@@ -143,7 +149,7 @@ def choose_sides(
         )
     ]
     best: tuple[str | None, ...] | None = None
-    best_cost = FOLLOW_COST if gaps and gaps[0].can_follow else np.inf
+    best_cost = FOLLOW_COST if gaps and (gaps[0].can_follow or gaps[0].way_back) else np.inf
     if np.isfinite(best_cost):
         best = (FOLLOW, *([None] * (len(gaps) - 1)))
     kept = min(keeps_locks, key=lambda combo: scored[combo][0])  # the first of equal costs, as before
@@ -179,8 +185,19 @@ def lateral_trend(
 def follow_instead(mattering: Sequence[tuple[int, OpponentGap]]) -> int | None:
     """The opponent to fall in behind when the chosen passes cannot be planned (the QP failed):
     the nearest of ``mattering`` (``(index, gap)`` sorted by ``x``) that the EV can still brake
-    behind (``can_follow``); ``None`` if there is none."""
+    behind (``can_follow``); else the nearest it still has the way back behind (``way_back``:
+    behind its body, braking from now at the rate limit); ``None`` if there is none.
+
+    The second test matters where the rectangle's front extent (``l_veh + e_x + front_margin``,
+    with ``e_x`` growing with the predicted longitudinal spread) already reaches the EV: a few
+    metres behind the car's body, closing slowly, it could never fall in behind by the first test,
+    and the least-violation plan of the passes it cannot make crossed in front of a blocker that
+    was moving into it (measured: ``circuit_train`` 1462592532 of traffic seed 48, sides flipping
+    every step 8 m behind the third car, then a collision)."""
     for index, gap in mattering:
         if gap.can_follow:
+            return index
+    for index, gap in mattering:
+        if gap.way_back:
             return index
     return None

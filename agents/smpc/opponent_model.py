@@ -23,6 +23,7 @@ from agents.smpc.constraints import (
     SafetyRectangle,
     safety_rectangle,
 )
+from agents.smpc.escape import has_way_back
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter, changed_materially
 from agents.smpc.gap_choice import OpponentGap, lateral_trend
 from agents.smpc.options import SMPCOptions
@@ -214,12 +215,18 @@ class OpponentModel:
         return ev_expected[1:, 2]
 
     def gap(
-        self, ev: np.ndarray, prediction: TVPrediction, var: np.ndarray, ev_expected: np.ndarray
+        self,
+        ev: np.ndarray,
+        prediction: TVPrediction,
+        var: np.ndarray,
+        ev_expected: np.ndarray,
+        a_prev: float,
     ) -> OpponentGap | None:
         """What the gap choice needs of this opponent, or ``None`` if it does not matter now (far
         ahead or passed: case A). With the lateral trend (option ``lateral_trend``) the pass-side
         targets are the wider of the prediction and the trend, and they and the room are taken
-        over the time until the EV is past it (:meth:`_until_past`)."""
+        over the time until the EV is past it (:meth:`_until_past`). ``a_prev``: the EV's last
+        applied acceleration (where its braking starts, :func:`~agents.smpc.escape.has_way_back`)."""
         gen = self.constraints
         mean = prediction.mean
         rect = safety_rectangle(
@@ -245,11 +252,17 @@ class OpponentModel:
             y_left = y_right = y_path
         margin = gen.tuning.block_margin  # a side this close to the road limit counts as blocked
         room = (float(np.max(lo)) + margin, float(np.min(hi)) - margin)
+        can_follow = gen.can_follow(x0 - s0, float(rect.front[0]), closing)
+        way_back = (  # only asked where can_follow fails (gap_choice.follow_instead): skip the loop
+            gen.tuning.follow_way_back
+            and not can_follow
+            and has_way_back(x0 - s0, float(ev[3]), a_prev, mean[:, 1], self.spec)
+        )
         return OpponentGap(
             x=x0, vx=float(mean[0, 1]), left_target=float(np.max(y_left + half_width)),
             right_target=float(np.min(y_right - half_width)),
             rear=gen.geometry.veh_length, front=float(rect.front[0]), room=room, held=gen.side, locked=gen.locked,
-            can_follow=gen.can_follow(x0 - s0, float(rect.front[0]), closing),
+            can_follow=can_follow, way_back=way_back,
         )  # fmt: skip
 
     def _until_past(

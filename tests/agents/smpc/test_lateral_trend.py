@@ -79,10 +79,11 @@ def test_a_locked_side_that_closes_is_given_up():
     # A procedural circuit: the blocker starts on the right and drifts left, into the side the EV
     # chose and was locked on 34 m behind it (the rectangle's rear extent at 15 m/s closing). The
     # lock held while the left closed and the right opened: a collision at step 28 before. (With
-    # the trend the EV does not take the left at all; without it the lock must yield.)
+    # the trend the EV does not take the left at all; without it the lock must yield. Since 0.14.0
+    # the EV first falls in behind for four steps, by the way back, option follow_way_back.)
     outcome, cases = _outcome("circuit_proc1", 3961720253, lateral_trend=False)
     assert outcome == "overtaken"
-    assert cases[1:12] == ["Bl"] * 11 and cases[16:20] == ["Cr"] * 4
+    assert cases[1:12] == ["Bl"] * 11 and cases[17:20] == ["Cr"] * 3
 
 
 def test_the_side_must_hold_until_the_ev_is_past(monkeypatch):
@@ -95,7 +96,9 @@ def test_the_side_must_hold_until_the_ev_is_past(monkeypatch):
     outcome, cases = _outcome("circuit_spa", 667204198)
     assert outcome == "overtaken" and cases[1:6] == ["Fr"] * 5
     monkeypatch.setattr(opponent_model, "PAST_HORIZONS", 1)
-    assert _outcome("circuit_spa", 667204198)[0] in ("off_road", "collision")
+    # Since 0.14.0 the way back (option follow_way_back) saves the horizon-only judgement here too.
+    assert _outcome("circuit_spa", 667204198)[0] == "overtaken"
+    assert _outcome("circuit_spa", 667204198, follow_way_back=False)[0] in ("off_road", "collision")
 
 
 def test_into_a_slow_corner_the_gain_on_the_opponent_stalls():

@@ -9,6 +9,7 @@ import agents
 from agents.episode import run_episode
 from agents.smpc import recovery
 from agents.smpc.constraints import ConstraintGeometry, ConstraintTuning, safety_rectangle, yaw_widening
+from agents.smpc.escape import ESCAPE_MARGIN, has_way_back, stopping_room
 from agents.smpc.fallback import BRAKING_MARGIN, behind_within_reach, braking_progress
 from agents.smpc.follow_speed import APPROACH_MARGIN, follow_speed
 from agents.smpc.gap_choice import OpponentGap, follow_instead
@@ -18,10 +19,10 @@ from agents.spec import ControllerSpec
 from experiments.benchmark.families import get_family
 
 
-def _gap(x: float, can_follow: bool) -> OpponentGap:
+def _gap(x: float, can_follow: bool, way_back: bool = False) -> OpponentGap:
     return OpponentGap(
         x=x, vx=40.0, left_target=2.5, right_target=-2.5, rear=5.0, front=8.0, room=(-4.0, 4.0),
-        held=None, locked=False, can_follow=can_follow,
+        held=None, locked=False, can_follow=can_follow, way_back=way_back,
     )  # fmt: skip
 
 
@@ -29,6 +30,68 @@ def test_the_car_falls_in_behind_the_nearest_opponent_it_can_still_brake_behind(
     # Opponent 2 is beside the EV already (too close to brake behind), opponent 0 the next one.
     assert follow_instead([(2, _gap(8.0, False)), (0, _gap(30.0, True)), (1, _gap(50.0, True))]) == 0
     assert follow_instead([(2, _gap(8.0, False))]) is None
+
+
+def test_inside_the_rectangle_the_car_still_falls_in_behind_a_body_it_can_stop_behind():
+    # No opponent passes the rectangle's test; the nearest one the EV still has the way back behind
+    # (its body, braking from now at the rate limit) is followed, before one further on.
+    assert follow_instead([(2, _gap(8.0, False, way_back=True)), (0, _gap(30.0, False))]) == 2
+    assert follow_instead([(2, _gap(7.0, False)), (0, _gap(9.0, False, way_back=True))]) == 0
+    assert follow_instead([(2, _gap(8.0, False, way_back=True)), (0, _gap(30.0, True))]) == 0
+
+
+def test_a_pass_that_cannot_work_from_inside_the_rectangle_becomes_a_follow():
+    # mixed_traffic 2872214356 of traffic seed 23: the third of three blockers drifts into the EV's
+    # side while it closes on it at the road edge; from inside the rectangle's front extent the EV
+    # may no longer follow it by can_follow, and in 0.13.0 the plans of least violation held it
+    # beside the car at 60 m/s for eight steps (collision at step 27). With the way back behind the
+    # body (option follow_way_back, the default) it brakes in behind it, then passes.
+    env = get_family("mixed_traffic").make_env()
+    episode = run_episode(env, agents.make("gp_smpc", env), seed=2872214356, keep_diagnostics=True)
+    assert episode.outcome == "overtaken"
+    assert "follow" in [d.fallback for d in episode.diagnostics]
+    off = run_episode(env, agents.make("gp_smpc", env, follow_way_back=False), seed=2872214356)
+    assert off.outcome == "collision"
+    env.close()
+
+
+def test_the_way_back_is_braking_from_the_last_acceleration_at_the_rate_limit():
+    # circuit_train 1462592532 of traffic seed 48, step 69: 8.1 m behind the third car's centre,
+    # 3.1 m/s faster, at full throttle. From +10 the rate limit leaves five steps to full braking:
+    # the closing ends 0.4 m behind its body, inside the 1 m margin. From coasting it ends 1.5 m behind.
+    spec = ControllerSpec()
+    steady = np.full(11, 39.8)
+    assert not has_way_back(8.1, 42.9, 10.0, steady, spec)
+    assert has_way_back(8.1, 42.9, 0.0, steady, spec)
+    assert stopping_room(8.1 - spec.veh_length, 3.1, 5.0, spec) == pytest.approx(0.38, abs=0.01)
+    assert not has_way_back(spec.veh_length + 0.5, 30.0, -15.0, np.full(11, 40.0), spec)  # within the margin
+    assert has_way_back(30.0, 40.0, 10.0, np.full(11, 40.0), spec)  # not closing: a way back
+
+
+def test_the_way_back_counts_the_opponents_predicted_braking():
+    # circuit_silverstone 1107311272 of circuit seed 59, step 36: 17.2 m behind a blocker predicted
+    # to brake from 39.8 to 28.3 m/s into the corner, 15.5 m/s faster, braking at -10.4 already.
+    # At its current speed the EV could stop behind it; braking with it, not: it would have been
+    # followed into the corner and hit (0.14.0's first version of the test).
+    spec = ControllerSpec()
+    braking = np.array([39.8, 39.1, 37.8, 36.6, 35.7, 34.8, 33.7, 32.4, 31.0, 29.6, 28.3])
+    assert has_way_back(17.2, 55.3, -10.4, np.full(11, 39.8), spec)
+    assert not has_way_back(17.2, 55.3, -10.4, braking, spec)
+    # At constant opponent speed the test is escape.stopping_room's (a closed form per step).
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        gap, speed, tv_speed, a_prev = (
+            rng.uniform(6.0, 40.0),
+            rng.uniform(20.0, 70.0),
+            rng.uniform(20.0, 70.0),
+            rng.uniform(-15.0, 10.0),
+        )
+        first = max(spec.ev_u_min[0], a_prev - spec.ev_du_max[0])
+        room = stopping_room(gap - spec.veh_length, speed - tv_speed, first, spec)
+        assert has_way_back(gap, speed, a_prev, np.full(11, tv_speed), spec) == (room >= ESCAPE_MARGIN)
+    assert ConstraintTuning().follow_way_back
+    with pytest.raises(ValueError, match="follow_way_back"):
+        ConstraintTuning(follow_way_back=1)  # type: ignore[arg-type]
 
 
 def test_braking_progress_is_the_hardest_braking_the_rate_bound_allows():
@@ -143,9 +206,10 @@ def test_on_a_circuit_the_rows_are_hard_and_the_recovery_keeps_the_car_on_the_ro
     # several steps, the plans of least violation run along the narrowing road edge, and their
     # road check must stay a least-violation solve (re-solved with hard rows it failed every step,
     # the kept plans left the road at step 17 in 0.8.0 with hard rows). Without the gap choice's
-    # lateral trend (0.10.0), which falls in behind this blocker before any of that.
+    # lateral trend (0.10.0), which falls in behind this blocker before any of that, and without
+    # the way back (0.14.0, follow_way_back), which does too.
     env = get_family("circuit_shanghai").make_env()
-    agent = agents.make("gp_smpc", env, lateral_trend=False)
+    agent = agents.make("gp_smpc", env, lateral_trend=False, follow_way_back=False)
     assert (
         agent.qp.soft_collision is False
         and agents.make("gp_smpc", env, soft_collision=True).qp.soft_collision

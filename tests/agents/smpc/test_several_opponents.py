@@ -14,10 +14,10 @@ from agents.smpc.gap_choice import OpponentGap, choose_sides, combination_cost
 from agents.smpc.qp import OvertakeQP, QPTuning, VehicleLimits
 
 
-def _gap(x, y, held=None, locked=False, vx=45.0, can_follow=False):
+def _gap(x, y, held=None, locked=False, vx=45.0, can_follow=False, way_back=False):
     return OpponentGap(
         x=x, vx=vx, left_target=y + 2.5, right_target=y - 2.5, rear=5.0, front=8.0, room=(-4.0, 4.0),
-        held=held, locked=locked, can_follow=can_follow,
+        held=held, locked=locked, can_follow=can_follow, way_back=way_back,
     )  # fmt: skip
 
 
@@ -50,6 +50,11 @@ def test_no_gap_means_falling_in_behind_if_the_car_still_can():
     assert choose_sides(boxed, 0.0, 0.0, 60.0, 5.0) == (FOLLOW, None)
     too_late = [_gap(30.0, 2.0), _gap(32.0, -2.0)]
     assert FOLLOW not in choose_sides(too_late, 0.0, 0.0, 60.0, 5.0)
+    # Inside the rectangle's front extent but with the way back behind the first body: follow.
+    inside = [_gap(30.0, 2.0, way_back=True), _gap(32.0, -2.0)]
+    assert choose_sides(inside, 0.0, 0.0, 60.0, 5.0) == (FOLLOW, None)
+    # A pass that misses nothing is still taken: the way back only replaces a pass that cannot work.
+    assert choose_sides([_gap(40.0, 0.0, way_back=True)], 0.0, 0.0, 60.0, 5.0) != (FOLLOW,)
 
 
 def test_a_locked_side_is_kept_and_holding_a_side_is_preferred():

@@ -189,11 +189,10 @@ def follow_instead(mattering: Sequence[tuple[int, OpponentGap]]) -> int | None:
     behind its body, braking from now at the rate limit); ``None`` if there is none.
 
     The second test matters where the rectangle's front extent (``l_veh + e_x + front_margin``,
-    with ``e_x`` growing with the predicted longitudinal spread) already reaches the EV: a few
-    metres behind the car's body, closing slowly, it could never fall in behind by the first test,
-    and the least-violation plan of the passes it cannot make crossed in front of a blocker that
-    was moving into it (measured: ``circuit_train`` 1462592532 of traffic seed 48, sides flipping
-    every step 8 m behind the third car, then a collision)."""
+    with ``e_x`` growing with the predicted longitudinal spread) already reaches the EV: from there
+    it could never fall in behind by the first test, and the plans of least violation of the passes
+    it could not make held it beside a blocker drifting into its side (measured: ``mixed_traffic``
+    2872214356 of traffic seed 23, eight steps at the road edge, then a collision; README, traffic)."""
     for index, gap in mattering:
         if gap.can_follow:
             return index

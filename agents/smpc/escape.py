@@ -76,12 +76,13 @@ def has_way_back(
     if bumper < ESCAPE_MARGIN:
         return False  # already closer than the margin, whatever comes next
     dt, du, a_min = spec.dt, float(spec.ev_du_max[0]), float(spec.ev_u_min[0])
-    speeds = np.asarray(tv_speeds, dtype=float)
+    speeds = np.asarray(tv_speeds, dtype=float).tolist()  # Python floats: ~3x faster in this loop
+    last = len(speeds) - 1
     v, a = ev_speed, max(a_min, a_prev - du)
     for k in range(MAX_BRAKING_STEPS):
-        b = (speeds[k + 1] - speeds[k]) / dt if k + 1 < len(speeds) else 0.0
-        closing, relative = v - float(speeds[min(k, len(speeds) - 1)]), a - b
-        if closing <= 0.0 and relative <= 0.0 and k + 1 >= len(speeds):
+        b = (speeds[k + 1] - speeds[k]) / dt if k < last else 0.0
+        closing, relative = v - speeds[min(k, last)], a - b
+        if closing <= 0.0 and relative <= 0.0 and k >= last:
             return True  # no longer closing, and nothing ahead changes that
         ends_within = relative < 0.0 and 0.0 < closing < -relative * dt  # the closing ends in this step
         if ends_within and bumper - closing * closing / (-2.0 * relative) < ESCAPE_MARGIN:

@@ -24,6 +24,11 @@ makes the real way back shorter than this one.
 Measured (README, "Keeping the way back"): on circuit seeds 0, 24 and 25 it removes that collision
 but not the others, costs 1.1–1.8 s of time to overtake and about doubles the episodes with
 planned violations, for all three MPCs — so it is an option, off by default.
+
+The same braking answers a second question, on by default (option ``follow_way_back``):
+:func:`has_way_back` — can the EV still fall in behind an opponent's body from where it is, against
+the opponent's predicted speeds? The gap choice and the recovery then may follow it where the
+safety rectangle's test says it is too late (:mod:`agents.smpc.gap_choice`).
 """
 
 from __future__ import annotations

@@ -45,10 +45,8 @@ _TABLE_DE, _TABLE_DV, _TABLE_VMAX, _TABLE_MARGIN = 0.05, 0.05, 3.0, 0.1
 
 
 def _clip(value: float, limit: float) -> float:
-    """``min(max(value, -limit), limit)``, as :func:`~gp_overtake_env.scalars.clip` takes it."""
-    low = -limit
-    value = low if low > value else value
-    return limit if limit < value else value
+    """``min(max(value, -limit), limit)``."""
+    return clip(value, -limit, limit)
 
 
 @functools.lru_cache(maxsize=32)

@@ -22,6 +22,7 @@ from agents.spec import ControllerSpec
 from gp_overtake_env.dynamics import ev_advance
 from gp_overtake_env.frenet import (
     ev_advance_frenet,
+    ev_advance_tabulated,
     grip_speed_profile,
     periodic_lerp,
     steering_limit_for_grip,
@@ -146,7 +147,13 @@ class AgentRoad:
             delta = min(max(delta, -grip), grip)
         if self.track is None:
             return ev_advance(*state, a, delta, spec.dt, substeps, spec.l_f, spec.l_r)
-        return ev_advance_frenet(*state, a, delta, spec.dt, substeps, spec.l_f, spec.l_r, self.track.kappa_at)
+        table = self.track.kappa_table()
+        if table is None:
+            return ev_advance_frenet(
+                *state, a, delta, spec.dt, substeps, spec.l_f, spec.l_r, self.track.kappa_at
+            )
+        # the same numbers as with kappa_at, bit for bit, with the look-ups written out (faster)
+        return ev_advance_tabulated(*state, a, delta, spec.dt, substeps, spec.l_f, spec.l_r, table)
 
     def lateral_reach(self, expected: np.ndarray, dt: float) -> np.ndarray:
         """``(N,)`` how far sideways the car can move by steps ``1..N`` along ``expected (N+1, 4)``:
@@ -279,11 +286,27 @@ class AgentRoad:
             return gain
         (s, v), (x, vx) = (float(ev[0]), max(float(ev[1]), 0.0)), (float(tv[0]), max(float(tv[1]), 0.0))
         s0, x0, accel = s, x, max(self.spec.ev_u_max[0], 0.0)
+        # speed_limit(s) and _opponent_step written out (periodic_lerp's arithmetic, the same
+        # numbers): the gap choice runs this per opponent and step, a call each cost ~1/3 of it
+        ds, length, ev_speed, tv_speed = self.track.ds, self.track.length, self._speed, self._opponent_speed
+        count, brake = len(tv_speed), OPPONENT_BRAKE * dt
         for k in range(steps):
-            v_next = min(v + accel * dt, max(self.speed_limit(s), 0.0))
+            if ev_speed:
+                u = (s % length) / ds
+                i = int(u)
+                a = ev_speed[i % len(ev_speed)]
+                limit = a + (u - i) * (ev_speed[(i + 1) % len(ev_speed)] - a)
+            else:
+                limit = self.spec.ev_v_ref
+            v_next = min(v + accel * dt, max(limit, 0.0))
             s += 0.5 * dt * (v + v_next)
             v = v_next
-            x, vx = self._opponent_step(x, vx, dt)
+            u = (x % length) / ds
+            i = int(u)
+            a = tv_speed[i % count]
+            vx_next = min(vx, max(a + (u - i) * (tv_speed[(i + 1) % count] - a), vx - brake))
+            x += 0.5 * dt * (vx + vx_next)
+            vx = vx_next
             gain[k] = (s - s0) - (x - x0)
         return gain
 

@@ -69,17 +69,23 @@ class CircuitStages:
             "v_max": (n,), "delta_max": (n,), "v_ref": (n,), "u_ref": (n, NU), "grip_slope": (n,),
             "v_bar": (n,), "phi_lo": (n,), "phi_hi": (n,),
         }  # fmt: skip
+        values = {name: np.asarray(getattr(self, name), dtype=float) for name in shapes}
         for name, shape in shapes.items():
-            value = np.asarray(getattr(self, name))
-            if value.shape != shape:
-                raise ValueError(f"CircuitStages.{name} must have shape {shape}, got {value.shape}")
-            if np.any(np.isnan(value)):
-                raise ValueError(f"CircuitStages.{name} holds NaN")
-        for name in ("a_d", "b_d", "c_d", "v_ref", "u_ref", "grip_slope", "v_bar"):
-            if not np.all(np.isfinite(getattr(self, name))):
-                raise ValueError(f"CircuitStages.{name} must be finite")
+            if values[name].shape != shape:
+                raise ValueError(f"CircuitStages.{name} must have shape {shape}, got {values[name].shape}")
+        # One pass over all of them (a call per array cost ~0.3 ms a solve); the name only on failure.
+        if np.isnan(np.concatenate([v.ravel() for v in values.values()])).any():
+            name = next(name for name, v in values.items() if np.isnan(v).any())
+            raise ValueError(f"CircuitStages.{name} holds NaN")
+        if not np.isfinite(np.concatenate([values[name].ravel() for name in _FINITE])).all():
+            name = next(name for name in _FINITE if not np.isfinite(values[name]).all())
+            raise ValueError(f"CircuitStages.{name} must be finite")
         if np.any(self.d_lo > self.d_hi) or np.any(self.v_max < 0.0) or np.any(self.delta_max < 0.0):
             raise ValueError("CircuitStages bounds are empty (d_lo > d_hi, v_max < 0 or delta_max < 0)")
+
+
+_FINITE = ("a_d", "b_d", "c_d", "v_ref", "u_ref", "grip_slope", "v_bar")
+"""The fields that must be finite (the others are bounds, which may be infinite)."""
 
 
 def circuit_stages(

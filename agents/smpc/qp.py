@@ -70,6 +70,7 @@ class OvertakeQP:
         self._build_cost()
         self._build_constraint_pattern()
         self._solver: osqp.OSQP | None = None
+        self._fixed: tuple[np.ndarray, np.ndarray] | None = None
         self._setup_point: tuple[np.ndarray, np.ndarray] | None = None
         self.solve_count = 0
         self.rescue_count = 0
@@ -125,8 +126,7 @@ class OvertakeQP:
         n = self.tuning.horizon
         q = np.zeros(self.n_var)
         if stages is None:
-            for k in range(1, n + 1):
-                q[self.ix(k) : self.ix(k) + NX] = self._q_state
+            q[: self.n_x] = np.tile(self._q_state, n)
         if speed_cap is not None:  # the speed reference, capped (below the stages' own, if any)
             v_ref = np.full(n, self.limits.reference[2]) if stages is None else stages.v_ref
             stages = (
@@ -134,16 +134,14 @@ class OvertakeQP:
             )
             if stages is None:
                 w_v = float(self.weights.q[3])
-                for k in range(1, n + 1):
-                    q[self.ix(k) + 3] = -2.0 * w_v * min(float(v_ref[k - 1]), float(speed_cap[k - 1]))
+                q[3 : self.n_x : NX] = -2.0 * w_v * np.minimum(v_ref, speed_cap)
         if stages is not None:  # per-stage references: the speed the corner allows, the steering it needs
             w_q, w_r = np.asarray(self.weights.q), np.asarray(self.weights.r)
             d_ref, phi_ref, _ = self.limits.reference
-            for k in range(1, n + 1):
-                ref = np.array([0.0, d_ref, phi_ref, stages.v_ref[k - 1]])
-                q[self.ix(k) : self.ix(k) + NX] = -2.0 * w_q * ref
-            for k in range(n):
-                q[self.iu(k) : self.iu(k) + NU] = -2.0 * w_r * stages.u_ref[k]
+            ref = np.zeros((n, NX))  # rows [0, d_ref, phi_ref, v_ref_k] (the stage loop's, at once)
+            ref[:, 1], ref[:, 2], ref[:, 3] = d_ref, phi_ref, stages.v_ref
+            q[: self.n_x] = (-2.0 * w_q * ref).ravel()
+            q[self.n_x : self.n_x + self.n_u] = (-2.0 * w_r * stages.u_ref).ravel()
         if self.lateral_reference is not None:  # in place of d_ref (agents.smpc.pressure)
             q[self.ix(1) + 1 : self.ix(n) + 2 : NX] = -2.0 * float(self.weights.q[1]) * self.lateral_reference
         q[self.iu(0) : self.iu(0) + NU] += -2.0 * (self._s_matrix @ u_prev)
@@ -211,25 +209,25 @@ class OvertakeQP:
         for slot, vals in self._slot_fixed:
             self._values[slot] = vals
 
+        def at(slots: list[slice]) -> np.ndarray:  # the slots' value positions, in slot order
+            return np.concatenate([np.arange(s.start, s.stop) for s in slots] or [np.zeros(0, int)])
+
+        self._at_dyn_a, self._at_dyn_b = at(self._slot_dyn_a), at(self._slot_dyn_b)
+        self._at_col, self._at_grip = at(self._slot_col), at(self._slot_grip)
+
     def _constraint_values(
         self, model: DiscreteModel, rows: np.ndarray, stages: CircuitStages | None = None
     ) -> np.ndarray:
         vals = self._values
         if stages is None:
-            neg_a, neg_b = (-model.a_d).ravel(), (-model.b_d).ravel()
-            for slot in self._slot_dyn_a:
-                vals[slot] = neg_a
-            for slot in self._slot_dyn_b:
-                vals[slot] = neg_b
+            vals[self._at_dyn_a] = np.tile((-model.a_d).ravel(), len(self._slot_dyn_a))
+            vals[self._at_dyn_b] = np.tile((-model.b_d).ravel(), len(self._slot_dyn_b))
         else:  # _slot_dyn_a[k - 1] holds A of stage k (xi_0 is data, stage 0 has no A block)
-            for k, slot in enumerate(self._slot_dyn_a, start=1):
-                vals[slot] = (-stages.a_d[k]).ravel()
-            for k, slot in enumerate(self._slot_dyn_b):
-                vals[slot] = (-stages.b_d[k]).ravel()
-        for k, slot in enumerate(self._slot_col):
-            vals[slot] = (rows[k, 0], rows[k, 1])
-        for i, slot in enumerate(self._slot_grip):  # rows k = 1..N-1, two each
-            vals[slot] = 0.0 if stages is None else -stages.grip_slope[1 + i // 2]
+            vals[self._at_dyn_a] = (-stages.a_d[1:]).ravel()
+            vals[self._at_dyn_b] = (-stages.b_d).ravel()
+        vals[self._at_col] = rows[:, :2].ravel()  # (q_y, q_x) of every row
+        if self._slot_grip:  # rows k = 1..N-1, two each
+            vals[self._at_grip] = 0.0 if stages is None else np.repeat(-stages.grip_slope[1:], 2)
         return vals[self._perm]
 
     def _bounds(
@@ -243,28 +241,21 @@ class OvertakeQP:
         soften: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         n = self.tuning.horizon
-        lo, hi = np.empty(self.n_con), np.empty(self.n_con)
+        lo, hi = self._fixed_bounds()
+        dyn = slice(self._dyn_rows, self._dyn_rows + NX * n)
         if stages is None:
             c_first = model.xi0 + model.g_d
             c_rest = model.xi0 + model.g_d - model.a_d @ model.xi0
-            for k in range(n):
-                r = self._dyn_rows + NX * k
-                lo[r : r + NX] = hi[r : r + NX] = c_first if k == 0 else c_rest
+            lo[dyn] = np.tile(c_rest, n)
+            lo[self._dyn_rows : self._dyn_rows + NX] = c_first
         else:
-            for k in range(n):
-                r = self._dyn_rows + NX * k
-                c = stages.c_d[k] + (stages.a_d[k] @ model.xi0 if k == 0 else 0.0)
-                lo[r : r + NX] = hi[r : r + NX] = c
+            c = stages.c_d + 0.0  # (+ 0.0: the stage loop's sum, bit for bit, -0.0 included)
+            c[0] = stages.c_d[0] + stages.a_d[0] @ model.xi0
+            lo[dyn] = c.ravel()
+        hi[dyn] = lo[dyn]
         b = self._box_rows
-        inf = np.inf
-        state_lo = np.array([-inf, -self.limits.d_max, -inf, 0.0])
-        state_hi = np.array([inf, self.limits.d_max, inf, inf])
-        lo[b : b + self.n_x] = np.tile(state_lo, n)
-        hi[b : b + self.n_x] = np.tile(state_hi, n)
         if road is not None:  # per-step road bounds |d_k| <= road[k-1]
             lo[b + 1 : b + self.n_x : NX], hi[b + 1 : b + self.n_x : NX] = -road, road
-        lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_min, n)
-        hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_max, n)
         hi[b + self.n_x] = min(hi[b + self.n_x], self.first_accel_cap)
         if stages is not None:
             d_lo, d_hi = stages.d_lo, stages.d_hi
@@ -276,34 +267,42 @@ class OvertakeQP:
             u_lo, u_hi = self.limits.u_min[1], self.limits.u_max[1]
             delta = b + self.n_x + 1
             # The grip: a bound on delta_0 (v_0 is data), rows for the later stages if there are any.
-            boxed = (
-                stages.delta_max
-                if not self._slot_grip
-                else np.r_[stages.delta_max[0], np.full(n - 1, np.inf)]
-            )
+            boxed = stages.delta_max
+            if self._slot_grip:
+                boxed = np.full(n, np.inf)
+                boxed[0] = stages.delta_max[0]
             lo[delta : b + self.n_x + self.n_u : NU] = np.maximum(u_lo, -boxed)
             hi[delta : b + self.n_x + self.n_u : NU] = np.minimum(u_hi, boxed)
-        lo[b + self.n_x + self.n_u : b + self.n_var] = 0.0
         hi[b + self.n_x + self.n_u : b + self.n_var] = (
-            inf if self.soft_collision or min_violation or soften else 0.0
+            np.inf if self.soft_collision or min_violation or soften else 0.0
         )
         du = np.asarray(self.limits.du_max)
         r = self._rate_rows
         lo[r : r + NU], hi[r : r + NU] = u_prev - du, u_prev + du
-        lo[r + NU : r + NU * n] = np.tile(-du, n - 1)
-        hi[r + NU : r + NU * n] = np.tile(du, n - 1)
         c, m = self._col_rows, len(self._slot_col)
-        lo[c : c + m] = -inf
         hi[c : c + m] = -rows[:, 2]
-        if self._slot_grip:
+        if self._slot_grip and stages is not None:
             g = self._grip_rows
-            lo[g : g + 2 * (n - 1)] = -inf
-            if stages is None:
-                hi[g : g + 2 * (n - 1)] = inf
-            else:
-                bound = stages.delta_max[1:] - stages.grip_slope[1:] * stages.v_bar[1:]
-                hi[g : g + 2 * (n - 1)] = np.repeat(bound, 2)
+            bound = stages.delta_max[1:] - stages.grip_slope[1:] * stages.v_bar[1:]
+            hi[g : g + 2 * (n - 1)] = np.repeat(bound, 2)
         return lo, hi
+
+    def _fixed_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the bounds no solve changes (the limits', the rows' open sides), built once:
+        writing them out every solve was a third of :meth:`_bounds`."""
+        if self._fixed is None:
+            n, b, inf = self.tuning.horizon, self._box_rows, np.inf
+            lo, hi = np.zeros(self.n_con), np.zeros(self.n_con)
+            lo[b : b + self.n_x] = np.tile([-inf, -self.limits.d_max, -inf, 0.0], n)
+            hi[b : b + self.n_x] = np.tile([inf, self.limits.d_max, inf, inf], n)
+            lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_min, n)
+            hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_max, n)
+            du, r = np.asarray(self.limits.du_max), self._rate_rows
+            lo[r + NU : r + NU * n], hi[r + NU : r + NU * n] = np.tile(-du, n - 1), np.tile(du, n - 1)
+            lo[self._grip_rows : self.n_con] = -inf  # grip and collision rows: upper bounds only
+            hi[self._grip_rows : self._col_rows] = inf  # the grip rows' bound on the straight road
+            self._fixed = (lo, hi)
+        return self._fixed[0].copy(), self._fixed[1].copy()
 
     # --- solving -------------------------------------------------------------------------
     def reset(self, xi0: np.ndarray, u_prev: np.ndarray | None = None) -> None:

@@ -1,5 +1,7 @@
 """A circuit's per-stage QP data, computed for all stages at once, is the stage-by-stage one."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -87,3 +89,40 @@ def test_circuit_stages_bounds_and_references_are_the_scalar_lookups(track):
         reference = _linearize_stage_by_stage(road, expected, given)
         for x, y in zip((stages.a_d, stages.b_d, stages.c_d), reference, strict=True):
             np.testing.assert_allclose(x, y, rtol=RTOL, atol=1e-15)
+
+
+def _stages():
+    road = _road("Monza")
+    states, inputs = _plan(road, np.random.default_rng(9))
+    return circuit_stages(road, states[0], states, inputs, np.zeros(2), 0.5)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("c_d", (3, 1), r"CircuitStages\.c_d holds NaN"),
+        ("d_hi", (2,), r"CircuitStages\.d_hi holds NaN"),
+        ("grip_slope", (4,), r"CircuitStages\.grip_slope holds NaN"),
+    ],
+)
+def test_stages_check_names_the_field_that_holds_nan(field, value, message):
+    stages = _stages()
+    stages.check(N)
+    bad = np.array(getattr(stages, field), dtype=float)
+    bad[value] = np.nan
+    with pytest.raises(ValueError, match=message):
+        dataclasses.replace(stages, **{field: bad}).check(N)
+
+
+def test_stages_check_lets_bounds_be_infinite_but_not_the_model():
+    stages = _stages()
+    open_road = np.full(N, np.inf)
+    dataclasses.replace(stages, d_hi=open_road, v_max=open_road).check(N)  # bounds may be open
+    bad = stages.v_bar.copy()
+    bad[7] = np.inf
+    with pytest.raises(ValueError, match=r"CircuitStages\.v_bar must be finite"):
+        dataclasses.replace(stages, v_bar=bad).check(N)
+    with pytest.raises(ValueError, match=r"CircuitStages\.u_ref must have shape \(10, 2\)"):
+        dataclasses.replace(stages, u_ref=stages.u_ref[:9]).check(N)
+    with pytest.raises(ValueError, match="bounds are empty"):
+        dataclasses.replace(stages, d_lo=stages.d_hi + 1.0).check(N)

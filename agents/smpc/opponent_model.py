@@ -21,6 +21,7 @@ from agents.smpc.constraints import (
     ConstraintGeometry,
     ConstraintSet,
     SafetyRectangle,
+    arc_stretch,
     safety_rectangle,
 )
 from agents.smpc.escape import has_way_back
@@ -206,7 +207,20 @@ class OpponentModel:
             reach_cap,
             side,
             self._heading(ev_expected),
+            self._stretch(ev_expected, prediction.mean) if self._stretches_rectangle else None,
         )
+
+    @property
+    def _stretches_rectangle(self) -> bool:
+        return self.constraints.tuning.arc_stretch == "rectangle"
+
+    def _stretch(self, ev_expected: np.ndarray, mean: np.ndarray) -> np.ndarray | None:
+        """On a circuit (option ``arc_stretch``), a metre of car in arc length along the EV's expected
+        ``(s, d)`` and the opponent's predicted ``(x, y)`` at steps ``1..N``."""
+        if not self.road.circuit or self.constraints.tuning.arc_stretch == "off":
+            return None
+        s, d = ev_expected[1:, 0], ev_expected[1:, 1]
+        return arc_stretch(self.road.kappa_along, s, d, mean[1:, 0], mean[1:, 2])
 
     def _heading(self, ev_expected: np.ndarray) -> np.ndarray | None:
         """The EV's expected headings at steps ``1..N`` on a circuit (the rectangles' yaw widening)."""
@@ -229,8 +243,9 @@ class OpponentModel:
         applied acceleration (where its braking starts, :func:`~agents.smpc.escape.has_way_back`)."""
         gen = self.constraints
         mean = prediction.mean
+        stretch = self._stretch(ev_expected, mean) if self._stretches_rectangle else None
         rect = safety_rectangle(
-            float(ev[3]), mean[1:], var[1:], gen.tuning, gen.geometry, self._heading(ev_expected)
+            float(ev[3]), mean[1:], var[1:], gen.tuning, gen.geometry, self._heading(ev_expected), stretch
         )
         x0, s0 = float(mean[0, 0]), float(ev[0])
         if x0 - s0 > gen.tuning.far_gap or s0 >= x0 + float(rect.front[0]):
@@ -256,7 +271,14 @@ class OpponentModel:
         way_back = (  # only asked where can_follow fails (gap_choice.follow_instead): skip the loop
             gen.tuning.follow_way_back
             and not can_follow
-            and has_way_back(x0 - s0, float(ev[3]), a_prev, mean[:, 1], self.spec)
+            # the body's length in arc length, at the most it takes over the horizon
+            and has_way_back(
+                x0 - s0 - self._extra_length(ev_expected, mean, stretch),
+                float(ev[3]),
+                a_prev,
+                mean[:, 1],
+                self.spec,
+            )
         )
         return OpponentGap(
             x=x0, vx=float(mean[0, 1]), left_target=float(np.max(y_left + half_width)),
@@ -264,6 +286,12 @@ class OpponentModel:
             rear=gen.geometry.veh_length, front=float(rect.front[0]), room=room, held=gen.side, locked=gen.locked,
             can_follow=can_follow, way_back=way_back,
         )  # fmt: skip
+
+    def _extra_length(self, ev_expected: np.ndarray, mean: np.ndarray, stretch: np.ndarray | None) -> float:
+        """[m] How much longer than ``l_veh`` the body is in arc length, at most over the horizon
+        (0 with ``arc_stretch`` off or on the straight road); ``stretch``: if already computed."""
+        stretch = self._stretch(ev_expected, mean) if stretch is None else stretch
+        return 0.0 if stretch is None else self.spec.veh_length * (float(np.max(stretch)) - 1.0)
 
     def _until_past(
         self,

@@ -96,8 +96,11 @@ def test_the_side_must_hold_until_the_ev_is_past(monkeypatch):
     outcome, cases = _outcome("circuit_spa", 667204198)
     assert outcome == "overtaken" and cases[1:6] == ["Fr"] * 5
     monkeypatch.setattr(opponent_model, "PAST_HORIZONS", 1)
-    # Since 0.14.0 the way back (option follow_way_back) saves the horizon-only judgement here too.
-    assert _outcome("circuit_spa", 667204198)[0] == "overtaken"
+    # Since 0.14.0 the way back (option follow_way_back) saved the horizon-only judgement here too;
+    # since 0.15.0's way back in arc length (arc_stretch "way_back", the Spa corner's inside) it no
+    # longer does: the judgement until past is what holds.
+    assert _outcome("circuit_spa", 667204198, arc_stretch="off")[0] == "overtaken"
+    assert _outcome("circuit_spa", 667204198)[0] in ("off_road", "collision")
     assert _outcome("circuit_spa", 667204198, follow_way_back=False)[0] in ("off_road", "collision")
 
 

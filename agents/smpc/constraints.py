@@ -16,7 +16,9 @@ Safety rectangle (about the predicted TV centre, for the EV's *centre*; half-dim
   between the bodies); on a circuit plus both bodies' yaw, ``l_veh/2 (|sin φ_k| + |sin ψ_k|)``
   with the EV's expected heading ``φ_k`` and the TV's ``ψ_k = atan2(vy, vx)`` (in a slow corner the
   body holds ``φ = -α``, up to 0.2 rad; measured: collisions in hairpins with the road-aligned
-  rectangle's 2.5 m between the centres).
+  rectangle's 2.5 m between the centres); with option ``arc_stretch="rectangle"`` the car lengths
+  (``l_veh``, ``front_margin``) in arc length at the inner of the two cars' offsets
+  (:func:`arc_stretch`; not the default: measured worse in traffic, README).
 
 Tightening for the chance constraint ``Pr(no overlap) >= beta`` with the step's Gaussian
 TV position: ``e_x = sigma_x sqrt(eta)``, ``e_y = sigma_y sqrt(eta)``, ``eta = chi2.ppf(beta, 2)

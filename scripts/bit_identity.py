@@ -90,7 +90,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     current = record(args.quick)
     steps = sum(len(v) for k, v in current.items() if k.endswith("/actions"))
     if args.mode == "record":
-        np.savez_compressed(args.path, **current)
+        np.savez_compressed(args.path, **current)  # type: ignore[arg-type]  # (numpy stubs: allow_pickle)
         print(f"recorded {len(current) // 2} episodes, {steps} steps -> {args.path}")
         return 0
     with np.load(args.path) as data:

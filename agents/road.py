@@ -286,27 +286,11 @@ class AgentRoad:
             return gain
         (s, v), (x, vx) = (float(ev[0]), max(float(ev[1]), 0.0)), (float(tv[0]), max(float(tv[1]), 0.0))
         s0, x0, accel = s, x, max(self.spec.ev_u_max[0], 0.0)
-        # speed_limit(s) and _opponent_step written out (periodic_lerp's arithmetic, the same
-        # numbers): the gap choice runs this per opponent and step, a call each cost ~1/3 of it
-        ds, length, ev_speed, tv_speed = self.track.ds, self.track.length, self._speed, self._opponent_speed
-        count, brake = len(tv_speed), OPPONENT_BRAKE * dt
         for k in range(steps):
-            if ev_speed:
-                u = (s % length) / ds
-                i = int(u)
-                a = ev_speed[i % len(ev_speed)]
-                limit = a + (u - i) * (ev_speed[(i + 1) % len(ev_speed)] - a)
-            else:
-                limit = self.spec.ev_v_ref
-            v_next = min(v + accel * dt, max(limit, 0.0))
+            v_next = min(v + accel * dt, max(self.speed_limit(s), 0.0))
             s += 0.5 * dt * (v + v_next)
             v = v_next
-            u = (x % length) / ds
-            i = int(u)
-            a = tv_speed[i % count]
-            vx_next = min(vx, max(a + (u - i) * (tv_speed[(i + 1) % count] - a), vx - brake))
-            x += 0.5 * dt * (vx + vx_next)
-            vx = vx_next
+            x, vx = self._opponent_step(x, vx, dt)
             gain[k] = (s - s0) - (x - x0)
         return gain
 

@@ -69,8 +69,8 @@ class OvertakeQP:
         self.n_var = self.n_x + self.n_u + self.n_e
         self._build_cost()
         self._build_constraint_pattern()
+        self._build_fixed_bounds()
         self._solver: osqp.OSQP | None = None
-        self._fixed: tuple[np.ndarray, np.ndarray] | None = None
         self._setup_point: tuple[np.ndarray, np.ndarray] | None = None
         self.solve_count = 0
         self.rescue_count = 0
@@ -241,7 +241,7 @@ class OvertakeQP:
         soften: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         n = self.tuning.horizon
-        lo, hi = self._fixed_bounds()
+        lo, hi = self._fixed_lo.copy(), self._fixed_hi.copy()
         dyn = slice(self._dyn_rows, self._dyn_rows + NX * n)
         if stages is None:
             c_first = model.xi0 + model.g_d
@@ -287,22 +287,20 @@ class OvertakeQP:
             hi[g : g + 2 * (n - 1)] = np.repeat(bound, 2)
         return lo, hi
 
-    def _fixed_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Copies of the bounds no solve changes (the limits', the rows' open sides), built once:
-        writing them out every solve was a third of :meth:`_bounds`."""
-        if self._fixed is None:
-            n, b, inf = self.tuning.horizon, self._box_rows, np.inf
-            lo, hi = np.zeros(self.n_con), np.zeros(self.n_con)
-            lo[b : b + self.n_x] = np.tile([-inf, -self.limits.d_max, -inf, 0.0], n)
-            hi[b : b + self.n_x] = np.tile([inf, self.limits.d_max, inf, inf], n)
-            lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_min, n)
-            hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_max, n)
-            du, r = np.asarray(self.limits.du_max), self._rate_rows
-            lo[r + NU : r + NU * n], hi[r + NU : r + NU * n] = np.tile(-du, n - 1), np.tile(du, n - 1)
-            lo[self._grip_rows : self.n_con] = -inf  # grip and collision rows: upper bounds only
-            hi[self._grip_rows : self._col_rows] = inf  # the grip rows' bound on the straight road
-            self._fixed = (lo, hi)
-        return self._fixed[0].copy(), self._fixed[1].copy()
+    def _build_fixed_bounds(self) -> None:
+        """The bounds no solve changes (the limits', the rows' open sides), set once: writing them
+        out every solve was a third of :meth:`_bounds`, which starts from copies."""
+        n, b, inf = self.tuning.horizon, self._box_rows, np.inf
+        lo, hi = np.zeros(self.n_con), np.zeros(self.n_con)
+        lo[b : b + self.n_x] = np.tile([-inf, -self.limits.d_max, -inf, 0.0], n)
+        hi[b : b + self.n_x] = np.tile([inf, self.limits.d_max, inf, inf], n)
+        lo[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_min, n)
+        hi[b + self.n_x : b + self.n_x + self.n_u] = np.tile(self.limits.u_max, n)
+        du, r = np.asarray(self.limits.du_max), self._rate_rows
+        lo[r + NU : r + NU * n], hi[r + NU : r + NU * n] = np.tile(-du, n - 1), np.tile(du, n - 1)
+        lo[self._grip_rows : self.n_con] = -inf  # grip and collision rows: upper bounds only
+        hi[self._grip_rows : self._col_rows] = inf  # the grip rows' bound on the straight road
+        self._fixed_lo, self._fixed_hi = lo, hi
 
     # --- solving -------------------------------------------------------------------------
     def reset(self, xi0: np.ndarray, u_prev: np.ndarray | None = None) -> None:

@@ -71,8 +71,12 @@ class AgentRoad:
                 ).tolist()  # fmt: skip
                 # What the car believes of an opponent's corner speeds: a race car with
                 # OPPONENT_GRIP of its own grip, braking at OPPONENT_BRAKE (see brake_for_corners).
+                # No acceleration limit: how fast it speeds up is the predictor's to learn, the
+                # profile only caps it (0.15.0's 10 m/s² limit cut a learned acceleration out of
+                # corners short: one-step misses of the 95 % ellipse on circuit seeds 70-73 were
+                # 14.5 % with it, 7.8 % without, 7.4 % in 0.15.0).
                 self._opponent_speed = grip_speed_profile(
-                    kappa, track.ds, OPPONENT_GRIP * float(spec.ev_a_lat_max or 0.0), OPPONENT_BRAKE, 10.0,
+                    kappa, track.ds, OPPONENT_GRIP * float(spec.ev_a_lat_max or 0.0), OPPONENT_BRAKE, math.inf,
                     150.0, closed=True,
                 ).tolist()  # fmt: skip
             # dκ/ds by central differences of the table (the QP's linearisation needs it).
@@ -251,22 +255,34 @@ class AgentRoad:
             return periodic_lerp_batched(array, ds, length, s)
         return np.array([periodic_lerp(table, ds, length, x) for x in s.tolist()], dtype=float)
 
-    def brake_for_corners(self, tv_state: np.ndarray, n: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(dx, dvx)`` ``(n+1,)``: how a TV that must make the corners ahead departs from constant speed.
+    def brake_for_corners(
+        self, tv_state: np.ndarray, n: int, dt: float, mean_vx: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(dx, dvx)`` ``(n+1,)``: how a TV that must make the corners ahead departs from a predicted path.
 
-        Its speed follows ``min(vx, max(v_corner(x), vx - OPPONENT_BRAKE dt))`` step by step,
-        ``v_corner`` the assumed opponent's grip-limited profile; the offsets are against the
-        constant-velocity path from the same state (zero on the straight road or without grip).
+        Its speed follows ``min(vx + a_k dt, max(v_corner(x), vx - OPPONENT_BRAKE dt))`` step by step,
+        ``v_corner`` the assumed opponent's grip-limited profile and ``a_k`` the acceleration of the
+        predictor's mean speeds ``mean_vx`` (``(n+1,)`` at steps ``0..n``; ``None``: constant speed).
+        The offsets are against the predicted path (``mean_vx`` integrated from the same state; zero
+        on the straight road or without grip). A predictor that learned the opponent accelerating out
+        of a corner keeps predicting it through the braking zone of the next (no predictor knows the
+        track): measured ``circuit_melbourne`` 1801227896 of circuit seed 70, a blocker predicted at
+        +10 m/s² braked at 5 m/s² with the EV following 3 m behind its bumper.
         """
         dx, dvx = np.zeros(n + 1), np.zeros(n + 1)
         if not self._opponent_speed or self.track is None:
             return dx, dvx
         x, vx = float(tv_state[0]), float(tv_state[1])
-        x_cv = x
+        speeds = [vx] * (n + 1) if mean_vx is None else np.asarray(mean_vx, dtype=float).tolist()
+        x_path, vx_path = x, vx
+        track, brake = self.track, OPPONENT_BRAKE * dt
         for k in range(1, n + 1):
-            x, vx = self._opponent_step(x, vx, dt)
-            x_cv += dt * float(tv_state[1])
-            dx[k], dvx[k] = x - x_cv, vx - float(tv_state[1])
+            free = vx + (speeds[k] - speeds[k - 1])
+            cap = periodic_lerp(self._opponent_speed, track.ds, track.length, x)
+            vx_next = min(free, max(cap, vx - brake))
+            x, vx = x + 0.5 * dt * (vx + vx_next), vx_next
+            x_path, vx_path = x_path + 0.5 * dt * (vx_path + speeds[k]), speeds[k]
+            dx[k], dvx[k] = x - x_path, vx - vx_path
         return dx, dvx
 
     def progress_on_profiles(

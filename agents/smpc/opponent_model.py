@@ -163,7 +163,7 @@ class OpponentModel:
         the corners ahead (no predictor knows the track); the variance adds the filter's propagated
         estimate error."""
         if self.road.circuit:
-            dx, dvx = self.road.brake_for_corners(tv, horizon, self.spec.dt)
+            dx, dvx = self.road.brake_for_corners(tv, horizon, self.spec.dt, prediction.mean[:, 1])
             prediction = shift_longitudinally(prediction, dx, dvx)
         var = prediction.var
         if self.tv_filter is not None:

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 import agents
-from agents.episode import run_episode
 from agents.smpc.constraints import ConstraintGeometry, ConstraintTuning, arc_stretch, safety_rectangle
+from agents.smpc.escape import has_way_back
 from agents.smpc.options import SMPCOptions
-from experiments.benchmark.families import get_family
 from gp_overtake_env.traffic import MIN_ARC_FACTOR
 
 N = 10
@@ -79,12 +79,38 @@ def test_the_option_is_validated():
 
 
 def test_behind_a_car_on_the_inside_of_a_hairpin_the_way_back_counts_arc_length():
-    # circuit_train 2964215055 of traffic seed 53: the EV followed the third car into a 13 m
-    # hairpin on its inside (d = -3.5); 8.8 m of s between the centres were 4.6 m in the world,
-    # and it hit it (0.14.0, arc_stretch "off"). With the body in arc length the way back behind
-    # it is gone before the hairpin: the EV does not fall in that close, and passes.
-    env = get_family("circuit_train").make_env()
-    assert run_episode(env, agents.make("gp_smpc", env), seed=2964215055).outcome == "overtaken"
-    off = run_episode(env, agents.make("gp_smpc", env, arc_stretch="off"), seed=2964215055)
-    assert off.outcome == "collision"
+    # circuit_train 2964215055 of traffic seed 53 (0.14.0, arc_stretch "off"): the EV followed the
+    # third car into a 13 m hairpin on its inside (d = -3.5); 8.8 m of s between the centres were
+    # 4.6 m in the world, and it hit it. 0.15.0's body in arc length passed that episode; since
+    # 0.16.0's corner-capped prediction it collides with and without (a squeeze beside the first car,
+    # later), so the way back is checked here on its own, at Norisring's hairpin: there the body is
+    # longer in arc length on the inside, and a follow that the metres of s allow is refused.
+    env = gym.make("Overtake-v0", scenario="circuit", config={"track": "Norisring"})
+    model = agents.make("gp_smpc", env).opponent_models[0]
+    flat = agents.make("gp_smpc", env, arc_stretch="off").opponent_models[0]
     env.close()
+    road = model.road
+    grid = np.arange(1500.0, 1800.0, 0.5)
+    s_apex = float(grid[np.argmax(np.abs(road.kappa_along(grid)))])
+    kappa = road.kappa(s_apex)
+    inside = 3.0 * np.sign(kappa)  # the inside of the hairpin
+    assert 1.0 / abs(kappa) < 15.0
+    steps = np.arange(N + 1)
+    ev_expected = np.column_stack(
+        [s_apex - 8.8 + 3.0 * 0.2 * steps, np.full(N + 1, inside), np.zeros((N + 1, 2))]
+    )
+    mean = np.column_stack(
+        [s_apex + 3.0 * 0.2 * steps, np.full(N + 1, 3.0), np.full(N + 1, inside), np.zeros(N + 1)]
+    )
+    extra = model._extra_length(ev_expected, mean, None)
+    stretch = arc_stretch(road.kappa_along, ev_expected[1:, 0], ev_expected[1:, 1], mean[1:, 0], mean[1:, 2])
+    assert extra == pytest.approx(model.spec.veh_length * (stretch.max() - 1.0))
+    assert extra > 1.0 and flat._extra_length(ev_expected, mean, None) == 0.0
+    # The smallest gap from which the EV at 8 m/s can still fall in behind a car at 3 m/s ...
+    gaps = np.arange(5.0, 30.0, 0.05)
+    fits = [has_way_back(g, 8.0, 0.0, mean[:, 1], model.spec) for g in gaps]
+    smallest = float(gaps[fits.index(True)])
+    # ... is not enough once the body is counted in arc length: the way back is refused.
+    gap = smallest + 0.5 * extra
+    assert has_way_back(gap, 8.0, 0.0, mean[:, 1], model.spec)
+    assert not has_way_back(gap - extra, 8.0, 0.0, mean[:, 1], model.spec)

@@ -87,21 +87,17 @@ def test_a_locked_side_that_closes_is_given_up():
 
 
 def test_the_side_must_hold_until_the_ev_is_past(monkeypatch):
-    # Spa, a narrow stretch (±3.3 m of room): the blocker drifts into the right, the one side open,
-    # while the EV closes at 15-20 m/s from 50 m. Over the QP's 2 s the right stays open; the pass
-    # takes ~3 s. Judged over the horizon only, the EV is committed there before the blocker closes
-    # it and leaves the road under braking (off-road at step 22 in 0.9.0); judged until it is past,
-    # it falls in behind first. (Judged over the horizon only it failed off the road with the
-    # 1 cm circuit margin of 0.12.2, and collides beside the blocker with the 5 cm of 0.12.3.)
-    outcome, cases = _outcome("circuit_spa", 667204198)
-    assert outcome == "overtaken" and cases[1:6] == ["Fr"] * 5
+    # Silverstone, circuit seed 70's 2370481473: the EV closes at 10-17 m/s from 45 m on a blocker
+    # braking for a corner and drifting right at a growing 0.1 -> 1.5 m/s, into the side the EV
+    # takes. Over the QP's 2 s the right stays open; the pass takes longer (both brake). Judged over
+    # the horizon only, the EV is committed there before the blocker closes it: a plan of least
+    # violation beside it, squeezed to the road edge (d = -6.1), collision at step 30. Judged until it
+    # is past, it falls in behind and passes on the left. (The witness until 0.15.0 was Spa 667204198
+    # of seed 0; with 0.16.0's corner speeds capping the learned acceleration it passes both ways.)
+    outcome, cases = _outcome("circuit_silverstone", 2370481473)
+    assert outcome == "overtaken" and "Bl" in cases
     monkeypatch.setattr(opponent_model, "PAST_HORIZONS", 1)
-    # Since 0.14.0 the way back (option follow_way_back) saved the horizon-only judgement here too;
-    # since 0.15.0's way back in arc length (arc_stretch "way_back", the Spa corner's inside) it no
-    # longer does: the judgement until past is what holds.
-    assert _outcome("circuit_spa", 667204198, arc_stretch="off")[0] == "overtaken"
-    assert _outcome("circuit_spa", 667204198)[0] in ("off_road", "collision")
-    assert _outcome("circuit_spa", 667204198, follow_way_back=False)[0] in ("off_road", "collision")
+    assert _outcome("circuit_silverstone", 2370481473)[0] == "collision"
 
 
 def test_into_a_slow_corner_the_gain_on_the_opponent_stalls():
@@ -126,15 +122,18 @@ def test_into_a_slow_corner_the_gain_on_the_opponent_stalls():
 
 
 def test_a_pass_into_a_slow_corner_is_judged_until_the_ev_is_past_on_the_profiles(monkeypatch):
-    # Norisring, benchmark seed 3's episode 4143422355: the EV closes at 9-20 m/s on a blocker that
-    # brakes for the hairpin and takes its inside line. At today's closing speed the pass looked
-    # done within the horizon and the inside open; both cars then slowed to the hairpin's speed
-    # with the EV beside the blocker on the inside, where the blocker turned into it (collision).
-    assert _outcome("circuit_norisring", 4143422355)[0] == "overtaken"
+    # Shanghai, circuit seed 70's 2376844634: the EV closes at 16 m/s on a blocker that brakes from
+    # 29 to 8 m/s for the hairpin and takes its inside line. At today's closing speed the pass looked
+    # done within the horizon and the inside (right) open; both cars then slowed to the hairpin's
+    # speed with the EV beside the blocker on the inside, where the blocker turned into it
+    # (collision at step 43). On the profiles the EV stays behind into the hairpin and passes at
+    # step 19 after it. (The witness until 0.15.0 was Norisring 4143422355 of seed 3, where the
+    # closing-speed rule now times out instead.)
+    assert _outcome("circuit_shanghai", 2376844634)[0] == "overtaken"
     until_past = opponent_model.OpponentModel._until_past
     monkeypatch.setattr(  # today's closing speed instead of the profiles (0.10.0)
         opponent_model.OpponentModel,
         "_until_past",
         lambda self, mean, rect, to_pass, closing, ev=None: until_past(self, mean, rect, to_pass, closing),
     )
-    assert _outcome("circuit_norisring", 4143422355)[0] == "collision"
+    assert _outcome("circuit_shanghai", 2376844634)[0] == "collision"

@@ -10,18 +10,20 @@ import agents
 import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
 from agents.episode import run_episode
 from agents.smpc.qp_settings import QPTuning
+from experiments.benchmark.families import get_family
 
 
 @pytest.mark.slow
 def test_a_plan_that_holds_the_edge_of_a_circuit_stays_on_the_road():
-    # Behind a train of three on Spielberg the EV swerves to the left edge braking for a hairpin:
-    # its plan held 4.44 m against a 4.45 m limit, the car drove 4.453 m where the road had
-    # narrowed to 4.444 m (the stages are linearised along the previous plan): off the road at
-    # step 59 with the 1 cm margin (0.12.2).
-    env = gym.make("Overtake-v0", scenario="circuit_train", max_episode_steps=300)
-    default = run_episode(env, agents.make("gp_smpc", env), seed=2977595109)
+    # Behind a train of three at Moscow Raceway (circuit_train 180892087 of traffic seed 64) the EV
+    # holds the left edge: with the 1 cm margin its plan held 6.05 m against a 6.06 m limit and the
+    # car drove 6.067 m (the stages are linearised along the previous plan): off the road at step 40.
+    # (Until 0.15.0 the witness was Spielberg 2977595109, the same centimetre, which 0.16.0's
+    # prediction no longer drives to the edge.)
+    env = get_family("circuit_train").make_env()
+    default = run_episode(env, agents.make("gp_smpc", env), seed=180892087)
     assert default.outcome == "overtaken"
-    thin = run_episode(env, agents.make("gp_smpc", env, circuit_road_margin=0.01), seed=2977595109)
+    thin = run_episode(env, agents.make("gp_smpc", env, circuit_road_margin=0.01), seed=180892087)
     assert thin.outcome == "off_road", "the case this guards: with the thin margin it leaves the road"
     env.close()
 

@@ -266,7 +266,7 @@ class AgentRoad:
         The offsets are against the predicted path (``mean_vx`` integrated from the same state; zero
         on the straight road or without grip). A predictor that learned the opponent accelerating out
         of a corner keeps predicting it through the braking zone of the next (no predictor knows the
-        track): measured ``circuit_melbourne`` 1801227896 of circuit seed 70, a blocker predicted at
+        track): measured ``circuit_melbourne`` 1801227896 of circuit seed 73, a blocker predicted at
         +10 m/s² braked at 5 m/s² with the EV following 3 m behind its bumper.
         """
         dx, dvx = np.zeros(n + 1), np.zeros(n + 1)
@@ -275,12 +275,8 @@ class AgentRoad:
         x, vx = float(tv_state[0]), float(tv_state[1])
         speeds = [vx] * (n + 1) if mean_vx is None else np.asarray(mean_vx, dtype=float).tolist()
         x_path, vx_path = x, vx
-        track, brake = self.track, OPPONENT_BRAKE * dt
         for k in range(1, n + 1):
-            free = vx + (speeds[k] - speeds[k - 1])
-            cap = periodic_lerp(self._opponent_speed, track.ds, track.length, x)
-            vx_next = min(free, max(cap, vx - brake))
-            x, vx = x + 0.5 * dt * (vx + vx_next), vx_next
+            x, vx = self._opponent_step(x, vx, dt, vx + (speeds[k] - speeds[k - 1]))
             x_path, vx_path = x_path + 0.5 * dt * (vx_path + speeds[k]), speeds[k]
             dx[k], dvx[k] = x - x_path, vx - vx_path
         return dx, dvx
@@ -310,13 +306,16 @@ class AgentRoad:
             gain[k] = (s - s0) - (x - x0)
         return gain
 
-    def _opponent_step(self, x: float, vx: float, dt: float) -> tuple[float, float]:
+    def _opponent_step(
+        self, x: float, vx: float, dt: float, free: float | None = None
+    ) -> tuple[float, float]:
         """One step ``(x, vx)`` of the assumed opponent (a circuit's): it brakes at ``OPPONENT_BRAKE``
-        towards its grip-limited corner speed ahead and never speeds up (trapezoidal in ``x``)."""
+        towards its grip-limited corner speed ahead and otherwise holds its speed, or takes ``free``
+        (the speed it would have by itself) where the corners allow (trapezoidal in ``x``)."""
         track = self.track
         assert track is not None
         cap = periodic_lerp(self._opponent_speed, track.ds, track.length, x)
-        vx_next = min(vx, max(cap, vx - OPPONENT_BRAKE * dt))
+        vx_next = min(vx if free is None else free, max(cap, vx - OPPONENT_BRAKE * dt))
         return x + 0.5 * dt * (vx + vx_next), vx_next
 
     def steering_for(self, s: float) -> float:

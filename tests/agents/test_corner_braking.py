@@ -39,7 +39,7 @@ def test_constant_predicted_speed_is_the_constant_velocity_law_bit_for_bit():
 
 def test_a_learned_acceleration_stops_at_the_corner_speed():
     # Melbourne, a blocker accelerating out of a corner at +10 m/s², 6 m/s² short of the braking zone
-    # of the next (circuit seed 70's 1801227896): the predictor's mean keeps accelerating.
+    # of the next (circuit seed 73's 1801227896): the predictor's mean keeps accelerating.
     road = _road("Melbourne")
     tv = np.array([1164.8, 33.37, -1.9, 0.4])
     mean_vx = tv[1] + 10.0 * DT * np.arange(N + 1)

@@ -63,7 +63,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents.smpc.constraint_tuning import ConstraintGeometry, ConstraintTuning
-from gp_overtake_env.traffic import MIN_ARC_FACTOR
+from gp_overtake_env.traffic import arc_factor
 
 NEVER = 1 << 30
 """Steps since the last switch before any switch."""
@@ -144,24 +144,25 @@ def safety_rectangle(
 
 
 def arc_stretch(
-    kappa_along: Callable[[np.ndarray], np.ndarray],
+    kappa: Callable[[float], float],
     s: np.ndarray,
     d: np.ndarray,
     x: np.ndarray,
     y: np.ndarray,
 ) -> np.ndarray:
     """``(N,)`` how many metres of arc length a metre of car spans between the EV at ``(s, d)`` and
-    the TV at ``(x, y)`` (steps ``1..N``): ``1 / min(1 - κ offset)`` over both offsets, with ``κ`` at
-    both cars and half-way (the env's gap rule, :func:`gp_overtake_env.traffic.arc_factor`), never
-    below 1 and the factor floored at :data:`~gp_overtake_env.traffic.MIN_ARC_FACTOR`. On the inside
-    of a corner the arc between two cars is shorter than its length along the centre line: 8.8 m of
-    ``s`` were 4.6 m between the centres at ``d = -3.5`` in a 13 m hairpin, a collision behind a car
-    the rectangle said the EV followed (``circuit_train`` 2964215055 of traffic seed 53)."""
-    worst = np.ones(len(s))
-    for at in (s, 0.5 * (s + x), x):
-        kappa = kappa_along(at)
-        worst = np.minimum(worst, np.minimum(1.0 - kappa * d, 1.0 - kappa * y))
-    return 1.0 / np.maximum(worst, MIN_ARC_FACTOR)
+    the TV at ``(x, y)`` (steps ``1..N``; ``kappa(s)`` the curvature): ``1 /`` the env's own gap rule
+    (:func:`gp_overtake_env.traffic.arc_factor`: ``min(1 - κ offset)`` over both offsets, ``κ`` at
+    both cars and half-way, never above 1, floored), so never below 1. On the inside of a corner the
+    arc between two cars is shorter than its length along the centre line: 8.8 m of ``s`` were 4.6 m
+    between the centres at ``d = -3.5`` in a 13 m hairpin, a collision behind a car the rectangle said
+    the EV followed (``circuit_train`` 2964215055 of traffic seed 53)."""
+    return np.array(
+        [
+            1.0 / arc_factor(kappa, s_k, x_k, d_k, y_k)
+            for s_k, d_k, x_k, y_k in zip(s.tolist(), d.tolist(), x.tolist(), y.tolist(), strict=True)
+        ]
+    )
 
 
 def yaw_widening(

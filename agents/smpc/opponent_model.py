@@ -220,7 +220,7 @@ class OpponentModel:
         if not self.road.circuit or self.constraints.tuning.arc_stretch == "off":
             return None
         s, d = ev_expected[1:, 0], ev_expected[1:, 1]
-        return arc_stretch(self.road.kappa_along, s, d, mean[1:, 0], mean[1:, 2])
+        return arc_stretch(self.road.kappa, s, d, mean[1:, 0], mean[1:, 2])
 
     def _heading(self, ev_expected: np.ndarray) -> np.ndarray | None:
         """The EV's expected headings at steps ``1..N`` on a circuit (the rectangles' yaw widening)."""

@@ -103,7 +103,7 @@ def test_behind_a_car_on_the_inside_of_a_hairpin_the_way_back_counts_arc_length(
         [s_apex + 3.0 * 0.2 * steps, np.full(N + 1, 3.0), np.full(N + 1, inside), np.zeros(N + 1)]
     )
     extra = model._extra_length(ev_expected, mean, None)
-    stretch = arc_stretch(road.kappa_along, ev_expected[1:, 0], ev_expected[1:, 1], mean[1:, 0], mean[1:, 2])
+    stretch = arc_stretch(road.kappa, ev_expected[1:, 0], ev_expected[1:, 1], mean[1:, 0], mean[1:, 2])
     assert extra == pytest.approx(model.spec.veh_length * (stretch.max() - 1.0))
     assert extra > 1.0 and flat._extra_length(ev_expected, mean, None) == 0.0
     # The smallest gap from which the EV at 8 m/s can still fall in behind a car at 3 m/s ...

@@ -91,6 +91,11 @@ class ConstraintTuning:
     """Keep the way back (as ``keep_escape``) behind an opponent only while its GP holds fewer than
     this many points (0: never): the door that closes while the GP is still empty. Off: at 20, on circuit
     seeds 0, 25, 39–42 it passed both such collisions and caused two others (README, Circuits)."""
+    passed_lane: bool = False
+    """Keep out of the lane of a car the EV has passed while it could not brake for the EV there
+    (:mod:`agents.smpc.passed_lane`). Off: on GP-SMPC ``circuit_train`` (0.17.0) it removed the two hits
+    from behind of the tuning seeds 57–64, 69 (342 / 2 / 15 → 344 / 0 / 15 overtaken / collisions / time
+    limits) and none on the held-out seeds 70–75 (233 / 3 / 4 → 231 / 3 / 6, planned violations 30 → 42)."""
     escape_lateral_accel: float = 0.5
     """[m/s²] The lateral acceleration toward the EV an opponent is assumed able to add while it is
     passed (on top of its observed one), for ``keep_escape``'s "surely past"."""
@@ -108,6 +113,7 @@ class ConstraintTuning:
         check_int("escape_while_learning", self.escape_while_learning, low=0)
         check_bool("follow_from_body", self.follow_from_body)
         check_bool("follow_way_back", self.follow_way_back)
+        check_bool("passed_lane", self.passed_lane)
         if self.arc_stretch not in get_args(ArcStretch):
             raise ValueError(f"arc_stretch must be one of {get_args(ArcStretch)}, got {self.arc_stretch!r}")
         check_real("escape_lateral_accel", self.escape_lateral_accel, low=0.0)

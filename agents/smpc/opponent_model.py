@@ -28,6 +28,7 @@ from agents.smpc.escape import has_way_back
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter, changed_materially
 from agents.smpc.gap_choice import OpponentGap, lateral_trend
 from agents.smpc.options import SMPCOptions
+from agents.smpc.passed_lane import passed_lane_rows
 from agents.smpc.predictors import TVPrediction, TVPredictor, shift_longitudinally
 from agents.spec import ControllerSpec
 
@@ -198,7 +199,7 @@ class OpponentModel:
     ) -> ConstraintSet:
         """Collision rows ``(N, 3)`` against this opponent's prediction (cases A-F), on ``side`` if given."""
         road_at_tv = self.road.limits_along(prediction.mean[1:, 0]) if self.road.circuit else None
-        return self.constraints.generate(
+        cons = self.constraints.generate(
             ev,
             ev_expected[1:, 0],
             prediction.mean,
@@ -209,6 +210,13 @@ class OpponentModel:
             self._heading(ev_expected),
             self._stretch(ev_expected, prediction.mean) if self._stretches_rectangle else None,
         )
+        if cons.case == "A" and self.options.constraints.passed_lane:  # past it: keep out of its lane
+            rows = passed_lane_rows(
+                ev_expected, prediction.mean, self.spec, self.options.constraints.eps_safe
+            )
+            if rows is not None:
+                cons.rows = rows
+        return cons
 
     @property
     def _stretches_rectangle(self) -> bool:

@@ -26,11 +26,12 @@ import numpy as np
 
 from agents.road import AgentRoad
 from agents.smpc.circuit_stages import CircuitStages, circuit_stages, tightened_for
-from agents.smpc.constraints import FOLLOW, ConstraintSet
+from agents.smpc.constraints import FOLLOW, FOLLOW_BODY_MARGIN, ConstraintSet
 from agents.smpc.fallback import (
     BRAKING_MARGIN,
     ROAD_CHECK_BAND,
     ROAD_TOLERANCE,
+    behind_body_within_reach,
     behind_within_reach,
     brake_and_hold_lane,
     braking_profile,
@@ -214,17 +215,16 @@ class PlanRecovery:
     ) -> np.ndarray | None:
         """Rows for dropping back behind the nearest opponent ahead when the EV cannot follow it at
         once (``QPTuning.drop_back``): per step its follow row where the EV's hardest braking gets it
-        behind by then, its rows as chosen (be beside it) where it does not; those beyond it out of
-        reach, the others as they are. ``None`` if no opponent is ahead, if it is the one followed
-        (``followed``, the follow candidate already falls in behind it), or if braking cannot get
-        behind it within the horizon.
+        behind by then (``drop_back_body``: its body, :func:`behind_body_within_reach`), its rows as
+        chosen (be beside it) where it does not; those beyond it out of reach, the others as they are.
+        ``None`` if no opponent is ahead, if it is the one followed (``followed``, the follow candidate
+        already falls in behind it), or if braking cannot get behind it within the horizon.
 
         The candidate's slack is honest: only the steps before braking can clear the car count, by
         how far the plan is then inside the car's rectangle. Without it (0.12.6), past the last of
-        three blockers the EV could brake behind the middle one no longer, and the candidates were
-        to slot in behind the first (the middle one's rows as chosen) and the chosen rows: capped
-        for that slot, the plan of least violation sat beside the middle one 2 m/s faster for 18
-        steps while it moved into the EV at the road edge (``train`` 281884104 of seed 38).
+        three blockers, unable to brake behind the middle one, the candidates were to slot in behind
+        the first and the chosen rows: the plan of least violation sat beside the middle one 2 m/s
+        faster for 18 steps while it moved into the EV at the road edge (``train`` 281884104, seed 38).
         """
         ahead = [
             (float(prediction.mean[0, 0]), i)
@@ -247,7 +247,12 @@ class PlanRecovery:
         is_follow = follow_rows(follow)
         bound = np.full(n, -np.inf)
         bound[is_follow] = -follow[is_follow, 2] / follow[is_follow, 1]
-        clears = is_follow & (s_brake + BRAKING_MARGIN <= bound)
+        if self.options.qp.drop_back_body:
+            body = prediction.mean[1:, 0] - self.spec.veh_length - FOLLOW_BODY_MARGIN
+            clears, eased = behind_body_within_reach(bound, body, s_brake, is_follow)
+            follow[is_follow, 2] = -eased[is_follow] * follow[is_follow, 1]
+        else:
+            clears = is_follow & (s_brake + BRAKING_MARGIN <= bound)
         if not np.any(clears):
             return None  # braking cannot get behind it within the horizon: nothing new to try
         blocks = []

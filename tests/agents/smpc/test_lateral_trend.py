@@ -93,11 +93,14 @@ def test_the_side_must_hold_until_the_ev_is_past(monkeypatch):
     # the horizon only, the EV is committed there before the blocker closes it: a plan of least
     # violation beside it, squeezed to the road edge (d = -6.1), collision at step 30. Judged until it
     # is past, it falls in behind and passes on the left. (The witness until 0.15.0 was Spa 667204198
-    # of seed 0; with 0.16.0's corner speeds capping the learned acceleration it passes both ways.)
+    # of seed 0; with 0.16.0's corner speeds capping the learned acceleration it passes both ways.
+    # Since 0.17.0 the recovery's dropping back behind the blocker's body saves it over the horizon
+    # too: the collision is that of the drop-back of 0.16.0.)
     outcome, cases = _outcome("circuit_silverstone", 2370481473)
     assert outcome == "overtaken" and "Bl" in cases
     monkeypatch.setattr(opponent_model, "PAST_HORIZONS", 1)
-    assert _outcome("circuit_silverstone", 2370481473)[0] == "collision"
+    assert _outcome("circuit_silverstone", 2370481473)[0] == "overtaken"
+    assert _outcome("circuit_silverstone", 2370481473, drop_back_body=False)[0] == "collision"
 
 
 def test_into_a_slow_corner_the_gain_on_the_opponent_stalls():
@@ -128,7 +131,8 @@ def test_a_pass_into_a_slow_corner_is_judged_until_the_ev_is_past_on_the_profile
     # speed with the EV beside the blocker on the inside, where the blocker turned into it
     # (collision at step 43). On the profiles the EV stays behind into the hairpin and passes at
     # step 19 after it. (The witness until 0.15.0 was Norisring 4143422355 of seed 3, where the
-    # closing-speed rule now times out instead.)
+    # closing-speed rule now times out instead. Since 0.17.0 the closing-speed rule times out here
+    # too, the recovery dropping back behind the blocker's body: the collision is with 0.16.0's.)
     assert _outcome("circuit_shanghai", 2376844634)[0] == "overtaken"
     until_past = opponent_model.OpponentModel._until_past
     monkeypatch.setattr(  # today's closing speed instead of the profiles (0.10.0)
@@ -136,4 +140,5 @@ def test_a_pass_into_a_slow_corner_is_judged_until_the_ev_is_past_on_the_profile
         "_until_past",
         lambda self, mean, rect, to_pass, closing, ev=None: until_past(self, mean, rect, to_pass, closing),
     )
-    assert _outcome("circuit_shanghai", 2376844634)[0] == "collision"
+    assert _outcome("circuit_shanghai", 2376844634)[0] == "timeout"
+    assert _outcome("circuit_shanghai", 2376844634, drop_back_body=False)[0] == "collision"

@@ -19,12 +19,16 @@ def test_a_plan_that_holds_the_edge_of_a_circuit_stays_on_the_road():
     # holds the left edge: with the 1 cm margin its plan held 6.05 m against a 6.06 m limit and the
     # car drove 6.067 m (the stages are linearised along the previous plan): off the road at step 40.
     # (Until 0.15.0 the witness was Spielberg 2977595109, the same centimetre, which 0.16.0's
-    # prediction no longer drives to the edge.)
+    # prediction no longer drives to the edge. The episode as 0.16.0 drove it: since 0.17.0 the
+    # recovery drops back behind the body of the car beside it earlier, and neither margin reaches
+    # the edge there.)
     env = get_family("circuit_train").make_env()
-    default = run_episode(env, agents.make("gp_smpc", env), seed=180892087)
+    old = {"drop_back_body": False}
+    default = run_episode(env, agents.make("gp_smpc", env, **old), seed=180892087)
     assert default.outcome == "overtaken"
-    thin = run_episode(env, agents.make("gp_smpc", env, circuit_road_margin=0.01), seed=180892087)
+    thin = run_episode(env, agents.make("gp_smpc", env, circuit_road_margin=0.01, **old), seed=180892087)
     assert thin.outcome == "off_road", "the case this guards: with the thin margin it leaves the road"
+    assert run_episode(env, agents.make("gp_smpc", env), seed=180892087).outcome == "overtaken"
     env.close()
 
 

@@ -9,7 +9,7 @@ own car) to check plans against the road and to compute the fallback when the QP
   lane without leaving the road (a small search over the admissible steering angles);
 * :func:`relax_rows` — collision rows relaxed just enough for a given trajectory to meet them
   (the brake-and-hold one: a re-solve that is feasible whenever braking is);
-* :func:`braking_progress` / :func:`behind_within_reach` / :func:`behind_body_within_reach` —
+* :func:`braking_progress` / :func:`behind_within_reach` / :func:`behind_front_within_reach` —
   follow rows ("stay behind it") that never ask the EV for more than holding its gap, or than its
   brakes deliver.
 """
@@ -197,23 +197,27 @@ def behind_within_reach(rows: np.ndarray, s_brake: np.ndarray, s_hold: np.ndarra
     return eased
 
 
-def behind_body_within_reach(
-    bound: np.ndarray, body: np.ndarray, s_brake: np.ndarray, is_follow: np.ndarray
+def behind_front_within_reach(
+    bound: np.ndarray, front: np.ndarray, s_brake: np.ndarray, is_follow: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Where dropping back behind a car can get behind it, and the follow bound there: ``(clears,
     eased)``, each ``(N,)``.
 
-    ``bound (N,)``: the follow rows' ``s_k <= bound_k`` (the rectangle's front extent behind the
-    car's predicted centre, its longitudinal spread included); ``body (N,)``: behind its *body*
-    (the predicted centre less a car length and a margin); ``s_brake (N,)``: the EV's progress
-    braking its hardest (:func:`braking_progress`); ``is_follow (N,)``: which rows are follow rows.
-    A step clears where braking gets the EV ``BRAKING_MARGIN`` behind the body or the bound, and
-    its bound is eased to ``max(bound, s_brake + BRAKING_MARGIN)``: where the spread puts the
-    rectangle's front out of the brakes' reach, the row asks for the hardest braking, no more (as
-    :func:`behind_within_reach` does for the car followed). Without the body (0.16.0) a spread of
-    20–30 m by step 10 (a traffic GP unsure of a car it is beside) left no step that clears, the
-    candidate was never tried, and the EV held its place beside a car closing the door.
+    ``bound (N,)``: the follow rows' ``s_k <= bound_k``, the safety rectangle's front extent behind
+    the car's predicted centre, its longitudinal spread ``e_x`` included; ``front (N,)``: the same
+    without the spread (the predicted centre less a car length and the front margin); ``s_brake
+    (N,)``: the EV's progress braking its hardest (:func:`braking_progress`); ``is_follow (N,)``:
+    which rows are follow rows. A step clears where braking gets the EV ``BRAKING_MARGIN`` behind
+    ``front`` (or ``bound``), and its bound is eased to ``max(bound, s_brake + BRAKING_MARGIN)``: where
+    the spread puts the rectangle's front out of the brakes' reach, the row asks for the hardest
+    braking, no more (as :func:`behind_within_reach` does for the car followed) — the spread is
+    forgiven, never the car length and margin. Without it (0.16.0) a spread of 20–30 m by step 10 (a
+    traffic GP unsure of a car it is beside) left no step that clears, the candidate was never
+    tried, and the EV held its place beside a car closing the door. Eased to the car's *body* instead
+    (tried), the rows also forgave the front margin: a plan braking beside the car met them with no
+    slack, won over the chosen rows' centimetres, and braked beside a blocker 10 m/s slower on the
+    straight road until it closed the door (``mpc``, ``blocking`` 187625015).
     """
     reach = s_brake + BRAKING_MARGIN
-    clears = is_follow & (reach <= np.maximum(bound, body))
+    clears = is_follow & (reach <= np.maximum(bound, front))
     return clears, np.maximum(bound, reach)

@@ -7,7 +7,7 @@ the group that owns it (:func:`agents.base.build_options`):
 group              class                                 names
 =================  ====================================  =======================================
 ``qp``             :class:`~agents.smpc.qp.QPTuning`      horizon, soft_collision, recover,
-                                                         drop_back, drop_back_body,
+                                                         drop_back, drop_back_spread,
                                                          tolerated_slack,
                                                          slack_*, eps_*,
                                                          max_iter, several_hard_max_iter,

@@ -47,13 +47,15 @@ class QPTuning:
     nearest opponent ahead dropped back behind: its follow rows from the step the EV's hardest
     braking gets it behind, its chosen rows before (:meth:`~agents.smpc.recovery.PlanRecovery._drop_back`;
     False: 0.12.6)."""
-    drop_back_body: bool = True
+    drop_back_spread: bool = True
     """Dropping back counts a step as reachable where the hardest braking gets the EV behind the car's
-    *body* (its rows there ask for that braking where the rectangle's longitudinal spread is out of
-    reach; :func:`~agents.smpc.fallback.behind_body_within_reach`). False: behind the rectangle's front
-    extent only (0.16.0). Measured on GP-SMPC ``circuit_train`` (0.16.0 → 0.17.0; overtaken / collisions /
-    time limits): tuning seeds 57–64, 69 (360) 338 / 9 / 12 → 342 / 2 / 15, held-out seeds 70–75 (240)
-    230 / 4 / 6 → 233 / 3 / 4; one-opponent circuit seeds 70–73 (720) 720 / 0 / 0 both (README, traffic)."""
+    safety rectangle without its longitudinal spread (a car length plus ``front_margin`` behind its
+    predicted centre); its rows there ask for that braking where the spread puts the rectangle's front
+    out of reach (:func:`~agents.smpc.fallback.behind_front_within_reach`). False: behind the whole
+    rectangle only (0.16.0). Measured on GP-SMPC ``circuit_train`` (0.16.0 → 0.17.0; overtaken /
+    collisions / time limits): tuning seeds 57–64, 69 (360) 338 / 9 / 12 → 343 / 2 / 14, held-out seeds
+    70–75 (240) 230 / 4 / 6 → 233 / 3 / 4; one-opponent circuit seeds 70–73 (720) 720 / 0 / 0 both
+    (README, traffic)."""
     tolerated_slack: float = 0.0
     """[m] With hard rows, a QP without solution is first solved again with soft rows (the exact
     penalty ``slack_linear``); if no step of that plan needs more slack than this, it is kept
@@ -147,7 +149,7 @@ class QPTuning:
             check_bool("soft_collision", self.soft_collision)
         check_bool("recover", self.recover)
         check_bool("drop_back", self.drop_back)
-        check_bool("drop_back_body", self.drop_back_body)
+        check_bool("drop_back_spread", self.drop_back_spread)
         check_real("slack_linear", self.slack_linear, low=0.0)
         check_real("tolerated_slack", self.tolerated_slack, low=0.0)
         check_real("slack_quadratic", self.slack_quadratic, low=0.0)

@@ -26,12 +26,12 @@ import numpy as np
 
 from agents.road import AgentRoad
 from agents.smpc.circuit_stages import CircuitStages, circuit_stages, tightened_for
-from agents.smpc.constraints import FOLLOW, FOLLOW_BODY_MARGIN, ConstraintSet
+from agents.smpc.constraints import FOLLOW, ConstraintSet
 from agents.smpc.fallback import (
     BRAKING_MARGIN,
     ROAD_CHECK_BAND,
     ROAD_TOLERANCE,
-    behind_body_within_reach,
+    behind_front_within_reach,
     behind_within_reach,
     brake_and_hold_lane,
     braking_profile,
@@ -215,10 +215,10 @@ class PlanRecovery:
     ) -> np.ndarray | None:
         """Rows for dropping back behind the nearest opponent ahead when the EV cannot follow it at
         once (``QPTuning.drop_back``): per step its follow row where the EV's hardest braking gets it
-        behind by then (``drop_back_body``: its body, :func:`behind_body_within_reach`), its rows as
-        chosen (be beside it) where it does not; those beyond it out of reach, the others as they are.
-        ``None`` if no opponent is ahead, if it is the one followed (``followed``, the follow candidate
-        already falls in behind it), or if braking cannot get behind it within the horizon.
+        behind by then (``drop_back_spread``: its spread forgiven, :func:`behind_front_within_reach`),
+        its rows as chosen (be beside it) where it does not; those beyond it out of reach, the others
+        as they are. ``None`` if no opponent is ahead, if it is the one followed (``followed``: the
+        follow candidate falls in behind it), or if braking cannot get behind it within the horizon.
 
         The candidate's slack is honest: only the steps before braking can clear the car count, by
         how far the plan is then inside the car's rectangle. Without it (0.12.6), past the last of
@@ -247,9 +247,9 @@ class PlanRecovery:
         is_follow = follow_rows(follow)
         bound = np.full(n, -np.inf)
         bound[is_follow] = -follow[is_follow, 2] / follow[is_follow, 1]
-        if self.options.qp.drop_back_body:
-            body = prediction.mean[1:, 0] - self.spec.veh_length - FOLLOW_BODY_MARGIN
-            clears, eased = behind_body_within_reach(bound, body, s_brake, is_follow)
+        if self.options.qp.drop_back_spread:
+            front = prediction.mean[1:, 0] - self.spec.veh_length - self.options.constraints.front_margin
+            clears, eased = behind_front_within_reach(bound, front, s_brake, is_follow)
             follow[is_follow, 2] = -eased[is_follow] * follow[is_follow, 1]
         else:
             clears = is_follow & (s_brake + BRAKING_MARGIN <= bound)

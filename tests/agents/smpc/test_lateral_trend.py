@@ -100,7 +100,7 @@ def test_the_side_must_hold_until_the_ev_is_past(monkeypatch):
     assert outcome == "overtaken" and "Bl" in cases
     monkeypatch.setattr(opponent_model, "PAST_HORIZONS", 1)
     assert _outcome("circuit_silverstone", 2370481473)[0] == "overtaken"
-    assert _outcome("circuit_silverstone", 2370481473, drop_back_body=False)[0] == "collision"
+    assert _outcome("circuit_silverstone", 2370481473, drop_back_spread=False)[0] == "collision"
 
 
 def test_into_a_slow_corner_the_gain_on_the_opponent_stalls():
@@ -141,4 +141,4 @@ def test_a_pass_into_a_slow_corner_is_judged_until_the_ev_is_past_on_the_profile
         lambda self, mean, rect, to_pass, closing, ev=None: until_past(self, mean, rect, to_pass, closing),
     )
     assert _outcome("circuit_shanghai", 2376844634)[0] == "timeout"
-    assert _outcome("circuit_shanghai", 2376844634, drop_back_body=False)[0] == "collision"
+    assert _outcome("circuit_shanghai", 2376844634, drop_back_spread=False)[0] == "collision"

@@ -50,12 +50,7 @@ def test_a_pass_that_cannot_work_from_inside_the_rectangle_becomes_a_follow():
     episode = run_episode(env, agents.make("gp_smpc", env), seed=2872214356, keep_diagnostics=True)
     assert episode.outcome == "overtaken"
     assert "follow" in [d.fallback for d in episode.diagnostics]
-    # (Since 0.17.0 dropping back behind its body saves it without the way back too.)
     off = run_episode(env, agents.make("gp_smpc", env, follow_way_back=False), seed=2872214356)
-    assert off.outcome == "overtaken"
-    off = run_episode(
-        env, agents.make("gp_smpc", env, follow_way_back=False, drop_back_body=False), seed=2872214356
-    )
     assert off.outcome == "collision"
     env.close()
 
@@ -187,7 +182,7 @@ def test_a_car_passed_to_slot_in_behind_the_next_is_outrun_not_sat_beside(monkey
     assert episode.outcome == "overtaken"
     monkeypatch.setattr(recovery, "APPROACH_BRAKING_SHARE", 0.0)
     assert run_episode(env, agents.make("gp_smpc", env), seed=1645743489).outcome == "overtaken"
-    old = agents.make("gp_smpc", env, drop_back_body=False)
+    old = agents.make("gp_smpc", env, drop_back_spread=False)
     assert run_episode(env, old, seed=1645743489).outcome == "collision"
     env.close()
 

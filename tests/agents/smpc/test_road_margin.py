@@ -23,7 +23,7 @@ def test_a_plan_that_holds_the_edge_of_a_circuit_stays_on_the_road():
     # recovery drops back behind the body of the car beside it earlier, and neither margin reaches
     # the edge there.)
     env = get_family("circuit_train").make_env()
-    old = {"drop_back_body": False}
+    old = {"drop_back_spread": False}
     default = run_episode(env, agents.make("gp_smpc", env, **old), seed=180892087)
     assert default.outcome == "overtaken"
     thin = run_episode(env, agents.make("gp_smpc", env, circuit_road_margin=0.01, **old), seed=180892087)

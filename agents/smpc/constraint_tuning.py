@@ -94,8 +94,8 @@ class ConstraintTuning:
     passed_lane: bool = False
     """Keep out of the lane of a car the EV has passed while it could not brake for the EV there
     (:mod:`agents.smpc.passed_lane`). Off: on GP-SMPC ``circuit_train`` (0.17.0) it removed the two hits
-    from behind of the tuning seeds 57–64, 69 (342 / 2 / 15 → 344 / 0 / 15 overtaken / collisions / time
-    limits) and none on the held-out seeds 70–75 (233 / 3 / 4 → 231 / 3 / 6, planned violations 30 → 42)."""
+    from behind it was traced on (seeds 60, 69: 74 / 2 / 4 → 75 / 0 / 5 overtaken / collisions / time
+    limits) and none on the held-out seeds 70–75 (233 / 3 / 4 → 232 / 3 / 5, planned violations 38 → 52)."""
     escape_lateral_accel: float = 0.5
     """[m/s²] The lateral acceleration toward the EV an opponent is assumed able to add while it is
     passed (on top of its observed one), for ``keep_escape``'s "surely past"."""

@@ -220,8 +220,8 @@ class PlanRecovery:
         as they are. ``None`` if no opponent is ahead, if it is the one followed (``followed``: the
         follow candidate falls in behind it), or if braking cannot get behind it within the horizon.
 
-        The candidate's slack is honest: only the steps before braking can clear the car count, by
-        how far the plan is then inside the car's rectangle. Without it (0.12.6), past the last of
+        The candidate's slack is honest: only the steps before braking can clear the car count, by how
+        far the plan is then inside the car's rectangle (spread forgiven). Without it (0.12.6), past the last of
         three blockers, unable to brake behind the middle one, the candidates were to slot in behind
         the first and the chosen rows: the plan of least violation sat beside the middle one 2 m/s
         faster for 18 steps while it moved into the EV at the road edge (``train`` 281884104, seed 38).

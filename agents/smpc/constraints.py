@@ -82,6 +82,8 @@ class SafetyRectangle:
     rear: np.ndarray
     front: np.ndarray
     half_width: np.ndarray
+    spread: np.ndarray
+    """``e_x``: the longitudinal spread of the tightening, part of both ``rear`` and ``front``."""
 
 
 @dataclass
@@ -140,6 +142,7 @@ def safety_rectangle(
         rear=rear,
         front=front,
         half_width=geometry.veh_width + tuning.eps_safe + e_y + yaw_widening(ev_heading, tv_mean, geometry),
+        spread=e_x,
     )
 
 

@@ -237,18 +237,17 @@ class PlanRecovery:
         if index == followed:
             return None  # the follow candidate already falls in behind it
         _, prediction, var = tracked[index]
-        follow = (
-            self.opponent_models[index]
-            .constraints_for(ev, ev_expected, prediction, var, reach_cap, FOLLOW)
-            .rows
+        behind = self.opponent_models[index].constraints_for(
+            ev, ev_expected, prediction, var, reach_cap, FOLLOW
         )
+        follow, rect = behind.rows, behind.rectangles
         n = self.horizon
         s_brake = braking_progress(ev, self._u_prev, self.spec, n)
         is_follow = follow_rows(follow)
         bound = np.full(n, -np.inf)
         bound[is_follow] = -follow[is_follow, 2] / follow[is_follow, 1]
         if self.options.qp.drop_back_spread:
-            front = prediction.mean[1:, 0] - self.spec.veh_length - self.options.constraints.front_margin
+            front = rect.center_x - (rect.front - rect.spread)  # the rectangle's front, spread forgiven
             clears, eased = behind_front_within_reach(bound, front, s_brake, is_follow)
             follow[is_follow, 2] = -eased[is_follow] * follow[is_follow, 1]
         else:

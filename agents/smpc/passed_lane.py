@@ -24,16 +24,21 @@ from __future__ import annotations
 import numpy as np
 
 from agents.spec import ControllerSpec
-from gp_overtake_env.traffic import HEADWAY, LANE_MARGIN, SPACING_MARGIN
+from gp_overtake_env.traffic import LANE_MARGIN, SPACING_MARGIN, spacing_margin
 
 
 def room_needed(car_speed: np.ndarray, ev_speed: np.ndarray, spec: ControllerSpec) -> np.ndarray:
     """The gap [m] between centres, EV ahead, that an opponent's order keeping needs behind the EV:
-    ``veh_length + SPACING_MARGIN + HEADWAY v_f + max(0, (v_f² - v_ev²) / (2 b))``, ``b`` the EV's
-    full braking (assumed for the opponent too)."""
-    brake = -float(spec.ev_u_min[0])
-    closing = np.maximum(car_speed**2 - ev_speed**2, 0.0) / (2.0 * brake)
-    return spec.veh_length + SPACING_MARGIN + HEADWAY * car_speed + closing
+    where the env's :func:`~gp_overtake_env.traffic.spacing_margin` is 0 along the road (``veh_length +
+    SPACING_MARGIN + HEADWAY v_f + max(0, (v_f² - v_ev²) / (2 b))``), ``b`` the EV's full braking
+    (assumed for the opponent too)."""
+    brake, gap_min = -float(spec.ev_u_min[0]), spec.veh_length + SPACING_MARGIN
+    return np.array(
+        [
+            -spacing_margin((0.0, v_f, 0.0, 0.0), (0.0, v_ev, 0.0, 0.0), brake, brake, gap_min, factor=1.0)
+            for v_f, v_ev in zip(np.asarray(car_speed).tolist(), np.asarray(ev_speed).tolist(), strict=True)
+        ]
+    )
 
 
 def passed_lane_rows(

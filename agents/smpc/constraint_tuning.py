@@ -78,6 +78,13 @@ class ConstraintTuning:
     but braking at the rate limit still stops 1 m behind the body against the opponent's predicted
     speeds (:func:`~agents.smpc.escape.has_way_back`), the EV may still follow, when no pass works
     and in the recovery (:func:`~agents.smpc.gap_choice.follow_instead`). 0.14.0 (README, traffic)."""
+    alongside_by_braking: bool = True
+    """In the gap choice, the time the EV has to get to a side before it is alongside an opponent is
+    at most how long it can still stay behind the body braking at its hardest against the opponent's
+    predicted speeds (:func:`~agents.smpc.escape.time_behind`; only where it can no longer fall in
+    behind): at a walking closing speed the constant-speed estimate gave seconds for crossing behind
+    a car braking 2.6 m ahead of the EV's nose (``circuit_train`` 1145092136, a collision). 0.18.0;
+    ``False`` = 0.17.0."""
     arc_stretch: ArcStretch = "way_back"
     """On a circuit, what is measured in arc length at the inner of the two cars' offsets
     (:func:`~agents.smpc.constraints.arc_stretch`; on the inside of a 13 m hairpin 8.8 m of ``s`` were
@@ -113,6 +120,7 @@ class ConstraintTuning:
         check_int("escape_while_learning", self.escape_while_learning, low=0)
         check_bool("follow_from_body", self.follow_from_body)
         check_bool("follow_way_back", self.follow_way_back)
+        check_bool("alongside_by_braking", self.alongside_by_braking)
         check_bool("passed_lane", self.passed_lane)
         if self.arc_stretch not in get_args(ArcStretch):
             raise ValueError(f"arc_stretch must be one of {get_args(ArcStretch)}, got {self.arc_stretch!r}")

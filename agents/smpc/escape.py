@@ -28,11 +28,14 @@ planned violations, for all three MPCs — so it is an option, off by default.
 The same braking answers a second question, on by default (option ``follow_way_back``):
 :func:`has_way_back` — can the EV still fall in behind an opponent's body from where it is, against
 the opponent's predicted speeds? The gap choice and the recovery then may follow it where the
-safety rectangle's test says it is too late (:mod:`agents.smpc.gap_choice`).
+safety rectangle's test says it is too late (:mod:`agents.smpc.gap_choice`). Where it cannot,
+:func:`time_behind` says how long it still can stay behind: the gap choice's bound on the time to
+reach a side before the EV is alongside (option ``alongside_by_braking``).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -77,9 +80,19 @@ def has_way_back(
     closing on it into, and at constant speed the test allowed a follow that braking could not
     make (measured: ``circuit_silverstone`` 1107311272 of circuit seed 59, 17 m behind a car
     predicted to brake from 40 to 28 m/s). Exact for piecewise-constant accelerations."""
+    return math.isinf(time_behind(gap, ev_speed, a_prev, tv_speeds, spec))
+
+
+def time_behind(
+    gap: float, ev_speed: float, a_prev: float, tv_speeds: np.ndarray, spec: ControllerSpec
+) -> float:
+    """[s] How long the EV, braking as :func:`has_way_back` does, stays :data:`ESCAPE_MARGIN` behind
+    the opponent's body: ``inf`` where that braking stops the closing (the way back), else the end
+    of the step in which the bumpers come closer (0 if they already are). The longest the EV can
+    still be behind the opponent, whatever it does: a crossing behind it must be done by then."""
     bumper = gap - spec.veh_length
     if bumper < ESCAPE_MARGIN:
-        return False  # already closer than the margin, whatever comes next
+        return 0.0  # already closer than the margin, whatever comes next
     dt, du, a_min = spec.dt, float(spec.ev_du_max[0]), float(spec.ev_u_min[0])
     speeds = np.asarray(tv_speeds, dtype=float).tolist()  # Python floats: ~3x faster in this loop
     last = len(speeds) - 1
@@ -88,16 +101,16 @@ def has_way_back(
         b = (speeds[k + 1] - speeds[k]) / dt if k < last else 0.0
         closing, relative = v - speeds[min(k, last)], a - b
         if closing <= 0.0 and relative <= 0.0 and k >= last:
-            return True  # no longer closing, and nothing ahead changes that
+            return math.inf  # no longer closing, and nothing ahead changes that
         ends_within = relative < 0.0 and 0.0 < closing < -relative * dt  # the closing ends in this step
         if ends_within and bumper - closing * closing / (-2.0 * relative) < ESCAPE_MARGIN:
-            return False
+            return (k + 1) * dt
         bumper -= closing * dt + 0.5 * relative * dt * dt
         if bumper < ESCAPE_MARGIN:
-            return False
+            return (k + 1) * dt
         v = max(v + a * dt, 0.0)
         a = max(a_min, a - du)
-    return True
+    return math.inf
 
 
 def surely_past(

@@ -11,7 +11,12 @@ each one along the pack, front of the EV to the back of the pack:
   the horizon (``max(y_k + half_width_k)`` on the left, the predicted motion included), its
   ``target``, before it is alongside: lateral travel from where it is (or
   from where passing the previous opponent left it) at ``lateral_reach`` per step, in the time
-  until the EV reaches its body, ``(x - l_veh - s) / (v - vx)``, after the previous one is cleared;
+  until the EV reaches its body, ``(x - l_veh - s) / (v - vx)``, after the previous one is cleared
+  — and, where the EV can no longer fall in behind it, no longer than its hardest braking keeps it
+  behind the body against the opponent's predicted speeds (``time_behind``, option
+  ``alongside_by_braking``): 2.6 m behind a braking car at 0.5 m/s closing, the constant-speed
+  time (5.2 s) let a crossing behind it "miss no time", and the EV swerved across into the car
+  (``circuit_train`` 1145092136 of traffic seed 73);
 * the target must lie within the road beside the opponent, ``block_margin`` inside its limits
   (where the generator would call the side blocked);
 
@@ -41,6 +46,7 @@ Measured (GP-SMPC, 9 circuit families x 20, hard rows; README, Circuits): collis
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -87,6 +93,11 @@ class OpponentGap:
     braking from now at the input-rate limit (option ``follow_way_back``; closer in than
     ``can_follow`` allows): a follow when no pass works (:func:`choose_sides`, :func:`follow_instead`).
     Only computed where ``can_follow`` fails (else ``False``: it is never asked there)."""
+    time_behind: float = math.inf
+    """[s] The longest the EV can still be behind its body, braking at its hardest against its
+    predicted speeds (:func:`~agents.smpc.escape.time_behind`; option ``alongside_by_braking``):
+    the lateral travel to a side must be done by then, whatever the closing speed says. ``inf``
+    where the EV can still fall in behind it (``can_follow`` or the way back) or the option is off."""
 
 
 def combination_cost(
@@ -112,7 +123,7 @@ def _scored(
             target = gap.right_target
             travel, missing_room = max(d - target, 0.0), max(lo - target, 0.0)
             d = min(d, target)
-        t_alongside = max(gap.x - gap.rear - s0, 0.0) / closing
+        t_alongside = min(max(gap.x - gap.rear - s0, 0.0) / closing, gap.time_behind)
         missing_time = max(travel - lateral_speed * max(t_alongside - t_free, 0.0), 0.0)
         cost += travel + PENALTY * (missing_room + missing_time)
         missing += missing_room + missing_time

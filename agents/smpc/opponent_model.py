@@ -24,7 +24,7 @@ from agents.smpc.constraints import (
     arc_stretch,
     safety_rectangle,
 )
-from agents.smpc.escape import has_way_back
+from agents.smpc.escape import time_behind
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter, changed_materially
 from agents.smpc.gap_choice import OpponentGap, lateral_trend
 from agents.smpc.options import SMPCOptions
@@ -248,7 +248,7 @@ class OpponentModel:
         ahead or passed: case A). With the lateral trend (option ``lateral_trend``) the pass-side
         targets are the wider of the prediction and the trend, and they and the room are taken
         over the time until the EV is past it (:meth:`_until_past`). ``a_prev``: the EV's last
-        applied acceleration (where its braking starts, :func:`~agents.smpc.escape.has_way_back`)."""
+        applied acceleration (where its braking starts, :func:`~agents.smpc.escape.time_behind`)."""
         gen = self.constraints
         mean = prediction.mean
         stretch = self._stretch(ev_expected, mean) if self._stretches_rectangle else None
@@ -276,23 +276,23 @@ class OpponentModel:
         margin = gen.tuning.block_margin  # a side this close to the road limit counts as blocked
         room = (float(np.max(lo)) + margin, float(np.min(hi)) - margin)
         can_follow = gen.can_follow(x0 - s0, float(rect.front[0]), closing)
-        way_back = (  # only asked where can_follow fails (gap_choice.follow_instead): skip the loop
-            gen.tuning.follow_way_back
-            and not can_follow
-            # the body's length in arc length, at the most it takes over the horizon
-            and has_way_back(
+        t_behind = math.inf  # only asked where can_follow fails (gap_choice.follow_instead): skip the loop
+        if not can_follow and (gen.tuning.follow_way_back or gen.tuning.alongside_by_braking):
+            t_behind = time_behind(
+                # the body's length in arc length, at the most it takes over the horizon
                 x0 - s0 - self._extra_length(ev_expected, mean, stretch),
                 float(ev[3]),
                 a_prev,
                 mean[:, 1],
                 self.spec,
             )
-        )
+        way_back = gen.tuning.follow_way_back and not can_follow and math.isinf(t_behind)
         return OpponentGap(
             x=x0, vx=float(mean[0, 1]), left_target=float(np.max(y_left + half_width)),
             right_target=float(np.min(y_right - half_width)),
             rear=gen.geometry.veh_length, front=float(rect.front[0]), room=room, held=gen.side, locked=gen.locked,
             can_follow=can_follow, way_back=way_back,
+            time_behind=t_behind if gen.tuning.alongside_by_braking else math.inf,
         )  # fmt: skip
 
     def _extra_length(self, ev_expected: np.ndarray, mean: np.ndarray, stretch: np.ndarray | None) -> float:

@@ -78,6 +78,13 @@ class ConstraintTuning:
     but braking at the rate limit still stops 1 m behind the body against the opponent's predicted
     speeds (:func:`~agents.smpc.escape.has_way_back`), the EV may still follow, when no pass works
     and in the recovery (:func:`~agents.smpc.gap_choice.follow_instead`). 0.14.0 (README, traffic)."""
+    way_back_inside_margin: bool = True
+    """The way back (``follow_way_back``, ``alongside_by_braking``) where the EV's nose is already
+    less than :data:`~agents.smpc.escape.ESCAPE_MARGIN` behind the body but apart from it: it holds
+    while braking keeps the EV from getting any closer (:func:`~agents.smpc.escape.time_behind`'s
+    ``inside_margin``; ``circuit_train`` 2551765289, a collision). 0.18.0, on GP-SMPC over 720
+    ``circuit_train`` episodes: collisions 5 -> 3, time limits 26 -> 29 (README, traffic "Status");
+    ``False``: there is none (0.14.0-0.17.0)."""
     alongside_by_braking: bool = True
     """In the gap choice, the time the EV has to get to a side before it is alongside an opponent is
     at most how long it can still stay behind the body braking at its hardest against the opponent's
@@ -121,6 +128,7 @@ class ConstraintTuning:
         check_bool("follow_from_body", self.follow_from_body)
         check_bool("follow_way_back", self.follow_way_back)
         check_bool("alongside_by_braking", self.alongside_by_braking)
+        check_bool("way_back_inside_margin", self.way_back_inside_margin)
         check_bool("passed_lane", self.passed_lane)
         if self.arc_stretch not in get_args(ArcStretch):
             raise ValueError(f"arc_stretch must be one of {get_args(ArcStretch)}, got {self.arc_stretch!r}")

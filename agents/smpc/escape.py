@@ -84,15 +84,28 @@ def has_way_back(
 
 
 def time_behind(
-    gap: float, ev_speed: float, a_prev: float, tv_speeds: np.ndarray, spec: ControllerSpec
+    gap: float,
+    ev_speed: float,
+    a_prev: float,
+    tv_speeds: np.ndarray,
+    spec: ControllerSpec,
+    inside_margin: bool = False,
 ) -> float:
     """[s] How long the EV, braking as :func:`has_way_back` does, stays :data:`ESCAPE_MARGIN` behind
     the opponent's body: ``inf`` where that braking stops the closing (the way back), else the end
     of the step in which the bumpers come closer (0 if they already are). The longest the EV can
-    still be behind the opponent, whatever it does: a crossing behind it must be done by then."""
+    still be behind the opponent, whatever it does: a crossing behind it must be done by then.
+
+    ``inside_margin``: where the bumpers are already closer than the margin but apart, the margin is
+    the room there is — the way back is to get no closer (a car pulling away from the EV's nose is
+    one it can fall in behind: 1.5 m behind a car 2 m/s faster in a hairpin the test said "no way
+    back", every pass missed room, and the EV accelerated into it, ``circuit_train`` 2551765289)."""
     bumper = gap - spec.veh_length
+    margin = ESCAPE_MARGIN
     if bumper < ESCAPE_MARGIN:
-        return 0.0  # already closer than the margin, whatever comes next
+        if not inside_margin or bumper <= 0.0:
+            return 0.0  # already closer than the margin, whatever comes next
+        margin = bumper
     dt, du, a_min = spec.dt, float(spec.ev_du_max[0]), float(spec.ev_u_min[0])
     speeds = np.asarray(tv_speeds, dtype=float).tolist()  # Python floats: ~3x faster in this loop
     last = len(speeds) - 1
@@ -103,10 +116,10 @@ def time_behind(
         if closing <= 0.0 and relative <= 0.0 and k >= last:
             return math.inf  # no longer closing, and nothing ahead changes that
         ends_within = relative < 0.0 and 0.0 < closing < -relative * dt  # the closing ends in this step
-        if ends_within and bumper - closing * closing / (-2.0 * relative) < ESCAPE_MARGIN:
+        if ends_within and bumper - closing * closing / (-2.0 * relative) < margin:
             return (k + 1) * dt
         bumper -= closing * dt + 0.5 * relative * dt * dt
-        if bumper < ESCAPE_MARGIN:
+        if bumper < margin:
             return (k + 1) * dt
         v = max(v + a * dt, 0.0)
         a = max(a_min, a - du)

@@ -285,6 +285,7 @@ class OpponentModel:
                 a_prev,
                 mean[:, 1],
                 self.spec,
+                inside_margin=gen.tuning.way_back_inside_margin,
             )
         way_back = gen.tuning.follow_way_back and not can_follow and math.isinf(t_behind)
         return OpponentGap(

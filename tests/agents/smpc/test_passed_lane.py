@@ -61,9 +61,12 @@ def test_across_the_lane_of_a_faster_passed_car_the_ev_is_not_hit_from_behind():
     # 27 m/s to drop behind the second, which closed its side, then crossed the first car's lane to
     # pass the second on the other side, 7 m ahead of the first at 41 m/s: hit from behind at step
     # 44 (0.16.0 and 0.17.0 by default). Kept out of that lane until the car behind could brake for
-    # it (the option, off by default: it fixes the traced cases only), it passes.
+    # it (the option, off by default: it fixes the traced cases only), it passes. Since 0.18.0 the
+    # way back from inside its margin (on by default) passes it too, so both are asserted as 0.17.0
+    # drove them, with it off.
     env = get_family("circuit_train").make_env()
-    episode = run_episode(env, agents.make("gp_smpc", env, passed_lane=True), seed=3523458637)
+    as_017 = {"way_back_inside_margin": False, "alongside_by_braking": False}
+    episode = run_episode(env, agents.make("gp_smpc", env, passed_lane=True, **as_017), seed=3523458637)
     assert episode.outcome == "overtaken"
-    assert run_episode(env, agents.make("gp_smpc", env), seed=3523458637).outcome == "collision"
+    assert run_episode(env, agents.make("gp_smpc", env, **as_017), seed=3523458637).outcome == "collision"
     env.close()

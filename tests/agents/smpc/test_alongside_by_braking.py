@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 import agents
-from agents.episode import run_episode
 from agents.smpc.escape import has_way_back, time_behind
 from agents.smpc.gap_choice import OpponentGap, choose_sides
 from agents.spec import ControllerSpec
@@ -51,19 +50,15 @@ def test_a_crossing_behind_a_car_is_only_chosen_while_the_ev_can_stay_behind_it(
     assert choose_sides([_gap(0.6)], 0.0, 4.0, 25.4, 5.0) == ("left",)
 
 
-def test_beside_a_braking_car_the_ev_keeps_its_side_instead_of_crossing_behind_it():
+def test_beside_a_braking_car_the_ev_keeps_its_side_instead_of_crossing_behind_it(episode_outcome):
     # circuit_train 1145092136 of traffic seed 73: from the left edge, its nose 2.6 m behind the
     # first car's tail at 0.5 m/s closing, that car braking and drifting left at 1 m/s. Every side
     # combination misses room (the drift's trend reaches the road limit); at the constant closing
     # speed crossing behind the car "missed no time" and won, the recovery steered across at up to
     # 13 m/s sideways while braking, into the car (collision at step 49). Bounded by the braking,
     # the crossing misses time too, the EV keeps the left and passes later.
-    env = get_family("circuit_train").make_env()
-    episode = run_episode(env, agents.make("gp_smpc", env, alongside_by_braking=True), seed=1145092136)
-    assert episode.outcome == "overtaken"
-    before = run_episode(env, agents.make("gp_smpc", env, alongside_by_braking=False), seed=1145092136)
-    assert before.outcome == "collision"
-    env.close()
+    assert episode_outcome("circuit_train", 1145092136, alongside_by_braking=True) == "overtaken"
+    assert episode_outcome("circuit_train", 1145092136, alongside_by_braking=False) == "collision"
 
 
 def test_the_option_is_checked():

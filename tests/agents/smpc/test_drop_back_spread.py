@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import agents
-from agents.episode import run_episode
 from agents.smpc.fallback import BRAKING_MARGIN, behind_front_within_reach
 from experiments.benchmark.families import get_family
 
@@ -24,30 +23,24 @@ def test_a_step_clears_where_braking_gets_behind_the_front_and_asks_for_that_bra
     assert eased[2] == pytest.approx(35.0)
 
 
-def test_beside_a_car_closing_the_door_the_ev_drops_back_behind_it():
+def test_beside_a_car_closing_the_door_the_ev_drops_back_behind_it(episode_outcome):
     # circuit_train 3739482649 of traffic seed 60: the EV 4 m behind the first car's centre, at its
     # speed and at the road edge, while it drifts toward the EV at 1-1.4 m/s. Its GP, never having
     # seen the EV beside it, spreads its position by 12 m (sigma) at step 10, so the rectangle's
     # front is out of the brakes' reach at every step: in 0.16.0 no step cleared, dropping back was
     # never tried, the recovery slotted in behind the second car from beside the first and the
     # door closed (collision at step 49). With the spread forgiven, it brakes out and passes later.
-    env = get_family("circuit_train").make_env()
-    episode = run_episode(env, agents.make("gp_smpc", env), seed=3739482649)
-    assert episode.outcome == "overtaken"
-    before = run_episode(env, agents.make("gp_smpc", env, drop_back_spread=False), seed=3739482649)
-    assert before.outcome == "collision"
-    env.close()
+    assert episode_outcome("circuit_train", 3739482649) == "overtaken"
+    assert episode_outcome("circuit_train", 3739482649, drop_back_spread=False) == "collision"
 
 
-def test_only_the_spread_is_forgiven_not_the_front_margin():
+def test_only_the_spread_is_forgiven_not_the_front_margin(episode_outcome):
     # blocking 187625015 (benchmark seed 0), mpc: beside a blocker 10 m/s slower that squeezes right,
     # the chosen rows need 1 cm of slack. Eased to the blocker's body (a variant tried for 0.17.0) the
     # drop-back rows forgave the 2 m front margin too, a plan braking beside the blocker met them with
     # no slack and won: braked from 60 to 51 m/s beside it until it closed the door (collision at
     # step 31). With only the spread forgiven (for mpc there is none) it passes, as in 0.16.0.
-    env = get_family("blocking").make_env()
-    assert run_episode(env, agents.make("mpc", env), seed=187625015).outcome == "overtaken"
-    env.close()
+    assert episode_outcome("blocking", 187625015, "mpc") == "overtaken"
 
 
 def test_the_option_is_checked():

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 import agents
-from agents.episode import run_episode
 from agents.smpc.escape import time_behind
 from agents.spec import ControllerSpec
 from experiments.benchmark.families import get_family
@@ -37,18 +36,14 @@ def test_inside_the_margin_the_way_back_is_to_get_no_closer():
         )
 
 
-def test_behind_a_car_pulling_away_in_a_hairpin_the_ev_falls_in_behind_it():
+def test_behind_a_car_pulling_away_in_a_hairpin_the_ev_falls_in_behind_it(episode_outcome):
     # circuit_train 2551765289 of traffic seed 70: in a hairpin the EV's nose 1.5-2.4 m behind the
     # last car's tail in s, less than 1 m with the body's stretch on the inside, the car 2-3 m/s
     # faster and drifting toward the EV. Both sides missed room, and "no way back" (inside the
     # margin) ruled out falling in behind: the locked pass won, the EV accelerated from 12.5 to
     # 16.7 m/s into the car (collision at step 78). With the way back to get no closer it follows.
-    env = get_family("circuit_train").make_env()
-    episode = run_episode(env, agents.make("gp_smpc", env, way_back_inside_margin=True), seed=2551765289)
-    assert episode.outcome == "overtaken"
-    before = run_episode(env, agents.make("gp_smpc", env, way_back_inside_margin=False), seed=2551765289)
-    assert before.outcome == "collision"
-    env.close()
+    assert episode_outcome("circuit_train", 2551765289, way_back_inside_margin=True) == "overtaken"
+    assert episode_outcome("circuit_train", 2551765289, way_back_inside_margin=False) == "collision"
 
 
 def test_the_option_is_checked():

@@ -20,8 +20,8 @@ def test_a_plan_that_holds_the_edge_of_a_circuit_stays_on_the_road():
     # car drove 6.067 m (the stages are linearised along the previous plan): off the road at step 40.
     # (Until 0.15.0 the witness was Spielberg 2977595109, the same centimetre, which 0.16.0's
     # prediction no longer drives to the edge. The episode as 0.16.0 drove it: since 0.17.0 the
-    # recovery drops back behind the body of the car beside it earlier, and neither margin reaches
-    # the edge there.)
+    # recovery drops back earlier behind the car beside it, its predicted spread forgiven, and
+    # neither margin reaches the edge there.)
     env = get_family("circuit_train").make_env()
     old = {"drop_back_spread": False}
     default = run_episode(env, agents.make("gp_smpc", env, **old), seed=180892087)

@@ -306,6 +306,19 @@ class AgentRoad:
             gain[k] = (s - s0) - (x - x0)
         return gain
 
+    def opponent_braking_speeds(self, tv_state: np.ndarray, steps: int, dt: float) -> np.ndarray:
+        """``(steps + 1,)`` the speeds of an opponent that brakes for the corners ahead by the law of
+        :meth:`progress_on_profiles` (never speeding up) from ``tv_state = [x, vx, ...]``; its speed
+        held without a grip-limited profile."""
+        x, vx = float(tv_state[0]), max(float(tv_state[1]), 0.0)
+        speeds = [vx] * (steps + 1)
+        if not self._opponent_speed or self.track is None:
+            return np.asarray(speeds)
+        for k in range(1, steps + 1):
+            x, vx = self._opponent_step(x, vx, dt)
+            speeds[k] = vx
+        return np.asarray(speeds)
+
     def _opponent_step(
         self, x: float, vx: float, dt: float, free: float | None = None
     ) -> tuple[float, float]:

@@ -51,7 +51,7 @@ from agents.road import AgentRoad, agent_road
 from agents.smpc.circuit_stages import CircuitStages, circuit_stages
 from agents.smpc.constraints import ConstraintGenerator
 from agents.smpc.diagnostics import SMPCDiagnostics
-from agents.smpc.escape import escape_accel_cap
+from agents.smpc.escape_cap import first_accel_cap
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter
 from agents.smpc.fallback import behind_within_reach, braking_progress, follow_rows
 from agents.smpc.gap_choice import OpponentGap, choose_sides
@@ -220,18 +220,9 @@ class SMPCAgent(PlanRecovery, Agent):
                 rows, braking_progress(ev, self._u_prev, self.spec, n), self._holding(ev, tracked)
             )
         tv, prediction, var = tracked[0]
-        learning = self.options.constraints.escape_while_learning
-        if self.options.constraints.keep_escape or learning:
-            opponents = [
-                (estimate, m.lateral_acceleration())
-                for m, estimate in zip(models, estimates, strict=True)
-                if self.options.constraints.keep_escape or 0 <= m.gp_points() < learning
-            ]
-            cap = escape_accel_cap(
-                ev, float(self._u_prev[0]), opponents, self.spec,
-                self.options.constraints.far_gap, self.options.constraints.escape_lateral_accel,
-            )  # fmt: skip
-            self.qp.first_accel_cap = np.inf if cap is None else cap
+        self.qp.first_accel_cap = first_accel_cap(
+            ev, float(self._u_prev[0]), models, estimates, tracked, self.spec, self.options.constraints
+        )
         t_cons = time.perf_counter()
 
         self._stages = (

@@ -69,6 +69,14 @@ class ConstraintTuning:
     """Bound the first acceleration so that the EV can still brake behind every opponent it has not
     surely passed (:mod:`agents.smpc.escape`). Off by default: on held-out circuit seeds it traded
     one collision for slower overtakes and more planned violations (README, "Keeping the way back")."""
+    escape_braking: bool = False
+    """Bound the first acceleration so that the EV can still brake behind every opponent that brakes
+    and that it has not surely passed (``keep_escape``'s bound, :mod:`agents.smpc.escape`), against
+    the lowest of its predicted speeds, its corner law and its braking of now kept
+    (:func:`~agents.smpc.escape.assumed_braking_speeds`). Off: on GP-SMPC ``circuit_train`` (0.19.0,
+    with ``passed_lane``, which it needs) it removed the five collisions of the seeds it was traced on
+    and none net on 1200 held-out episodes (1 -> 1 on never-run seeds 86-97), for more time limits and
+    planned violations; ``mpc`` 0 -> 1 collision on seeds 70-74 (README, "Keeping the way back")."""
     follow_from_body: bool = False
     """``can_follow`` asks for braking room behind the body plus :data:`~agents.smpc.constraints.FOLLOW_BODY_MARGIN`, not behind
     the rectangle's front extent. Off: on GP-SMPC (0.12.4) traffic seeds 27–32 collisions + off-road
@@ -109,7 +117,9 @@ class ConstraintTuning:
     """Keep out of the lane of a car the EV has passed while it could not brake for the EV there
     (:mod:`agents.smpc.passed_lane`). Off: on GP-SMPC ``circuit_train`` (0.17.0) it removed the two hits
     from behind it was traced on (seeds 60, 69: 74 / 2 / 4 → 75 / 0 / 5 overtaken / collisions / time
-    limits) and none on the held-out seeds 70–75 (233 / 3 / 4 → 232 / 3 / 5, planned violations 38 → 52)."""
+    limits) and none on the held-out seeds 70–75 (233 / 3 / 4 → 232 / 3 / 5, planned violations 38 → 52).
+    With ``escape_braking``, which holds the EV back behind braking cars and lets the passed ones come up
+    behind it, it is what keeps those from hitting it (0.19.0)."""
     escape_lateral_accel: float = 0.5
     """[m/s²] The lateral acceleration toward the EV an opponent is assumed able to add while it is
     passed (on top of its observed one), for ``keep_escape``'s "surely past"."""
@@ -124,6 +134,7 @@ class ConstraintTuning:
             check_bool("lateral_trend", self.lateral_trend)
         check_bool("lock_while_closing", self.lock_while_closing)
         check_bool("keep_escape", self.keep_escape)
+        check_bool("escape_braking", self.escape_braking)
         check_int("escape_while_learning", self.escape_while_learning, low=0)
         check_bool("follow_from_body", self.follow_from_body)
         check_bool("follow_way_back", self.follow_way_back)

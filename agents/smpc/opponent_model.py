@@ -24,7 +24,7 @@ from agents.smpc.constraints import (
     arc_stretch,
     safety_rectangle,
 )
-from agents.smpc.escape import time_behind
+from agents.smpc.escape import ASSUMED_STEPS, BRAKING_DROP, assumed_braking_speeds, time_behind
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter, changed_materially
 from agents.smpc.gap_choice import OpponentGap, lateral_trend
 from agents.smpc.options import SMPCOptions
@@ -64,6 +64,7 @@ class OpponentModel:
         chosen = options.constraints.lateral_trend
         self.uses_lateral_trend = road.circuit if chosen is None else chosen
         self._lateral_speeds: deque[float] = deque(maxlen=TREND_STEPS + 1)
+        self._speeds: deque[float] = deque(maxlen=TREND_STEPS + 1)
 
     # --- sensor noise and the filter ---------------------------------------------------------
     def _prior_noise_std(self, spec: ControllerSpec) -> np.ndarray:
@@ -136,6 +137,7 @@ class OpponentModel:
         self.told_noise_std = self.noise_std.copy()
         self.predictor.set_estimate_error(self.estimate_error_var())
         self._lateral_speeds.clear()
+        self._speeds.clear()
 
     def estimate(self, measurement: np.ndarray, ev: np.ndarray) -> np.ndarray:
         """The opponent's state estimate from its measured ``[x, vx, y, vy]``; the predictor observes
@@ -147,7 +149,27 @@ class OpponentModel:
             tv = measurement.copy()
         self.predictor.observe(ev, tv)
         self._lateral_speeds.append(float(tv[3]))
+        self._speeds.append(float(tv[1]))
         return tv
+
+    def longitudinal_acceleration(self) -> float:
+        """The opponent's acceleration over the last :data:`TREND_STEPS` estimates [m/s²]."""
+        speeds = self._speeds
+        if len(speeds) < 2:
+            return 0.0
+        return (speeds[-1] - speeds[0]) / ((len(speeds) - 1) * self.spec.dt)
+
+    def braking_speeds(self, tv: np.ndarray, prediction: TVPrediction) -> np.ndarray | None:
+        """``escape_braking``: the speeds the way back behind this opponent assumes
+        (:func:`~agents.smpc.escape.assumed_braking_speeds`, from its estimate ``tv`` and the
+        constraints' ``prediction``), or ``None`` if they do not lose :data:`~agents.smpc.escape.BRAKING_DROP`
+        over the horizon (no bound needed: ``keep_escape``'s cost is for cars that brake)."""
+        law = self.road.opponent_braking_speeds(tv, ASSUMED_STEPS, self.spec.dt)
+        speeds = assumed_braking_speeds(
+            prediction.mean[:, 1], law, float(tv[1]), -self.longitudinal_acceleration(), self.spec.dt
+        )
+        n = prediction.mean.shape[0] - 1
+        return speeds if float(speeds[0] - speeds[n]) > BRAKING_DROP else None
 
     def lateral_acceleration(self) -> float:
         """The opponent's lateral acceleration over the last :data:`TREND_STEPS` estimates [m/s²]."""

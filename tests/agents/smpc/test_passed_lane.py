@@ -70,3 +70,13 @@ def test_across_the_lane_of_a_faster_passed_car_the_ev_is_not_hit_from_behind():
     assert episode.outcome == "overtaken"
     assert run_episode(env, agents.make("gp_smpc", env, **as_017), seed=3523458637).outcome == "collision"
     env.close()
+
+
+def test_held_back_behind_a_braking_car_the_ev_is_kept_out_of_the_lane_of_the_car_it_passed(episode_outcome):
+    # circuit_train 3171545772 of traffic seed 59 with the option escape_braking: following the third
+    # car into a slow corner, braking from 41 to 17 m/s, the EV let the passed second car come up
+    # behind it (28 m to 5 m in five seconds) and then crossed into its lane (d -3.3 -> +3.1 m in six
+    # steps, the car 14 m to 5 m behind): hit from behind at step 130 without passed_lane, an
+    # overtake at step 170 with it. (By default, neither option, it passes at step 124.)
+    assert episode_outcome("circuit_train", 3171545772, escape_braking=True, passed_lane=True) == "overtaken"
+    assert episode_outcome("circuit_train", 3171545772, escape_braking=True) == "collision"

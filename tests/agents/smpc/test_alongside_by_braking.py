@@ -8,11 +8,9 @@ import math
 import numpy as np
 import pytest
 
-import agents
 from agents.smpc.escape import has_way_back, time_behind
 from agents.smpc.gap_choice import OpponentGap, choose_sides
 from agents.spec import ControllerSpec
-from experiments.benchmark.families import get_family
 
 SPEC = ControllerSpec()  # dt 0.2, a in [-15, 10], 5 m/s² per step, cars 5 x 2 m
 
@@ -59,10 +57,3 @@ def test_beside_a_braking_car_the_ev_keeps_its_side_instead_of_crossing_behind_i
     # the crossing misses time too, the EV keeps the left and passes later.
     assert episode_outcome("circuit_train", 1145092136, alongside_by_braking=True) == "overtaken"
     assert episode_outcome("circuit_train", 1145092136, alongside_by_braking=False) == "collision"
-
-
-def test_the_option_is_checked():
-    env = get_family("circuit_train").make_env()
-    with pytest.raises(ValueError, match="alongside_by_braking"):
-        agents.make("gp_smpc", env, alongside_by_braking=1)
-    env.close()

@@ -88,10 +88,8 @@ def test_into_a_corner_the_ev_stops_closing_on_a_train_braking_harder_than_predi
     assert episode_outcome("circuit_train", 2174529863, escape_braking=False) == "collision"
 
 
-def test_the_option_is_checked_and_off_by_default():
+def test_the_option_is_off_by_default():  # checked with the other switches: test_switches_checked
     env = get_family("circuit_train").make_env()
-    with pytest.raises(ValueError, match="escape_braking"):
-        agents.make("gp_smpc", env, escape_braking=1)
     assert not agents.make("gp_smpc", env).options.constraints.escape_braking
     env.close()
 

@@ -8,10 +8,8 @@ import math
 import numpy as np
 import pytest
 
-import agents
 from agents.smpc.escape import time_behind
 from agents.spec import ControllerSpec
-from experiments.benchmark.families import get_family
 
 SPEC = ControllerSpec()  # dt 0.2, a in [-15, 10], 5 m/s² per step, cars 5 x 2 m
 
@@ -44,10 +42,3 @@ def test_behind_a_car_pulling_away_in_a_hairpin_the_ev_falls_in_behind_it(episod
     # 16.7 m/s into the car (collision at step 78). With the way back to get no closer it follows.
     assert episode_outcome("circuit_train", 2551765289, way_back_inside_margin=True) == "overtaken"
     assert episode_outcome("circuit_train", 2551765289, way_back_inside_margin=False) == "collision"
-
-
-def test_the_option_is_checked():
-    env = get_family("circuit_train").make_env()
-    with pytest.raises(ValueError, match="way_back_inside_margin"):
-        agents.make("gp_smpc", env, way_back_inside_margin="on")
-    env.close()

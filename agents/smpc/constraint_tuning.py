@@ -76,7 +76,7 @@ class ConstraintTuning:
     (:func:`~agents.smpc.escape.assumed_braking_speeds`). Off: on GP-SMPC ``circuit_train`` (0.19.0,
     with ``passed_lane``, which it needs) it removed the five collisions of the seeds it was traced on
     and none net on 1200 held-out episodes (1 -> 1 on never-run seeds 86-97), for more time limits and
-    planned violations; ``mpc`` 0 -> 1 collision on seeds 70-74 (README, "Keeping the way back")."""
+    planned violations; ``mpc`` 0 -> 1 collision on seeds 70-75 (README, "Keeping the way back")."""
     follow_from_body: bool = False
     """``can_follow`` asks for braking room behind the body plus :data:`~agents.smpc.constraints.FOLLOW_BODY_MARGIN`, not behind
     the rectangle's front extent. Off: on GP-SMPC (0.12.4) traffic seeds 27–32 collisions + off-road

@@ -73,8 +73,8 @@ class ConstraintTuning:
     """Bound the first acceleration so that the EV can still brake behind every opponent that brakes
     and that it has not surely passed (``keep_escape``'s bound, :mod:`agents.smpc.escape`), against
     the lowest of its predicted speeds, its corner law and its braking of now kept
-    (:func:`~agents.smpc.escape.assumed_braking_speeds`). Off: on GP-SMPC ``circuit_train`` (0.19.0,
-    with ``passed_lane``, which it needs) it removed the five collisions of the seeds it was traced on
+    (:func:`~agents.smpc.escape.assumed_braking_speeds`). Off: on GP-SMPC ``circuit_train`` (0.19.0, with
+    0.18.0's least violation and ``passed_lane``, which it needs) it removed the five collisions it was traced on
     and none net on 1200 held-out episodes (1 -> 1 on never-run seeds 86-97), for more time limits and
     planned violations; ``mpc`` 0 -> 1 collision on seeds 70-75 (README, "Keeping the way back")."""
     follow_from_body: bool = False

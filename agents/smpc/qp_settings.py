@@ -42,6 +42,12 @@ class QPTuning:
     plan, a relaxed re-solve, brake and hold the lane). Measured (0.11.1, one opponent on the
     straight road, six families x 100 episodes, hard rows; README, safety): collisions with the
     chain alone / with the recovery first, GP-SMPC 10 / 0 of 600, ``smpc_fixed`` 12 / 0, ``mpc`` 12 / 3."""
+    nearest_rows_weight: float = 0.25
+    """In the recovery's plan of least violation against several opponents, the rows of every
+    opponent but the nearest count this much (:mod:`agents.smpc.least_violation`; 1: all alike, the
+    slack shared per step pricing the largest violation whoever it is against, until 0.18.0). 0.19.0,
+    GP-SMPC ``circuit_train``: collisions 1 -> 0 on the never-run seeds 86-99 (560 episodes), 2 -> 1
+    on seeds 57-74, time limits and planned violations the same (README, traffic "Status")."""
     drop_back: bool = True
     """When no opponent can be followed at once, the plan of least violation is also sought with the
     nearest opponent ahead dropped back behind: its follow rows from the step the EV's hardest
@@ -149,6 +155,7 @@ class QPTuning:
             check_bool("soft_collision", self.soft_collision)
         check_bool("recover", self.recover)
         check_bool("drop_back", self.drop_back)
+        check_real("nearest_rows_weight", self.nearest_rows_weight, low=0.0, high=1.0, low_open=True)
         check_bool("drop_back_spread", self.drop_back_spread)
         check_real("slack_linear", self.slack_linear, low=0.0)
         check_real("tolerated_slack", self.tolerated_slack, low=0.0)

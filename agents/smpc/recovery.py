@@ -42,6 +42,7 @@ from agents.smpc.fallback import (
 )
 from agents.smpc.follow_speed import APPROACH_BRAKING_SHARE, follow_speed
 from agents.smpc.gap_choice import OpponentGap, follow_instead
+from agents.smpc.least_violation import least_violation_plan, row_weights
 from agents.smpc.opponent_model import OpponentModel
 from agents.smpc.options import SMPCOptions
 from agents.smpc.prediction_model import linearize_discretize
@@ -121,10 +122,10 @@ class PlanRecovery:
            their sides, those beyond out of reach;
         2. ``least violation``: the rows as chosen, those of 1 (if there was one to follow) and
            (``QPTuning.drop_back``) those of dropping back behind the nearest opponent ahead if it
-           is not the one followed (:meth:`_drop_back`), solved soft at :data:`~agents.smpc.qp.MIN_VIOLATION_PENALTY`, the plan of least total
-           slack kept: a plan made now, from the current prediction, that gives up speed and
-           comfort before clearance (the shifted plan of an older step knows nothing of what the
-           opponents did since);
+           is not the one followed (:meth:`_drop_back`), solved soft at :data:`~agents.smpc.qp.MIN_VIOLATION_PENALTY`,
+           the plan of least total slack kept (:func:`~agents.smpc.least_violation.least_violation_plan`):
+           made now, from the current prediction (the shifted plan of an older step knows nothing of
+           what the opponents did since);
         3. ``brake``: if neither solves and there was one to follow, brake and hold the lane.
 
         ``(result, rows, recovery)``; the failed solve itself when nothing solves (the fallback
@@ -148,14 +149,16 @@ class PlanRecovery:
             dropping = self._drop_back(ev, ev_expected, tracked, sets, reach_cap, followed)
             if dropping is not None:
                 candidates.append(dropping)
-        best: tuple[QPResult, np.ndarray, np.ndarray | None] | None = None
-        for candidate in candidates:
+        centres = [float(p.mean[0, 0]) for _, p, _ in tracked]  # the nearest opponent's rows first
+        weights = row_weights(centres, float(ev[0]), self.horizon, self.options.qp.nearest_rows_weight)
+
+        def solve(candidate: np.ndarray, solved: np.ndarray) -> tuple[QPResult, np.ndarray | None]:
             cap = self._follow_cap(candidate, tracked, ev, ev_expected)
-            result = self.qp.solve(
-                ev, self._u_prev, candidate, stages=self._stages, min_violation=True, speed_cap=cap
-            )
-            if result.solved and (best is None or result.slack.sum() < best[0].slack.sum()):
-                best = (result, candidate, cap)
+            return self.qp.solve(
+                ev, self._u_prev, solved, stages=self._stages, min_violation=True, speed_cap=cap
+            ), cap
+
+        best = least_violation_plan(candidates, solve, weights)
         if best is not None:
             self._speed_cap = best[2]
             return self._recovered(best[0], best[1], "least_violation")
@@ -220,12 +223,10 @@ class PlanRecovery:
         as they are. ``None`` if no opponent is ahead, if it is the one followed (``followed``: the
         follow candidate falls in behind it), or if braking cannot get behind it within the horizon.
 
-        The candidate's slack is honest: only the steps before braking can clear the car count, by how
-        far the plan is then inside the car's rectangle (spread forgiven). Without it (0.12.6), past the last of
-        three blockers, unable to brake behind the middle one, the candidates were to slot in behind
-        the first and the chosen rows: the plan of least violation sat beside the middle one 2 m/s
-        faster for 18 steps while it moved into the EV at the road edge (``train`` 281884104, seed 38).
-        """
+        The candidate's slack is honest: only the steps before braking can clear the car count, by how far
+        the plan is then inside its rectangle (spread forgiven). Without it (0.12.6) the plan of least
+        violation sat beside the middle of three blockers 2 m/s faster for 18 steps while it moved into
+        the EV at the road edge (``train`` 281884104, seed 38)."""
         ahead = [
             (float(prediction.mean[0, 0]), i)
             for i, (_, prediction, _) in enumerate(tracked)

@@ -82,10 +82,12 @@ def test_into_a_corner_the_ev_stops_closing_on_a_train_braking_harder_than_predi
     # circuit_train 2174529863 of traffic seed 77 (Sochi): 40 m behind a train braking at 6.5 m/s² for
     # a slow right-hander, predicted at ~4.5, the EV accelerated from 40 to 46 m/s to pass the first
     # car on the right; the side combination then flipped, and from 29 m at 17.5 m/s closing the
-    # rate-limited braking came too late (collision at step 31, the default). Bounded by the braking
-    # of now kept, the EV does not close in, and passes at step 153.
-    assert episode_outcome("circuit_train", 2174529863, escape_braking=True) == "overtaken"
-    assert episode_outcome("circuit_train", 2174529863, escape_braking=False) == "collision"
+    # rate-limited braking came too late (collision at step 31 in 0.18.0). Bounded by the braking
+    # of now kept, the EV does not close in, and passes at step 153. (Both as 0.18.0's least
+    # violation: with 0.19.0's, the nearest car's rows first, the default passes it too.)
+    as_018 = {"nearest_rows_weight": 1.0}
+    assert episode_outcome("circuit_train", 2174529863, escape_braking=True, **as_018) == "overtaken"
+    assert episode_outcome("circuit_train", 2174529863, escape_braking=False, **as_018) == "collision"
 
 
 def test_the_option_is_off_by_default():  # checked with the other switches: test_switches_checked

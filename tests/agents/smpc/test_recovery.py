@@ -50,7 +50,11 @@ def test_a_pass_that_cannot_work_from_inside_the_rectangle_becomes_a_follow():
     episode = run_episode(env, agents.make("gp_smpc", env), seed=2872214356, keep_diagnostics=True)
     assert episode.outcome == "overtaken"
     assert "follow" in [d.fallback for d in episode.diagnostics]
-    off = run_episode(env, agents.make("gp_smpc", env, follow_way_back=False), seed=2872214356)
+    # As 0.18.0 drove it without the way back: since 0.19.0 the plan of least violation keeps clear
+    # of the nearest car first (nearest_rows_weight), which passes this episode too.
+    off = run_episode(
+        env, agents.make("gp_smpc", env, follow_way_back=False, nearest_rows_weight=1.0), seed=2872214356
+    )
     assert off.outcome == "collision"
     env.close()
 

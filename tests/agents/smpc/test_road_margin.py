@@ -21,9 +21,10 @@ def test_a_plan_that_holds_the_edge_of_a_circuit_stays_on_the_road():
     # (Until 0.15.0 the witness was Spielberg 2977595109, the same centimetre, which 0.16.0's
     # prediction no longer drives to the edge. The episode as 0.16.0 drove it: since 0.17.0 the
     # recovery drops back earlier behind the car beside it, its predicted spread forgiven, and
-    # neither margin reaches the edge there.)
+    # neither margin reaches the edge there; nor, since 0.19.0, with the nearest car's rows first in
+    # the plan of least violation.)
     env = get_family("circuit_train").make_env()
-    old = {"drop_back_spread": False}
+    old = {"drop_back_spread": False, "nearest_rows_weight": 1.0}
     default = run_episode(env, agents.make("gp_smpc", env, **old), seed=180892087)
     assert default.outcome == "overtaken"
     thin = run_episode(env, agents.make("gp_smpc", env, circuit_road_margin=0.01, **old), seed=180892087)

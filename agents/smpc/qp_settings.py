@@ -46,8 +46,8 @@ class QPTuning:
     """In the recovery's plan of least violation against several opponents, the rows of every
     opponent but the nearest count this much (:mod:`agents.smpc.least_violation`; 1: all alike, the
     slack shared per step pricing the largest violation whoever it is against, until 0.18.0). 0.19.0,
-    GP-SMPC ``circuit_train``: collisions 1 -> 0 on the never-run seeds 86-99 (560 episodes), 2 -> 1
-    on seeds 57-74, time limits and planned violations the same (README, traffic "Status")."""
+    GP-SMPC ``circuit_train``: collisions 2 -> 0 on the never-run seeds 86-105 (800 episodes), 3 -> 1
+    on seeds 57-77, time limits and planned violations the same (README, traffic "Status")."""
     drop_back: bool = True
     """When no opponent can be followed at once, the plan of least violation is also sought with the
     nearest opponent ahead dropped back behind: its follow rows from the step the EV's hardest

@@ -7,6 +7,7 @@ own car) to check plans against the road and to compute the fallback when the QP
 * :func:`rollout_ev` — the states an input sequence really leads to;
 * :func:`hold_lane_input` / :func:`brake_and_hold_lane` — brake at the rate limit and hold the
   lane without leaving the road (a small search over the admissible steering angles);
+* :func:`row_values` — how far a trajectory is inside each collision row;
 * :func:`relax_rows` — collision rows relaxed just enough for a given trajectory to meet them
   (the brake-and-hold one: a re-solve that is feasible whenever braking is);
 * :func:`braking_progress` / :func:`behind_within_reach` / :func:`behind_front_within_reach` —
@@ -139,11 +140,18 @@ def brake_and_hold_lane(
     return inputs, states
 
 
+def row_values(rows: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(value, active)``: each collision row ``(q_y, q_x, q_t)`` of ``rows (M, 3)`` at the EV state
+    ``states (M, 4)`` of its own row, ``q_y d + q_x s + q_t`` (> 0: violated by that many metres), and
+    whether the row asks anything (all-zero rows are inactive)."""
+    value = rows[:, 0] * states[:, 1] + rows[:, 1] * states[:, 0] + rows[:, 2]
+    return value, np.any(rows[:, :2] != 0.0, axis=1)
+
+
 def relax_rows(rows: np.ndarray, states: np.ndarray) -> np.ndarray:
     """Collision rows ``(N, 3)`` relaxed so that the EV states ``(N, 4)`` at steps 1..N meet each
     one with ``RELAX_MARGIN`` to spare; rows those states already meet are unchanged."""
-    value = rows[:, 0] * states[:, 1] + rows[:, 1] * states[:, 0] + rows[:, 2]
-    active = np.any(rows[:, :2] != 0.0, axis=1)
+    value, active = row_values(rows, states)
     relaxed = rows.copy()
     relaxed[:, 2] -= np.where(active, np.maximum(value + RELAX_MARGIN, 0.0), 0.0)
     return relaxed

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.smpc.fallback import row_values
 from agents.smpc.qp_settings import QPResult
 
 
@@ -45,9 +46,7 @@ def largest_violation(rows: np.ndarray, states: np.ndarray) -> np.ndarray:
     needs with the rows as they are."""
     n = states.shape[0] - 1
     count = rows.shape[0] // n
-    s, d = np.tile(states[1:, 0], count), np.tile(states[1:, 1], count)
-    value = rows[:, 0] * d + rows[:, 1] * s + rows[:, 2]
-    active = np.any(rows[:, :2] != 0.0, axis=1)
+    value, active = row_values(rows, np.tile(states[1:], (count, 1)))  # each opponent's block: steps 1..N
     return np.maximum(np.where(active, value, 0.0).reshape(count, n).max(axis=0), 0.0)
 
 

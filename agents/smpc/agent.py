@@ -48,7 +48,7 @@ import numpy as np
 
 from agents.base import Agent
 from agents.road import AgentRoad, agent_road
-from agents.smpc.circuit_stages import CircuitStages, circuit_stages
+from agents.smpc.circuit_stages import CircuitStages
 from agents.smpc.constraints import ConstraintGenerator
 from agents.smpc.diagnostics import SMPCDiagnostics
 from agents.smpc.escape_cap import first_accel_cap
@@ -226,16 +226,7 @@ class SMPCAgent(PlanRecovery, Agent):
         t_cons = time.perf_counter()
 
         self._stages = (
-            circuit_stages(
-                self.road,
-                ev,
-                ev_expected,
-                self._shifted_inputs(),
-                self._u_prev,
-                self.options.qp.edge_margin(self.road.circuit),
-            )
-            if self.road.circuit
-            else None
+            self._circuit_stages(ev, ev_expected, self._shifted_inputs()) if self.road.circuit else None
         )
         self._pressing = self._uses_pressure and len(sets) == 1 and cons.case == "F"
         self.qp.lateral_reference = None

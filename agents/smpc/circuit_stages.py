@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.road import AgentRoad
+from agents.smpc.edge_heading import edge_heading_bounds
 from agents.smpc.prediction_model import linearize_along
 
 NX, NU = 4, 2
@@ -95,6 +96,7 @@ def circuit_stages(
     shifted_inputs: np.ndarray | None,
     u_prev: np.ndarray,
     road_margin: float,
+    edge_heading: bool = False,
 ) -> CircuitStages:
     """The circuit's time-varying QP data along the expected plan ``expected (N+1, 4)``.
 
@@ -106,6 +108,8 @@ def circuit_stages(
     now (``u_prev`` and the rate limit): a car arriving too fast still has a feasible QP, it brakes
     as hard as it can. The speed reference is the grip profile capped by ``ev_v_ref``; the
     steering reference the one that follows the centre line (holding it is not effort).
+    ``edge_heading`` (``QPTuning.edge_heading``): every stage's heading also bounded to what the
+    grip can still take back before the road's edge (:mod:`agents.smpc.edge_heading`).
     """
     spec = road.spec
     n = len(expected) - 1
@@ -136,6 +140,13 @@ def circuit_stages(
     hold = -np.arctan(spec.l_r / (spec.l_f + spec.l_r) * np.tan(road.steering_for(float(s_next[-1]))))
     phi_lo, phi_hi = np.full(n, -np.inf), np.full(n, np.inf)
     phi_lo[-1], phi_hi[-1] = hold - TERMINAL_HEADING, hold + TERMINAL_HEADING
+    if edge_heading:
+        holds = -np.arctan(spec.l_r / (spec.l_f + spec.l_r) * np.tan(road.steering_along(s_next)))
+        edge_lo, edge_hi = edge_heading_bounds(road, ev, expected, u_prev, d_lo, d_hi, holds)
+        terminal = (phi_lo[-1], phi_hi[-1])
+        phi_lo, phi_hi = np.maximum(phi_lo, edge_lo), np.minimum(phi_hi, edge_hi)
+        if phi_lo[-1] > phi_hi[-1]:  # the two disagree at the end: the terminal heading stands
+            phi_lo[-1], phi_hi[-1] = terminal
     v_bar = expected[:n, 3].copy()
     steering = road.grip_steering_along(v_bar)
     grip = steering * GRIP_SHARE

@@ -13,7 +13,8 @@ group              class                                 names
                                                          max_iter, several_hard_max_iter,
                                                          retry_max_iter, exact_rescue,
                                                          rescue_after, rescue_max_iter, polish,
-                                                         relinearize, road_margin,
+                                                         relinearize, edge_heading,
+                                                         road_margin,
                                                          circuit_road_margin
 ``constraints``    :class:`~agents.smpc.constraints.      beta, tighten, eps_safe, c_a, far_gap,
                    ConstraintTuning`                     front_margin, c_sd, slope_margin, …

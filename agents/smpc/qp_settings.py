@@ -119,6 +119,14 @@ class QPTuning:
     rescue_max_iter: int = 2000
     """DAQP's iteration limit (active-set changes) for the exact solve."""
     polish: bool = True
+    edge_heading: bool = True
+    """On a circuit, every stage's heading is also bounded to what the grip can still take back before
+    the road's edge (:mod:`agents.smpc.edge_heading`; False: only the last stage's, until 0.19.0).
+    0.20.0, GP-SMPC ``circuit_train`` (overtaken / collisions / off-road / time limits): seeds 57-64
+    (320) 305 / 1 / 1 / 13 -> 306 / 1 / 0 / 13 (the collision another episode's), the never-run seeds
+    112-115 (160) 153 / 0 / 0 / 7 -> 151 / 0 / 0 / 9; one opponent on the nine circuit families, seeds
+    84-85 (360), every episode overtaken both ways; ``mpc`` and ``smpc_fixed`` ``circuit_train`` 70-71
+    (160 each) no outcome changed (README, circuits)."""
     relinearize: bool = True
     """On a circuit, a solved plan that steers beyond the grip at its own speeds is re-solved once
     with its stages linearised along it (one more SQP step,
@@ -171,6 +179,7 @@ class QPTuning:
         check_int("rescue_max_iter", self.rescue_max_iter, low=1)
         check_bool("polish", self.polish)
         check_bool("relinearize", self.relinearize)
+        check_bool("edge_heading", self.edge_heading)
         check_real("road_margin", self.road_margin, low=0.0, high=1.0)
         check_real("circuit_road_margin", self.circuit_road_margin, low=0.0, high=1.0)
 

@@ -95,6 +95,11 @@ class PlanRecovery:
         """The prediction horizon ``N``."""
         return self.options.qp.horizon
 
+    def _circuit_stages(self, ev: np.ndarray, plan: np.ndarray, inputs: np.ndarray | None) -> CircuitStages:
+        """The circuit's stages along ``plan`` with the options' edge margin and heading bounds."""
+        margin, heading = self.options.qp.edge_margin(True), self.options.qp.edge_heading
+        return circuit_stages(self.road, ev, plan, inputs, self._u_prev, margin, heading)
+
     def _retry_cap(self) -> int | None:
         """``QPTuning.retry_max_iter`` for the plan's QP when the previous step did not apply its own plan
         (several opponents, the straight road); else ``None`` (the mode's cap)."""
@@ -326,14 +331,7 @@ class PlanRecovery:
         if not np.any(steering > grip + GRIP_TOLERANCE):
             return result
         self.counters["relinearized"] += 1
-        along = circuit_stages(
-            self.road,
-            ev,
-            result.states,
-            result.inputs,
-            self._u_prev,
-            self.options.qp.edge_margin(self.road.circuit),
-        )
+        along = self._circuit_stages(ev, result.states, result.inputs)
         again = self.qp.solve(
             ev, self._u_prev, rows, stages=along, speed_cap=self._speed_cap, iteration_cap=self._retry_cap()
         )

@@ -56,4 +56,7 @@ def test_beside_a_braking_car_the_ev_keeps_its_side_instead_of_crossing_behind_i
     # 13 m/s sideways while braking, into the car (collision at step 49). Bounded by the braking,
     # the crossing misses time too, the EV keeps the left and passes later.
     assert episode_outcome("circuit_train", 1145092136, alongside_by_braking=True) == "overtaken"
-    assert episode_outcome("circuit_train", 1145092136, alongside_by_braking=False) == "collision"
+    assert (
+        episode_outcome("circuit_train", 1145092136, alongside_by_braking=False, edge_heading=False)
+        == "collision"
+    )

@@ -141,4 +141,6 @@ def test_a_pass_into_a_slow_corner_is_judged_until_the_ev_is_past_on_the_profile
         lambda self, mean, rect, to_pass, closing, ev=None: until_past(self, mean, rect, to_pass, closing),
     )
     assert _outcome("circuit_shanghai", 2376844634)[0] == "timeout"
-    assert _outcome("circuit_shanghai", 2376844634, drop_back_spread=False)[0] == "collision"
+    assert (
+        _outcome("circuit_shanghai", 2376844634, drop_back_spread=False, edge_heading=False)[0] == "collision"
+    )

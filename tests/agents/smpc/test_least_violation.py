@@ -71,7 +71,10 @@ def test_between_two_cars_on_opposite_sides_the_plan_keeps_clear_of_the_nearer(e
     # rows and the next cars' and moved into the first (collision at step 35). With the nearer car's
     # rows first the EV stays clear of it and passes at step 125.
     assert episode_outcome("circuit_train", 2025750053, nearest_rows_weight=0.25) == "overtaken"
-    assert episode_outcome("circuit_train", 2025750053, nearest_rows_weight=1.0) == "collision"
+    assert (
+        episode_outcome("circuit_train", 2025750053, nearest_rows_weight=1.0, edge_heading=False)
+        == "collision"
+    )
 
 
 @pytest.mark.parametrize("value", [0.0, -0.5, 1.5, "half"])

@@ -79,4 +79,6 @@ def test_held_back_behind_a_braking_car_the_ev_is_kept_out_of_the_lane_of_the_ca
     # steps, the car 14 m to 5 m behind): hit from behind at step 130 without passed_lane, an
     # overtake at step 170 with it. (By default, neither option, it passes at step 124.)
     assert episode_outcome("circuit_train", 3171545772, escape_braking=True, passed_lane=True) == "overtaken"
-    assert episode_outcome("circuit_train", 3171545772, escape_braking=True) == "collision"
+    assert (
+        episode_outcome("circuit_train", 3171545772, escape_braking=True, edge_heading=False) == "collision"
+    )

@@ -24,7 +24,7 @@ def test_a_plan_that_holds_the_edge_of_a_circuit_stays_on_the_road():
     # neither margin reaches the edge there; nor, since 0.19.0, with the nearest car's rows first in
     # the plan of least violation.)
     env = get_family("circuit_train").make_env()
-    old = {"drop_back_spread": False, "nearest_rows_weight": 1.0}
+    old = {"drop_back_spread": False, "nearest_rows_weight": 1.0, "edge_heading": False}
     default = run_episode(env, agents.make("gp_smpc", env, **old), seed=180892087)
     assert default.outcome == "overtaken"
     thin = run_episode(env, agents.make("gp_smpc", env, circuit_road_margin=0.01, **old), seed=180892087)

@@ -41,4 +41,7 @@ def test_behind_a_car_pulling_away_in_a_hairpin_the_ev_falls_in_behind_it(episod
     # margin) ruled out falling in behind: the locked pass won, the EV accelerated from 12.5 to
     # 16.7 m/s into the car (collision at step 78). With the way back to get no closer it follows.
     assert episode_outcome("circuit_train", 2551765289, way_back_inside_margin=True) == "overtaken"
-    assert episode_outcome("circuit_train", 2551765289, way_back_inside_margin=False) == "collision"
+    assert (
+        episode_outcome("circuit_train", 2551765289, way_back_inside_margin=False, edge_heading=False)
+        == "collision"
+    )

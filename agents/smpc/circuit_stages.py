@@ -140,17 +140,17 @@ def circuit_stages(
     hold = -np.arctan(spec.l_r / (spec.l_f + spec.l_r) * np.tan(road.steering_for(float(s_next[-1]))))
     phi_lo, phi_hi = np.full(n, -np.inf), np.full(n, np.inf)
     phi_lo[-1], phi_hi[-1] = hold - TERMINAL_HEADING, hold + TERMINAL_HEADING
-    if edge_heading:
-        holds = -np.arctan(spec.l_r / (spec.l_f + spec.l_r) * np.tan(road.steering_along(s_next)))
-        edge_lo, edge_hi = edge_heading_bounds(road, ev, expected, u_prev, d_lo, d_hi, holds)
-        terminal = (phi_lo[-1], phi_hi[-1])
-        phi_lo, phi_hi = np.maximum(phi_lo, edge_lo), np.minimum(phi_hi, edge_hi)
-        if phi_lo[-1] > phi_hi[-1]:  # the two disagree at the end: the terminal heading stands
-            phi_lo[-1], phi_hi[-1] = terminal
     v_bar = expected[:n, 3].copy()
     steering = road.grip_steering_along(v_bar)
     grip = steering * GRIP_SHARE
     slope = road.grip_slope_along(v_bar, steering) * GRIP_SHARE
+    if edge_heading:
+        kappa_all = np.append(kappa, road.kappa_along(s_next[-1:]))  # at s_0..s_N
+        edge_lo, edge_hi = edge_heading_bounds(road, ev, expected, u_prev, d_lo, d_hi, kappa_all, steering)
+        terminal = (phi_lo[-1], phi_hi[-1])
+        phi_lo, phi_hi = np.maximum(phi_lo, edge_lo), np.minimum(phi_hi, edge_hi)
+        if phi_lo[-1] > phi_hi[-1]:  # the two disagree at the end: the terminal heading stands
+            phi_lo[-1], phi_hi[-1] = terminal
     return CircuitStages(
         a_d=a_d, b_d=b_d, c_d=c_d, d_lo=d_lo, d_hi=d_hi,
         v_max=np.maximum(profile, reachable + SPEED_SLACK), delta_max=grip,

@@ -43,46 +43,56 @@ def edge_heading_bounds(
     u_prev: np.ndarray,
     d_lo: np.ndarray,
     d_hi: np.ndarray,
-    hold: np.ndarray,
+    kappa: np.ndarray,
+    grip: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(phi_lo, phi_hi)`` of ``xi_1..xi_N`` (module doc): ``expected (N+1, 4)`` the expected plan,
-    ``d_lo, d_hi, hold (N,)`` the stages' road bounds and curve-holding headings."""
+    ``d_lo, d_hi (N,)`` the stages' road bounds, ``kappa (N+1,)`` the curvature at the expected
+    ``s_0..s_N`` and ``grip (N,)`` the grip's steering limit at the expected ``v_0..v_{N-1}``
+    (:meth:`~agents.road.AgentRoad.grip_steering_along`; the stages have both at hand)."""
     spec = road.spec
     n = len(expected) - 1
     a_lat = spec.ev_a_lat_max
     if a_lat is None:
         return np.full(n, -np.inf), np.full(n, np.inf)
+    # the heading that holds the curve at s_1..s_N: -alpha with tan(delta) = kappa (l_f + l_r)
+    # (written as the terminal bound's, the steering of AgentRoad.steering_along: the same numbers)
+    wheelbase = spec.l_f + spec.l_r
+    hold = -np.arctan(spec.l_r / wheelbase * np.tan(np.arctan(kappa[1:] * wheelbase)))
     v = np.maximum(expected[1:, 3], 1.0)
-    kappa = road.kappa_along(expected[1:, 0])
-    spare = np.maximum(a_lat - v * v * np.abs(kappa), SPARE_FLOOR * a_lat)
+    spare = np.maximum(a_lat - v * v * np.abs(kappa[1:]), SPARE_FLOOR * a_lat)
     d = expected[1:, 1]
     room_hi, room_lo = np.maximum(d_hi - d, 0.0), np.maximum(d - d_lo, 0.0)
     phi_hi = hold + np.minimum(np.sqrt(2.0 * spare * room_hi) / v, MAX_ALLOWANCE)
     phi_lo = hold - np.minimum(np.sqrt(2.0 * spare * room_lo) / v, MAX_ALLOWANCE)
-    lowest, highest = _reachable_headings(road, ev, expected, u_prev)
-    return np.minimum(phi_lo, highest - REACH_MARGIN), np.maximum(phi_hi, lowest + REACH_MARGIN)
+    lowest, highest = _reachable_headings(road, ev, expected, u_prev, kappa[:n], grip)
+    lowest_a, highest_a = np.array(lowest), np.array(highest)
+    return np.minimum(phi_lo, highest_a - REACH_MARGIN), np.maximum(phi_hi, lowest_a + REACH_MARGIN)
 
 
 def _reachable_headings(
-    road: AgentRoad, ev: np.ndarray, expected: np.ndarray, u_prev: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(lowest, highest) (N,)``: the headings of ``xi_1..xi_N`` when the car steers right (left) as
-    hard as its rate and the grip at the expected speeds allow, from ``ev`` and ``u_prev``."""
+    road: AgentRoad,
+    ev: np.ndarray,
+    expected: np.ndarray,
+    u_prev: np.ndarray,
+    kappa: np.ndarray,
+    grip: np.ndarray,
+) -> tuple[list[float], list[float]]:
+    """``(lowest, highest)``: the headings of ``xi_1..xi_N`` when the car steers right (left) as hard
+    as its rate and the grip at the expected speeds allow, from ``ev`` and ``u_prev``
+    (``kappa``, ``grip (N,)`` at the expected ``s_k`` and ``v_k``, ``k < N``)."""
     spec = road.spec
-    n = len(expected) - 1
-    ratio = spec.l_r / (spec.l_f + spec.l_r)
-    du = spec.ev_du_max[1]
-    speeds = expected[:n, 3].tolist()
-    kappa = road.kappa_along(expected[:n, 0]).tolist()
-    grip = road.grip_steering_along(expected[:n, 3]).tolist()
-    out = np.empty((2, n))
-    for side, sign in enumerate((-1.0, 1.0)):
-        phi, delta = float(ev[2]), float(u_prev[1])
-        for k in range(n):
-            limit = min(grip[k], spec.ev_u_max[1] if sign > 0 else -spec.ev_u_min[1])
+    ratio, du, dt, l_r = spec.l_r / (spec.l_f + spec.l_r), spec.ev_du_max[1], spec.dt, spec.l_r
+    atan, tan, sin = math.atan, math.tan, math.sin
+    steps = list(zip(expected[:-1, 3].tolist(), kappa.tolist(), grip.tolist(), strict=True))
+    out: list[list[float]] = []
+    for sign, lock in ((-1.0, -spec.ev_u_min[1]), (1.0, spec.ev_u_max[1])):
+        phi, delta, headings = float(ev[2]), float(u_prev[1]), []
+        for v, k, g in steps:
+            limit = min(g, lock)
             delta = min(delta + du, limit) if sign > 0 else max(delta - du, -limit)
-            v = max(speeds[k], 0.0)
-            alpha = math.atan(ratio * math.tan(delta))
-            phi += spec.dt * (v / spec.l_r * math.sin(alpha) - kappa[k] * v)
-            out[side, k] = phi
+            v = max(v, 0.0)
+            phi += dt * (v / l_r * sin(atan(ratio * tan(delta))) - k * v)
+            headings.append(phi)
+        out.append(headings)
     return out[0], out[1]

@@ -310,3 +310,22 @@ def test_a_file_that_is_no_model_of_the_algorithm_fails_at_make(tmp_path):
     with pytest.raises(ValueError, match="no data record or policy.pth"):
         agents.make("sac", env, model_path=str(empty))
     assert agents.make("ppo", env, model_path=str(sb3.MODELS_DIR / "ppo.zip")).model_path.name == "ppo.zip"
+
+
+@pytest.mark.parametrize(
+    "algo", [a for a in sb3.ALGOS if sb3.default_model_path(a, circuit=True, traffic=True).is_file()]
+)
+def test_shipped_circuit_traffic_model_is_documented_and_keeps_to_the_road(algo):
+    path = sb3.default_model_path(algo, circuit=True, traffic=True)
+    assert path.stat().st_size < 5e6 and "replay_buffer" not in zipfile.ZipFile(path).namelist()
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["algo"] == algo and meta["opponent_slots"] == 4 and meta["track_preview"] == 12
+    assert "circuit_train" in meta["scenario_mix"]
+    env = gym.make("Overtake-v0", scenario="circuit_train", max_episode_steps=300)
+    env.reset(seed=0)
+    agent = agents.make(algo, env)
+    assert agent.model_path == path and agent.model.observation_space.shape == (27 + 3 + 12,)
+    # it passes no train (the model card) but follows on the road: a broken road or slot mapping
+    # sends it off the road or into the cars in most episodes (measured: 11 of 12 on the road)
+    outcomes = [run_episode(env, agent, seed).outcome for seed in range(12)]
+    assert outcomes.count("off_road") <= 3 and outcomes.count("timeout") >= 6, outcomes

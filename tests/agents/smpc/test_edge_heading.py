@@ -49,8 +49,9 @@ def _bounds_on_a_straight(d: float, phi: float, v: float) -> tuple[np.ndarray, n
     """The bounds along a plan holding ``d``, ``phi``, ``v`` on a straight 10 m wide, from rest inputs."""
     road = _road()
     plan = _plan(_straight_stretch(road), d, phi, v)
+    kappa, grip = road.kappa_along(plan[:, 0]), road.grip_steering_along(plan[:N, 3])
     return edge_heading_bounds(
-        road, plan[0], plan, np.zeros(2), np.full(N, -5.0), np.full(N, 5.0), np.zeros(N)
+        road, plan[0], plan, np.zeros(2), np.full(N, -5.0), np.full(N, 5.0), kappa, grip
     )
 
 

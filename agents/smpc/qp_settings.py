@@ -122,11 +122,11 @@ class QPTuning:
     edge_heading: bool = True
     """On a circuit, every stage's heading is also bounded to what the grip can still take back before
     the road's edge (:mod:`agents.smpc.edge_heading`; False: only the last stage's, until 0.19.0).
-    0.20.0, GP-SMPC ``circuit_train`` (overtaken / collisions / off-road / time limits): seeds 57-64
-    (320) 305 / 1 / 1 / 13 -> 306 / 1 / 0 / 13 (the collision another episode's), the never-run seeds
-    112-115 (160) 153 / 0 / 0 / 7 -> 151 / 0 / 0 / 9; one opponent on the nine circuit families, seeds
-    84-85 (360), every episode overtaken both ways; ``mpc`` and ``smpc_fixed`` ``circuit_train`` 70-71
-    (160 each) no outcome changed (README, circuits)."""
+    0.20.0, GP-SMPC ``circuit_train`` (overtaken / collisions / off-road / time limits), 880 episodes
+    (seeds 57-64 and 106-119, of which 112-119 never run before): 842 / 3 / 3 / 32 -> 844 / 4 / 0 / 32,
+    the collisions in other episodes; one opponent on the nine circuit families, seeds 84-85 (360),
+    every episode overtaken both ways; ``mpc`` and ``smpc_fixed`` ``circuit_train`` 70-72 (240 each)
+    no outcome changed (README, circuits, "Headings the grip can take back")."""
     relinearize: bool = True
     """On a circuit, a solved plan that steers beyond the grip at its own speeds is re-solved once
     with its stages linearised along it (one more SQP step,

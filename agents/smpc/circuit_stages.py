@@ -147,10 +147,8 @@ def circuit_stages(
     if edge_heading:
         kappa_all = np.append(kappa, road.kappa_along(s_next[-1:]))  # at s_0..s_N
         edge_lo, edge_hi = edge_heading_bounds(road, ev, expected, u_prev, d_lo, d_hi, kappa_all, steering)
-        terminal = (phi_lo[-1], phi_hi[-1])
+        # Never empty: the edge bounds hold the curve-holding heading, the terminal ones centre on it.
         phi_lo, phi_hi = np.maximum(phi_lo, edge_lo), np.minimum(phi_hi, edge_hi)
-        if phi_lo[-1] > phi_hi[-1]:  # the two disagree at the end: the terminal heading stands
-            phi_lo[-1], phi_hi[-1] = terminal
     return CircuitStages(
         a_d=a_d, b_d=b_d, c_d=c_d, d_lo=d_lo, d_hi=d_hi,
         v_max=np.maximum(profile, reachable + SPEED_SLACK), delta_max=grip,

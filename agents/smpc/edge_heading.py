@@ -66,8 +66,7 @@ def edge_heading_bounds(
     phi_hi = hold + np.minimum(np.sqrt(2.0 * spare * room_hi) / v, MAX_ALLOWANCE)
     phi_lo = hold - np.minimum(np.sqrt(2.0 * spare * room_lo) / v, MAX_ALLOWANCE)
     lowest, highest = _reachable_headings(road, ev, expected, u_prev, kappa[:n], grip)
-    lowest_a, highest_a = np.array(lowest), np.array(highest)
-    return np.minimum(phi_lo, highest_a - REACH_MARGIN), np.maximum(phi_hi, lowest_a + REACH_MARGIN)
+    return np.minimum(phi_lo, highest - REACH_MARGIN), np.maximum(phi_hi, lowest + REACH_MARGIN)
 
 
 def _reachable_headings(
@@ -77,8 +76,8 @@ def _reachable_headings(
     u_prev: np.ndarray,
     kappa: np.ndarray,
     grip: np.ndarray,
-) -> tuple[list[float], list[float]]:
-    """``(lowest, highest)``: the headings of ``xi_1..xi_N`` when the car steers right (left) as hard
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(lowest, highest) (N,)``: the headings of ``xi_1..xi_N`` when the car steers right (left) as hard
     as its rate and the grip at the expected speeds allow, from ``ev`` and ``u_prev``
     (``kappa``, ``grip (N,)`` at the expected ``s_k`` and ``v_k``, ``k < N``)."""
     spec = road.spec
@@ -95,4 +94,4 @@ def _reachable_headings(
             phi += dt * (v / l_r * sin(atan(ratio * tan(delta))) - k * v)
             headings.append(phi)
         out.append(headings)
-    return out[0], out[1]
+    return np.array(out[0]), np.array(out[1])

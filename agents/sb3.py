@@ -12,7 +12,7 @@ wrapper applies). Options (:class:`RLOptions`): ``model_path`` (default: the shi
 ``agents/models/<algo>.zip`` on the straight road, ``<algo>_circuit.zip`` — trained on the
 ``circuit`` scenario with the road features of ``RelativeObservation(track_preview=12)`` — on a
 circuit, ``<algo>_traffic.zip`` — trained on three blockers with ``opponent_slots=4`` — against
-several opponents on the straight road (``<algo>_circuit_traffic.zip`` on a circuit: PPO's shipped, not SAC's),
+several opponents on the straight road (``<algo>_circuit_traffic.zip`` on a circuit),
 chosen at every ``reset`` from the episode's road and opponents) and ``deterministic`` (the policy's
 mean action; with ``False`` the action is sampled from torch's global generator, seeded by
 ``agent.reset(seed)``). A model is loaded once per agent, on its first use. The observation
@@ -290,7 +290,8 @@ class PPOAgent(SB3Agent):
 
 
 class SACAgent(SB3Agent):
-    """SAC (stable-baselines3), shipped as ``agents/models/sac.zip``, ``sac_circuit.zip`` and ``sac_traffic.zip``."""
+    """SAC (stable-baselines3), shipped as ``agents/models/sac.zip``, ``sac_circuit.zip``, ``sac_traffic.zip``
+    and ``sac_circuit_traffic.zip``."""
 
     name: ClassVar[str] = "sac"
     algo: ClassVar[str] = "sac"

@@ -221,7 +221,14 @@ class SMPCAgent(PlanRecovery, Agent):
             )
         tv, prediction, var = tracked[0]
         self.qp.first_accel_cap = first_accel_cap(
-            ev, float(self._u_prev[0]), models, estimates, tracked, self.spec, self.options.constraints
+            ev,
+            float(self._u_prev[0]),
+            models,
+            estimates,
+            tracked,
+            self.spec,
+            self.options.constraints,
+            self.road.circuit,
         )
         t_cons = time.perf_counter()
 

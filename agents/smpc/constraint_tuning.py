@@ -15,6 +15,11 @@ from agents.validation import check_bool, check_int, check_real
 ArcStretch = Literal["off", "way_back", "rectangle"]
 """What :attr:`ConstraintTuning.arc_stretch` measures in arc length on a circuit."""
 
+CLOSING_SPEED = 0.25
+"""[m/s] ``ConstraintTuning.escape_closing_speed`` ``None``'s speed on a circuit against one opponent: the lateral safety
+distance ``eps_safe`` (0.5 m) eaten within the horizon (N dt = 2 s) — a blocker closing a side that
+fast takes the margin of a pass the plan sees as just in time before the EV is beside it."""
+
 
 @dataclass(frozen=True)
 class ConstraintTuning:
@@ -109,6 +114,13 @@ class ConstraintTuning:
     also the rectangles' car lengths; ``"off"``: neither (0.14.0). 0.15.0, on GP-SMPC over never-run
     ``circuit_train`` seeds (README, Circuits): ``"way_back"`` the collisions of ``"off"``, ``"rectangle"``
     more."""
+    escape_closing_speed: float | None = None
+    """[m/s] Keep the way back (as ``keep_escape``) behind an opponent that moves sideways toward the
+    EV at least this fast (:func:`~agents.smpc.escape_cap.closing_in`): a blocker closing the side
+    the EV would pass on, whose pass is not yet made. ``None``: :data:`CLOSING_SPEED` on a circuit against
+    one opponent, else off (in traffic the way back behind a car ahead can be a place beside the car the
+    EV is passing: braking for it there, ``circuit_train`` 19858039 and 324041771 collided); 0: off.
+    0.21.0 (README, Circuits, "A door closing on a just-in-time pass")."""
     escape_while_learning: int = 0
     """Keep the way back (as ``keep_escape``) behind an opponent only while its GP holds fewer than
     this many points (0: never): the door that closes while the GP is still empty. Off: at 20, on circuit
@@ -136,6 +148,8 @@ class ConstraintTuning:
         check_bool("keep_escape", self.keep_escape)
         check_bool("escape_braking", self.escape_braking)
         check_int("escape_while_learning", self.escape_while_learning, low=0)
+        if self.escape_closing_speed is not None:
+            check_real("escape_closing_speed", self.escape_closing_speed, low=0.0)
         check_bool("follow_from_body", self.follow_from_body)
         check_bool("follow_way_back", self.follow_way_back)
         check_bool("alongside_by_braking", self.alongside_by_braking)
@@ -150,6 +164,12 @@ class ConstraintTuning:
         check_real("c_sd", self.c_sd, low=0.0, low_open=True)
         check_real("lateral_reach", self.lateral_reach, low=0.0, low_open=True)
         check_int("switch_dwell", self.switch_dwell, low=0)
+
+    def closing_speed(self, circuit: bool, opponents: int) -> float:
+        """``escape_closing_speed`` resolved for the race (0: off)."""
+        if self.escape_closing_speed is None:
+            return CLOSING_SPEED if circuit and opponents == 1 else 0.0
+        return float(self.escape_closing_speed)
 
     @functools.cached_property
     def eta(self) -> float:

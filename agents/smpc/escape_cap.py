@@ -4,7 +4,8 @@
 * ``keep_escape``: behind every opponent, each at its estimated speed;
 * ``escape_while_learning``: the same, behind an opponent whose GP is still learning;
 * ``escape_braking``: behind every opponent that brakes, against its
-  assumed braking speeds (:meth:`~agents.smpc.opponent_model.OpponentModel.braking_speeds`).
+  assumed braking speeds (:meth:`~agents.smpc.opponent_model.OpponentModel.braking_speeds`);
+* ``escape_closing_speed``: behind an opponent moving sideways toward the EV at least that fast.
 
 The first that applies decides; with none, no bound (``inf``).
 """
@@ -31,10 +32,14 @@ def first_accel_cap(
     tracked: Sequence[tuple[np.ndarray, Any, np.ndarray]],
     spec: ControllerSpec,
     tuning: ConstraintTuning,
+    circuit: bool = False,
 ) -> float:
     """[m/s²] The bound on the first acceleration (module doc); ``a_prev`` the last applied one,
-    ``tracked`` per opponent ``(estimate, prediction, variance)`` as the constraints use them."""
+    ``tracked`` per opponent ``(estimate, prediction, variance)`` as the constraints use them;
+    ``circuit``: the road is a circuit (where ``escape_closing_speed`` ``None`` applies, against one
+    opponent)."""
     learning = tuning.escape_while_learning
+    closing = tuning.closing_speed(circuit, len(models))
     opponents: list[tuple[np.ndarray, float]] = []
     speeds: list[np.ndarray] | None = None
     if tuning.keep_escape or learning:
@@ -53,7 +58,20 @@ def first_accel_cap(
             if assumed is not None:
                 opponents.append((estimate, lateral))
                 speeds.append(assumed)
+    elif closing > 0.0:
+        opponents = [
+            (estimate, m.lateral_acceleration())
+            for m, estimate in zip(models, estimates, strict=True)
+            if closing_in(ev, estimate, closing)
+        ]
     else:
         return math.inf
     cap = escape_accel_cap(ev, a_prev, opponents, spec, tuning.far_gap, tuning.escape_lateral_accel, speeds)
     return math.inf if cap is None else cap
+
+
+def closing_in(ev: np.ndarray, estimate: np.ndarray, speed: float) -> bool:
+    """Does the opponent ``estimate = [x, vx, y, vy]`` move sideways toward the EV ``ev = [s, d, phi, v]``
+    at ``speed`` [m/s] or more (a blocker closing the side the EV would pass on)?"""
+    toward = 1.0 if float(ev[1]) > float(estimate[2]) else -1.0
+    return toward * float(estimate[3]) >= speed

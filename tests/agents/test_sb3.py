@@ -325,7 +325,12 @@ def test_shipped_circuit_traffic_model_is_documented_and_keeps_to_the_road(algo)
     env.reset(seed=0)
     agent = agents.make(algo, env)
     assert agent.model_path == path and agent.model.observation_space.shape == (27 + 3 + 12,)
-    # it passes no train (the model card) but follows on the road: a broken road or slot mapping
-    # sends it off the road or into the cars in most episodes (measured: 11 of 12 on the road)
     outcomes = [run_episode(env, agent, seed).outcome for seed in range(12)]
-    assert outcomes.count("off_road") <= 3 and outcomes.count("timeout") >= 6, outcomes
+    if algo == "ppo":
+        # it passes no train (the model card) but follows on the road: a broken road or slot mapping
+        # sends it off the road or into the cars in most episodes (measured: 11 of 12 on the road)
+        assert outcomes.count("off_road") <= 3 and outcomes.count("timeout") >= 6, outcomes
+    else:
+        # SAC races through: it passes some trains (measured: 3 of these 12) and never follows, and
+        # leaves the road in most of the rest (the model card); a broken mapping passes none
+        assert outcomes.count("overtaken") >= 2 and outcomes.count("timeout") == 0, outcomes

@@ -69,7 +69,8 @@ def test_the_option_is_off_by_default_validated_and_bounds_the_applied_accelerat
     # +9.6 m/s² 24 m behind it; by the next step no braking is left and it collides. With the
     # bound the acceleration stops at what braking can still undo, and the EV gets through.
     seed = 855001687
-    episode = run_episode(env, agents.make("gp_smpc", env), seed=seed)
+    # (escape_closing_speed off: it keeps the way back here too, 0.21.0)
+    episode = run_episode(env, agents.make("gp_smpc", env, escape_closing_speed=0.0), seed=seed)
     assert episode.outcome == "collision"
     agent = agents.make("gp_smpc", env, keep_escape=True)
     caps: list[tuple[float, float]] = []
@@ -93,7 +94,8 @@ def test_the_way_back_while_learning_binds_only_while_the_gp_is_short_of_points(
     # blocker moving into its side; a step later every plan begins +5, 0, -5 m/s² (the rate limit)
     # and it collides at step 12. Kept the way back while the GP holds < 20 points, it gets through.
     seed = 716461264
-    assert run_episode(env, agents.make("gp_smpc", env), seed=seed).outcome == "collision"
+    unbounded = agents.make("gp_smpc", env, escape_closing_speed=0.0)  # which keeps it here too (0.21.0)
+    assert run_episode(env, unbounded, seed=seed).outcome == "collision"
     agent = agents.make("gp_smpc", env, escape_while_learning=20)
     bounded: list[int] = []  # the GP's size at each step whose first acceleration had a bound
 

@@ -35,8 +35,10 @@ def test_a_door_that_closes_early_is_followed_through_not_planned_through():
     family = get_family("circuit_melbourne")
     env = family.make_env()
     seed = 855001687
-    assert run_episode(env, agents.make("gp_smpc", env), seed=seed).outcome == "collision"
+    without = {"escape_closing_speed": 0.0}  # which keeps the way back there too (0.21.0)
+    assert run_episode(env, agents.make("gp_smpc", env, **without), seed=seed).outcome == "collision"
     assert (
-        run_episode(env, agents.make("gp_smpc", env, follow_from_body=True), seed=seed).outcome == "overtaken"
+        run_episode(env, agents.make("gp_smpc", env, follow_from_body=True, **without), seed=seed).outcome
+        == "overtaken"
     )
     env.close()

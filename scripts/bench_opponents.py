@@ -8,6 +8,13 @@ p95 and p99 per K and the machine; ``--json`` writes the numbers.
 
     python scripts/bench_opponents.py                          # env + rule, K = 1..4
     python scripts/bench_opponents.py --agents rule,gp_smpc --episodes 10 --circuit
+    python scripts/bench_opponents.py --agents gp_smpc --prefill 200   # the budget's n = 200 per GP
+
+Without ``--prefill`` every GP starts each episode empty and holds at most the episode's steps so far
+(a few dozen to ~150 points); issue 12's budget is stated for ``n = 200`` per GP, the steady state of a
+long race: ``--prefill N`` fills every opponent's GP with ``N`` points at each reset (recorded from
+GP-SMPC episodes on the straight road, :func:`bench_agent.record_transitions`; at capacity each step
+then adds one and evicts one, as in ``scripts/bench_agent.py``).
 """
 
 from __future__ import annotations
@@ -65,10 +72,15 @@ def env_step_us(preset: str, steps: int, seed: int) -> dict[str, float]:
     return _stats(times * 1e6)
 
 
-def agent_act_ms(name: str, preset: str, episodes: int, seed: int) -> dict[str, float] | None:
-    """Per-step ``act`` times [ms] over seeded episodes; ``None`` if the agent does not race K."""
+def agent_act_ms(
+    name: str, preset: str, episodes: int, seed: int, prefill: tuple[np.ndarray, np.ndarray] | None = None
+) -> dict[str, float] | None:
+    """Per-step ``act`` times [ms] over seeded episodes; ``None`` if the agent does not race K.
+    ``prefill``: GP data ``(X, Y)`` put into every opponent's GP at each reset (agents with GPs only)."""
     env = gym.make("Overtake-v0", scenario=preset, max_episode_steps=300)
-    agent = agents.make(name, env)
+    agent: Any = agents.make(name, env)
+    if prefill is not None:
+        agent = _Prefilled(agent, prefill)
     times: list[float] = []
     outcomes: dict[str, int] = {}
     for episode_seed in range(seed, seed + episodes):
@@ -79,6 +91,25 @@ def agent_act_ms(name: str, preset: str, episodes: int, seed: int) -> dict[str, 
         times.extend(episode.act_ms.tolist())
         outcomes[episode.outcome] = outcomes.get(episode.outcome, 0) + 1
     return {**_stats(times), "outcomes": outcomes}  # type: ignore[dict-item]
+
+
+class _Prefilled:
+    """``agent`` whose opponents' GPs hold ``data`` from every reset on (the steady state)."""
+
+    def __init__(self, agent: Any, data: tuple[np.ndarray, np.ndarray]) -> None:
+        self._agent, self._data = agent, data
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._agent, name)
+
+    def reset(self, seed: int | None = None) -> None:
+        self._agent.reset(seed)
+        for model in getattr(self._agent, "opponent_models", []):
+            gp = getattr(model.predictor, "gp", None)
+            if gp is None:
+                continue  # no GP to fill (mpc, smpc_fixed)
+            for x, y in zip(*self._data, strict=True):
+                gp.add(x, y)
 
 
 def _opponent_count(text: str) -> int:
@@ -100,6 +131,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--circuit", action="store_true", help="circuit_train instead of train")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", default=None)
+    parser.add_argument(
+        "--prefill", type=positive_int, default=None, help="points in every opponent's GP at each reset"
+    )
     args = parser.parse_args(argv)
     base = "circuit_train" if args.circuit else "train"
     names = [a for a in args.agents.split(",") if a]
@@ -111,17 +145,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("|---|---|" + "---|" * len(names))
     with warnings.catch_warnings(), limit_threads(1):
         warnings.simplefilter("ignore")
+        data = None
+        if args.prefill is not None:
+            from bench_agent import record_transitions  # the sibling script (scripts/ is on the path)
+
+            data = record_transitions(args.prefill, 10_000)
         for count in range(1, args.max_opponents + 1):
             preset = f"{base}[opponents={count}]"
             row: dict[str, Any] = {"K": count, "env_us": env_step_us(preset, args.env_steps, args.seed)}
             cells = [_cell(row["env_us"], "{:.1f}")]
             for name in names:
-                row[name] = agent_act_ms(name, preset, args.episodes, args.seed)
+                row[name] = agent_act_ms(name, preset, args.episodes, args.seed, data)
                 cells.append("—" if row[name] is None else _cell(row[name], "{:.2f}"))
             results["rows"].append(row)
             print(f"| {count} | {' | '.join(cells)} |", flush=True)
     print(
         f"\nmachine: {results['machine']}, {results['cpus']} CPUs, Python {results['python']}; preset {base}"
+        + ("" if args.prefill is None else f"; every GP prefilled with {args.prefill} points")
     )
     if args.json:
         with open(args.json, "w") as fh:

@@ -162,6 +162,7 @@ def test_render_refuses_a_bad_out_or_steps_with_a_usage_error(where, steps, mess
             "unknown agent 'nope'",
         ),
         (["bench_opponents.py", "--max-opponents", "9"], "at most 4 opponents"),
+        (["bench_opponents.py", "--prefill", "0"], "--prefill: must be >= 1"),
         (["unseen_opponents.py", "--option", "horizon=abc"], "the value is not JSON"),
         (["unseen_opponents.py", "--agents", "rule", "--episodes", "-1"], "--episodes: must be >= 1"),
     ],

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 import pytest
 
 import agents
@@ -25,3 +26,20 @@ def episode_outcome() -> Callable[..., str]:
             env.close()
 
     return outcome
+
+
+@pytest.fixture
+def capped_episode() -> Callable[..., tuple[str, list[tuple[float, float]]]]:
+    """``capped_episode(env, agent, seed)``: the episode's outcome and, at every step whose first
+    acceleration had a bound (the way back, :mod:`agents.smpc.escape_cap`), ``(bound, applied)``."""
+
+    def run(env: Any, agent: Any, seed: int) -> tuple[str, list[tuple[float, float]]]:
+        caps: list[tuple[float, float]] = []
+
+        def record(step: Any) -> None:
+            if np.isfinite(agent.qp.first_accel_cap):
+                caps.append((agent.qp.first_accel_cap, float(step.action[0])))
+
+        return run_episode(env, agent, seed=seed, callback=record).outcome, caps
+
+    return run

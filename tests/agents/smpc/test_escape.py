@@ -57,7 +57,7 @@ def test_no_bound_where_none_is_needed_or_none_helps():
     assert not surely_past(ev, clear[0], -1.0, SPEC, 0.5)  # ...or accelerates toward the EV
 
 
-def test_the_option_is_off_by_default_validated_and_bounds_the_applied_acceleration():
+def test_the_option_is_off_by_default_validated_and_bounds_the_applied_acceleration(capped_episode):
     family = get_family("circuit_melbourne")
     env = family.make_env()
     assert agents.make("gp_smpc", env).options.constraints.keep_escape is False
@@ -72,15 +72,8 @@ def test_the_option_is_off_by_default_validated_and_bounds_the_applied_accelerat
     # (escape_closing_speed off: it keeps the way back here too, 0.21.0)
     episode = run_episode(env, agents.make("gp_smpc", env, escape_closing_speed=0.0), seed=seed)
     assert episode.outcome == "collision"
-    agent = agents.make("gp_smpc", env, keep_escape=True)
-    caps: list[tuple[float, float]] = []
-
-    def record(step) -> None:  # type: ignore[no-untyped-def]
-        if np.isfinite(agent.qp.first_accel_cap):
-            caps.append((agent.qp.first_accel_cap, float(step.action[0])))
-
-    bounded = run_episode(env, agent, seed=seed, callback=record)
-    assert bounded.outcome == "overtaken"
+    outcome, caps = capped_episode(env, agents.make("gp_smpc", env, keep_escape=True), seed)
+    assert outcome == "overtaken"
     assert caps and all(a <= cap + 1e-6 for cap, a in caps)
     assert np.any([a >= cap - 1e-3 for cap, a in caps])  # the bound is what held it back
 

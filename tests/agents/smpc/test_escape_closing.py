@@ -48,17 +48,12 @@ def test_the_speed_is_validated_and_resolved_per_road():
         ("circuit_melbourne", 855001687),
     ],
 )
-def test_the_way_back_is_kept_behind_a_blocker_closing_the_side(family: str, seed: int):
+def test_the_way_back_is_kept_behind_a_blocker_closing_the_side(family: str, seed: int, capped_episode):
     env = get_family(family).make_env()
     off = run_episode(env, agents.make("gp_smpc", env, escape_closing_speed=0.0), seed=seed)
     assert off.outcome == "collision"
     agent = agents.make("gp_smpc", env, escape_closing_speed=CLOSING_SPEED)
-    held: list[tuple[float, float]] = []
-
-    def record(step) -> None:  # type: ignore[no-untyped-def]
-        if np.isfinite(agent.qp.first_accel_cap):
-            held.append((agent.qp.first_accel_cap, float(step.action[0])))
-
-    assert run_episode(env, agent, seed=seed, callback=record).outcome == "overtaken"
+    outcome, held = capped_episode(env, agent, seed)
+    assert outcome == "overtaken"
     assert held and all(a <= cap + 1e-6 for cap, a in held)
     assert any(a >= cap - 1e-3 for cap, a in held)  # the bound is what held it back

@@ -47,7 +47,8 @@ PHASES = ("gp_update", "sampling", "constraints", "qp", "total")
 
 
 class PrefilledGPSMPC(GPSMPCAgent):
-    """GP-SMPC whose GP starts every episode with the data ``prefill`` (the steady state)."""
+    """GP-SMPC whose GPs (one per opponent) start every episode with the data ``prefill`` (the
+    steady state; also ``scripts/bench_opponents.py --prefill``)."""
 
     prefill: tuple[np.ndarray, np.ndarray] = (np.empty((0, 7)), np.empty((0, 4)))
 
@@ -58,8 +59,10 @@ class PrefilledGPSMPC(GPSMPCAgent):
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
-        for x, y in zip(*self.prefill, strict=True):
-            self.gp_predictor.gp.add(x, y)
+        for model in self.opponent_models:
+            assert isinstance(model.predictor, GPPredictor)
+            for x, y in zip(*self.prefill, strict=True):
+                model.predictor.gp.add(x, y)
 
 
 def make_env(scenario: str, track: str | None) -> gym.Env:

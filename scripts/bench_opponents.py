@@ -35,7 +35,7 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 import agents  # noqa: E402
 import gp_overtake_env  # noqa: E402,F401  (registers Overtake-v0)
-from agents.base import AgentError  # noqa: E402
+from agents.base import Agent, AgentError  # noqa: E402
 from agents.episode import run_episode  # noqa: E402
 from agents.threads import limit_threads  # noqa: E402
 from experiments.usage import as_usage_error, positive_int  # noqa: E402
@@ -76,11 +76,17 @@ def agent_act_ms(
     name: str, preset: str, episodes: int, seed: int, prefill: tuple[np.ndarray, np.ndarray] | None = None
 ) -> dict[str, float] | None:
     """Per-step ``act`` times [ms] over seeded episodes; ``None`` if the agent does not race K.
-    ``prefill``: GP data ``(X, Y)`` put into every opponent's GP at each reset (agents with GPs only)."""
+    ``prefill``: GP data ``(X, Y)`` put into every opponent's GP at each reset (``gp_smpc``, the agent
+    with GPs: :class:`bench_agent.PrefilledGPSMPC`)."""
     env = gym.make("Overtake-v0", scenario=preset, max_episode_steps=300)
-    agent: Any = agents.make(name, env)
-    if prefill is not None:
-        agent = _Prefilled(agent, prefill)
+    if prefill is not None and name == "gp_smpc":
+        from bench_agent import PrefilledGPSMPC  # the sibling script (scripts/ is on the path)
+
+        prefilled = PrefilledGPSMPC(env)
+        prefilled.prefill = prefill
+        agent: Agent = prefilled
+    else:
+        agent = agents.make(name, env)
     times: list[float] = []
     outcomes: dict[str, int] = {}
     for episode_seed in range(seed, seed + episodes):
@@ -91,25 +97,6 @@ def agent_act_ms(
         times.extend(episode.act_ms.tolist())
         outcomes[episode.outcome] = outcomes.get(episode.outcome, 0) + 1
     return {**_stats(times), "outcomes": outcomes}  # type: ignore[dict-item]
-
-
-class _Prefilled:
-    """``agent`` whose opponents' GPs hold ``data`` from every reset on (the steady state)."""
-
-    def __init__(self, agent: Any, data: tuple[np.ndarray, np.ndarray]) -> None:
-        self._agent, self._data = agent, data
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._agent, name)
-
-    def reset(self, seed: int | None = None) -> None:
-        self._agent.reset(seed)
-        for model in getattr(self._agent, "opponent_models", []):
-            gp = getattr(model.predictor, "gp", None)
-            if gp is None:
-                continue  # no GP to fill (mpc, smpc_fixed)
-            for x, y in zip(*self._data, strict=True):
-                gp.add(x, y)
 
 
 def _opponent_count(text: str) -> int:

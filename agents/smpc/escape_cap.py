@@ -32,7 +32,7 @@ def first_accel_cap(
     tracked: Sequence[tuple[np.ndarray, Any, np.ndarray]],
     spec: ControllerSpec,
     tuning: ConstraintTuning,
-    circuit: bool = False,
+    circuit: bool,
 ) -> float:
     """[m/s²] The bound on the first acceleration (module doc); ``a_prev`` the last applied one,
     ``tracked`` per opponent ``(estimate, prediction, variance)`` as the constraints use them;

@@ -244,13 +244,15 @@ class SMPCAgent(PlanRecovery, Agent):
         else:
             self._pressure.reset()
         self._speed_cap = self._follow_cap(rows, tracked, ev, ev_expected)
+        retry_cap = self._retry_cap()
         result = self.qp.solve(
             ev,
             self._u_prev,
             rows,
             stages=self._stages,
             speed_cap=self._speed_cap,
-            iteration_cap=self._retry_cap(),
+            iteration_cap=retry_cap,
+            probe=retry_cap is not None,
         )
         if result.solved:
             result = self._relinearized(ev, rows, result)

@@ -27,6 +27,9 @@ import scipy.sparse as sp
 EXACT_SOLVER = "daqp"
 """Named in the status of a solve it finished (``"solved (daqp, after maximum iterations reached)"``)."""
 
+PROBED_INFEASIBLE = f"primal infeasible ({EXACT_SOLVER} probe)"
+"""Status of a solve that DAQP certified infeasible before OSQP ran (``QPTuning.infeasibility_probe``)."""
+
 UNFINISHED = (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 """OSQP statuses of a solve stopped at its iteration cap (not a certificate of anything): the
 exact solver may take over."""

@@ -12,7 +12,9 @@ group              class                                 names
                                                          slack_*, eps_*,
                                                          max_iter, several_hard_max_iter,
                                                          retry_max_iter, exact_rescue,
-                                                         rescue_after, rescue_max_iter, polish,
+                                                         rescue_after, rescue_max_iter,
+                                                         infeasibility_probe, probe_after,
+                                                         polish,
                                                          relinearize, edge_heading,
                                                          road_margin,
                                                          circuit_road_margin

@@ -21,7 +21,9 @@ or ``update(Ax=...)`` would write into the wrong slots). Every solve is warm-sta
 status checked: only ``solved`` returns an input; anything else is reported as a failure and
 the caller decides the fallback. On circuits, and with hard rows against one opponent, a solve OSQP
 leaves unfinished is solved again exactly by DAQP (``QPTuning.exact_rescue``,
-:mod:`agents.smpc.exact_qp`; OSQP keeps its own warm start).
+:mod:`agents.smpc.exact_qp`; OSQP keeps its own warm start); against several opponents on the
+straight road DAQP only certifies infeasibility early (``QPTuning.infeasibility_probe``,
+:mod:`agents.smpc.qp_solvers`).
 """
 
 from __future__ import annotations
@@ -33,9 +35,10 @@ import osqp
 import scipy.sparse as sp
 
 from agents.smpc.circuit_stages import CircuitStages
-from agents.smpc.exact_qp import EXACT_SOLVER, UNFINISHED, dense_hessian, solve_exactly
+from agents.smpc.exact_qp import dense_hessian
 from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
 from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPResult, QPTuning, VehicleLimits
+from agents.smpc.qp_solvers import SolverSteps
 from agents.smpc.sparsity import SparsityPattern
 
 MIN_VIOLATION_PENALTY = 1e4
@@ -45,7 +48,7 @@ cost can produce, so the plan gives up everything else before a centimetre of cl
 __all__ = ["MAX_HORIZON", "NU", "NX", "CostWeights", "OvertakeQP", "QPResult", "QPTuning", "VehicleLimits"]
 
 
-class OvertakeQP:
+class OvertakeQP(SolverSteps):
     """The MPC QP of one episode: :meth:`reset` sets OSQP up, :meth:`solve` updates and solves."""
 
     def __init__(
@@ -74,6 +77,7 @@ class OvertakeQP:
         self._setup_point: tuple[np.ndarray, np.ndarray] | None = None
         self.solve_count = 0
         self.rescue_count = 0
+        self.probe_count = 0
         self.first_accel_cap = np.inf  # on a_0 in every solve (agents.smpc.escape)
         #: ``(N,)`` lateral reference of ``xi_1..xi_N`` in place of ``ev_d_ref`` (agents.smpc.pressure)
         self.lateral_reference: np.ndarray | None = None
@@ -347,6 +351,7 @@ class OvertakeQP:
         speed_cap: np.ndarray | None = None,
         iteration_cap: int | None = None,
         soften: bool = False,
+        probe: bool = False,
     ) -> QPResult:
         """Solve about the current state ``xi0`` given the last applied input and ``(K N, 3)`` rows.
 
@@ -362,7 +367,8 @@ class OvertakeQP:
         nothing; otherwise only slowing down in other ways would, e.g. swerving).
         ``iteration_cap``: at most this many OSQP iterations (below the mode's own cap), for a solve
         the caller expects to fail (``QPTuning.retry_max_iter``). ``soften``: the rows soft for this
-        solve, at the mode's own exact penalty (``QPTuning.tolerated_slack``).
+        solve, at the mode's own exact penalty (``QPTuning.tolerated_slack``). ``probe``: the caller
+        expects it to fail; DAQP may certify that first (``QPTuning.infeasibility_probe``).
         """
         if self._solver is None:
             self.reset(xi0, u_prev)
@@ -398,35 +404,19 @@ class OvertakeQP:
                     f"road_bounds must be (N,) = ({self.tuning.horizon},) and >= 0, got {road!r}"
                 )
         lo, hi = self._bounds(model, u_prev, rows, road, stages, min_violation, soften)
-        if self._solver is None:
-            raise RuntimeError("OvertakeQP.solve before reset(): OSQP is set up in reset")
         q, a_values = (
             self._linear_cost(u_prev, stages, min_violation, speed_cap, soften),
             self._constraint_values(model, rows, stages),
         )
-        self._solver.update(q=q, Ax=a_values, l=lo, u=hi)
-        tuning = self.tuning
         hard = not (self.soft_collision or min_violation or soften)
         several_hard = self.opponents > 1 and hard and stages is None
         rescue_by_default = stages is not None or (self.opponents == 1 and not self.soft_collision)
-        max_iter, rescue = tuning.solve_limits(several_hard, rescue_by_default, iteration_cap)
-        if max_iter != self._max_iter:
-            self._solver.update_settings(max_iter=max_iter)
-            self._max_iter = max_iter
-        res = self._solver.solve(raise_error=False)
-        self.solve_count += 1
-        status, iterations, z = str(res.info.status), int(res.info.iter), res.x
-        solved = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED and z is not None
-        if solved and not np.all(np.isfinite(z)):
-            solved, status = False, "non-finite solution"
-        if not solved and rescue and res.info.status_val in UNFINISHED:
-            exact = solve_exactly(self._hessian, q, self.a_matrix, a_values, lo, hi, tuning.rescue_max_iter)
-            solved, status, z = exact.solved, f"{exact.status} ({EXACT_SOLVER}, after {status})", exact.x
-            iterations += exact.iterations
-            self.rescue_count += 1
-        if not solved:
-            return QPResult(solved=False, status=status, iterations=iterations)
-        objective = float(res.info.obj_val) if z is res.x else float(0.5 * z @ self._hessian @ z + q @ z)
+        max_iter, rescue = self.tuning.solve_limits(several_hard, rescue_by_default, iteration_cap)
+        probing = probe if several_hard and self.tuning.infeasibility_probe else None
+        answer = self._run_solvers((q, a_values, lo, hi), max_iter, rescue, probing)
+        if not answer.solved or answer.z is None:
+            return QPResult(solved=False, status=answer.status, iterations=answer.iterations)
+        z, status, iterations, objective = answer.z, answer.status, answer.iterations, answer.objective
         n = self.tuning.horizon
         inputs = z[self.n_x : self.n_x + self.n_u].reshape(n, NU)
         # The box rows hold the inputs only to OSQP's tolerance: clip the tiny violations.

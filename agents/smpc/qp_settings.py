@@ -118,6 +118,16 @@ class QPTuning:
     100 iterations at the median and ~400 at p90 (same episodes; 1000 gave a p99 of 39 ms)."""
     rescue_max_iter: int = 2000
     """DAQP's iteration limit (active-set changes) for the exact solve."""
+    infeasibility_probe: bool = True
+    """Hard rows against several opponents on the straight road (where ``exact_rescue`` is off): DAQP
+    decides whether a QP has a solution before the first solve after a step that recovered, and after
+    ``probe_after`` OSQP iterations of any other; its certificate of infeasibility ends the solve, a
+    problem it solves stays OSQP's to answer, for at most ``probe_after`` more iterations
+    (:mod:`agents.smpc.qp_solvers`). OSQP needs 600–2500 iterations (2–9 ms) to certify or give up on
+    such a problem, DAQP ~0.5 ms. ``False``: OSQP alone (until 0.21.0)."""
+    probe_after: int = 600
+    """OSQP iterations before the infeasibility probe: a solve that converges takes 100 iterations at the
+    median and rarely more than ~700 (``several_hard_max_iter``)."""
     polish: bool = True
     edge_heading: bool = True
     """On a circuit, every stage's heading is also bounded to what the grip can still take back before
@@ -177,6 +187,8 @@ class QPTuning:
             check_bool("exact_rescue", self.exact_rescue)
         check_int("rescue_after", self.rescue_after, low=1)
         check_int("rescue_max_iter", self.rescue_max_iter, low=1)
+        check_bool("infeasibility_probe", self.infeasibility_probe)
+        check_int("probe_after", self.probe_after, low=1)
         check_bool("polish", self.polish)
         check_bool("relinearize", self.relinearize)
         check_bool("edge_heading", self.edge_heading)

@@ -14,7 +14,7 @@ group              class                                 names
                                                          retry_max_iter, exact_rescue,
                                                          rescue_after, rescue_max_iter,
                                                          infeasibility_probe, probe_after,
-                                                         polish,
+                                                         exact_least_violation, polish,
                                                          relinearize, edge_heading,
                                                          road_margin,
                                                          circuit_road_margin

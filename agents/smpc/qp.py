@@ -78,6 +78,7 @@ class OvertakeQP(SolverSteps):
         self.solve_count = 0
         self.rescue_count = 0
         self.probe_count = 0
+        self.exact_count = 0
         self.first_accel_cap = np.inf  # on a_0 in every solve (agents.smpc.escape)
         #: ``(N,)`` lateral reference of ``xi_1..xi_N`` in place of ``ev_d_ref`` (agents.smpc.pressure)
         self.lateral_reference: np.ndarray | None = None
@@ -413,7 +414,10 @@ class OvertakeQP(SolverSteps):
         rescue_by_default = stages is not None or (self.opponents == 1 and not self.soft_collision)
         max_iter, rescue = self.tuning.solve_limits(several_hard, rescue_by_default, iteration_cap)
         probing = probe if several_hard and self.tuning.infeasibility_probe else None
-        answer = self._run_solvers((q, a_values, lo, hi), max_iter, rescue, probing)
+        exact_first = (
+            min_violation and self.opponents > 1 and stages is None and self.tuning.exact_least_violation
+        )
+        answer = self._run_solvers((q, a_values, lo, hi), max_iter, rescue, probing, exact_first)
         if not answer.solved or answer.z is None:
             return QPResult(solved=False, status=answer.status, iterations=answer.iterations)
         z, status, iterations, objective = answer.z, answer.status, answer.iterations, answer.objective

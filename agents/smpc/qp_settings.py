@@ -128,6 +128,11 @@ class QPTuning:
     probe_after: int = 600
     """OSQP iterations before the infeasibility probe: a solve that converges takes 100 iterations at the
     median and rarely more than ~700 (``several_hard_max_iter``)."""
+    exact_least_violation: bool = True
+    """Against several opponents on the straight road, the recovery's plans of least violation (the rows
+    soft at ``MIN_VIOLATION_PENALTY``) are DAQP's exact optima, OSQP's only where DAQP finds none. OSQP
+    took 600 iterations at the median and up to its 10 000 cap for them, and the plan it returned
+    depended on its warm start (:mod:`agents.smpc.qp_solvers`). ``False``: OSQP's (until 0.22.0)."""
     polish: bool = True
     edge_heading: bool = True
     """On a circuit, every stage's heading is also bounded to what the grip can still take back before
@@ -189,6 +194,7 @@ class QPTuning:
         check_int("rescue_max_iter", self.rescue_max_iter, low=1)
         check_bool("infeasibility_probe", self.infeasibility_probe)
         check_int("probe_after", self.probe_after, low=1)
+        check_bool("exact_least_violation", self.exact_least_violation)
         check_bool("polish", self.polish)
         check_bool("relinearize", self.relinearize)
         check_bool("edge_heading", self.edge_heading)

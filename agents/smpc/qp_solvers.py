@@ -18,6 +18,13 @@ OSQP (the paper's solver) answers every QP. DAQP's exact active-set method
   DAQP's solution is not used: with several opponents on the straight road it solves hard problems OSQP
   gives up on, whose tight plans the recovery would have replaced (``QPTuning.exact_rescue``).
 
+* **the exact plan of least violation** (``QPTuning.exact_least_violation``; several opponents on the
+  straight road): the recovery's soft problem (rows at ``MIN_VIOLATION_PENALTY`` per metre) is DAQP's to
+  solve, OSQP's only if DAQP finds no solution. Its penalty dwarfs the cost, so OSQP's tolerance left a
+  wide set of plans "optimal": it took 600 iterations at the median and up to its 10 000 cap, and which
+  plan it returned depended on its warm start — so on every solve before it. The exact optimum is unique
+  (the cost is strictly convex in the inputs and the slacks) and depends on the problem alone.
+
 Measured on 0.21.0 (every hard solve of 40 ``mixed_traffic`` and 40 ``train`` episodes of ``mpc`` with three
 opponents, 5 577 solves, and 12 ``train`` episodes of GP-SMPC, 1 109): DAQP solved every problem OSQP
 solved and certified infeasible every one OSQP certified, so the probe changes no verdict OSQP reaches; of
@@ -66,6 +73,7 @@ class SolverSteps:
     solve_count: int
     rescue_count: int
     probe_count: int
+    exact_count: int
 
     def _set_max_iter(self, solver: osqp.OSQP, max_iter: int) -> None:
         if max_iter != self._max_iter:  # update_settings costs ~50 µs: only when it changes
@@ -82,13 +90,21 @@ class SolverSteps:
         exact = self._exactly(problem)
         return exact.iterations if exact.status == "primal infeasible" else None
 
-    def _run_solvers(self, problem: Problem, max_iter: int, rescue: bool, probe: bool | None) -> SolverAnswer:
+    def _run_solvers(
+        self, problem: Problem, max_iter: int, rescue: bool, probe: bool | None, exact_first: bool = False
+    ) -> SolverAnswer:
         """Solve ``problem = (q, A values, l, u)``: OSQP for at most ``max_iter`` iterations, the exact
         rescue if ``rescue``; ``probe``: None (no probe), True (DAQP first), False (DAQP after
-        ``QPTuning.probe_after`` OSQP iterations)."""
+        ``QPTuning.probe_after`` OSQP iterations); ``exact_first``: DAQP's solution if it finds one,
+        OSQP only if not (``QPTuning.exact_least_violation``)."""
         if self._solver is None:
             raise RuntimeError("OvertakeQP.solve before reset(): OSQP is set up in reset")
         solver, tuning = self._solver, self.tuning
+        if exact_first:
+            self.exact_count += 1
+            exact = self._exactly(problem)
+            if exact.solved:
+                return self._exact_answer(problem, exact, f"solved ({EXACT_SOLVER})", exact.iterations)
         if probe:
             certified = self._certified_infeasible(problem)
             if certified is not None:
@@ -118,10 +134,13 @@ class SolverSteps:
             return SolverAnswer(False, status, iterations)
         self.rescue_count += 1
         exact = self._exactly(problem)
-        iterations += exact.iterations
         status = f"{exact.status} ({EXACT_SOLVER}, after {status})"
         if not exact.solved:
-            return SolverAnswer(False, status, iterations)
-        return SolverAnswer(
-            True, status, iterations, exact.x, float(0.5 * exact.x @ self._hessian @ exact.x + q @ exact.x)
-        )
+            return SolverAnswer(False, status, iterations + exact.iterations)
+        return self._exact_answer(problem, exact, status, iterations + exact.iterations)
+
+    def _exact_answer(
+        self, problem: Problem, exact: ExactSolution, status: str, iterations: int
+    ) -> SolverAnswer:
+        x, q = exact.x, problem[0]
+        return SolverAnswer(True, status, iterations, x, float(0.5 * x @ self._hessian @ x + q @ x))

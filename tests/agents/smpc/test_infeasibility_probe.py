@@ -115,13 +115,14 @@ def test_the_options_are_validated_and_reach_the_agent():
 
 
 def test_a_train_of_three_is_probed_and_a_circuit_never():
-    """In traffic on the straight road the recovery's expected failures are certified by the probe;
-    on a circuit (the exact rescue's road) it never runs."""
+    """In traffic on the straight road the recovery's expected failures are certified by the probe and
+    its plans of least violation are exact (``exact_least_violation``); on a circuit (the exact rescue's
+    road) neither runs."""
     counts = {}
     for scenario in ("train", "circuit_train"):
         env = gym.make("Overtake-v0", scenario=scenario)
         agent = agents.make("mpc", env)
         agents.run_episode(env, agent, seed=1000)
-        counts[scenario] = agent.qp.probe_count
+        counts[scenario] = (agent.qp.probe_count, agent.qp.exact_count)
         env.close()
-    assert counts["train"] > 0 and counts["circuit_train"] == 0
+    assert min(counts["train"]) > 0 and counts["circuit_train"] == (0, 0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -10,6 +11,7 @@ import pytest
 
 import agents
 from agents.episode import run_episode
+from agents.smpc.qp import OvertakeQP, QPTuning
 from experiments.benchmark.families import get_family
 
 
@@ -43,3 +45,20 @@ def capped_episode() -> Callable[..., tuple[str, list[tuple[float, float]]]]:
         return run_episode(env, agent, seed=seed, callback=record).outcome, caps
 
     return run
+
+
+STRAIGHT_XI0 = np.array([0.0, 1.5, 0.0, 50.0])
+"""The EV's state of the QP-level tests on the straight road: 1.5 m left of the centre at 50 m/s."""
+
+
+@pytest.fixture
+def straight_qp() -> Callable[..., OvertakeQP]:
+    """``straight_qp(opponents=2, **tuning)``: a straight-road :class:`OvertakeQP` with those
+    ``QPTuning`` fields, reset at :data:`STRAIGHT_XI0` with no last input."""
+
+    def make(opponents: int = 2, **tuning: Any) -> OvertakeQP:
+        qp = OvertakeQP(dataclasses.replace(QPTuning(), **tuning), opponents=opponents)
+        qp.reset(STRAIGHT_XI0, np.zeros(2))
+        return qp
+
+    return make

@@ -4,30 +4,24 @@ OSQP solved before it, without OSQP; nowhere else; the option validated."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from agents.smpc.qp import OvertakeQP, QPTuning
+from agents.smpc.qp import QPTuning
 
 N = 10
-XI0 = np.array([0.0, 1.5, 0.0, 50.0])
+XI0 = np.array([0.0, 1.5, 0.0, 50.0])  # the straight_qp fixture's reset state
 U0 = np.zeros(2)
 # Opponent 0's rows demand d >= 30 m from step 3 on: no plan meets them, the least violation is ~24 m.
 SHUT = np.vstack([np.zeros((2, 3)), np.tile([-1.0, 0.0, 30.0], (N - 2, 1)), np.zeros((N, 3))])
 SWERVE = np.vstack([np.zeros((3, 3)), np.tile([-1.0, 0.0, 2.5], (N - 3, 1)), np.zeros((N, 3))])
 
 
-def _qp(opponents: int = 2, **tuning: object) -> OvertakeQP:
-    qp = OvertakeQP(dataclasses.replace(QPTuning(), **tuning), opponents=opponents)
-    qp.reset(XI0, U0)
-    return qp
-
-
-def test_the_plan_of_least_violation_is_the_exact_optimum():
-    exact = _qp()
-    tight = _qp(exact_least_violation=False, eps_abs=1e-10, eps_rel=1e-10, max_iter=200_000, polish=True)
+def test_the_plan_of_least_violation_is_the_exact_optimum(straight_qp):
+    exact = straight_qp()
+    tight = straight_qp(
+        exact_least_violation=False, eps_abs=1e-10, eps_rel=1e-10, max_iter=200_000, polish=True
+    )
     a = exact.solve(XI0, U0, SHUT, min_violation=True)
     b = tight.solve(XI0, U0, SHUT, min_violation=True)
     assert a.solved and a.status == "solved (daqp)" and exact.exact_count == 1 and exact.solve_count == 0
@@ -38,8 +32,8 @@ def test_the_plan_of_least_violation_is_the_exact_optimum():
     assert a.objective == pytest.approx(b.objective, rel=1e-6)
 
 
-def test_the_plan_does_not_depend_on_what_osqp_solved_before():
-    fresh, used = _qp(), _qp()
+def test_the_plan_does_not_depend_on_what_osqp_solved_before(straight_qp):
+    fresh, used = straight_qp(), straight_qp()
     used.solve(XI0, U0, SWERVE)
     used.solve(XI0 + np.array([0.0, -1.0, 0.02, -5.0]), U0, np.zeros((2 * N, 3)))
     a, b = fresh.solve(XI0, U0, SHUT, min_violation=True), used.solve(XI0, U0, SHUT, min_violation=True)
@@ -48,8 +42,8 @@ def test_the_plan_does_not_depend_on_what_osqp_solved_before():
 
 
 @pytest.mark.parametrize(("opponents", "solve"), [(1, {"min_violation": True}), (2, {})])
-def test_only_plans_of_least_violation_against_several_opponents_are_exact(opponents, solve):
-    qp = _qp(opponents)
+def test_only_plans_of_least_violation_against_several_opponents_are_exact(straight_qp, opponents, solve):
+    qp = straight_qp(opponents)
     rows = SWERVE if opponents == 2 else SWERVE[:N]
     result = qp.solve(XI0, U0, rows, **solve)
     assert result.solved and qp.exact_count == 0 and "daqp" not in result.status

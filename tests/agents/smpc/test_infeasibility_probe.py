@@ -5,8 +5,6 @@ and its options are validated."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -14,10 +12,10 @@ import pytest
 import agents
 import gp_overtake_env  # noqa: F401  (registers Overtake-v0)
 from agents.smpc.exact_qp import PROBED_INFEASIBLE
-from agents.smpc.qp import OvertakeQP, QPTuning
+from agents.smpc.qp import QPTuning
 
 N = 10
-XI0 = np.array([0.0, 1.5, 0.0, 50.0])
+XI0 = np.array([0.0, 1.5, 0.0, 50.0])  # the straight_qp fixture's reset state
 U0 = np.zeros(2)
 FREE = np.zeros((2 * N, 3))
 # Opponent 0's hard rows demand d >= 30 m at every step: no plan on the 12 m road meets them.
@@ -26,35 +24,29 @@ SHUT = np.vstack([np.tile([-1.0, 0.0, 30.0], (N, 1)), np.zeros((N, 3))])
 SWERVE = np.vstack([np.zeros((3, 3)), np.tile([-1.0, 0.0, 2.5], (N - 3, 1)), np.zeros((N, 3))])
 
 
-def _qp(opponents: int = 2, **tuning: object) -> OvertakeQP:
-    qp = OvertakeQP(dataclasses.replace(QPTuning(), **tuning), opponents=opponents)
-    qp.reset(XI0, U0)
-    return qp
-
-
-def test_an_expected_failure_is_certified_before_osqp_runs():
-    qp = _qp()
+def test_an_expected_failure_is_certified_before_osqp_runs(straight_qp):
+    qp = straight_qp()
     result = qp.solve(XI0, U0, SHUT, probe=True)
     assert not result.solved and result.status == PROBED_INFEASIBLE
     assert qp.probe_count == 1 and qp.solve_count == 0  # OSQP never ran
 
 
-def test_a_solve_not_expected_to_fail_is_probed_after_probe_after_iterations():
-    qp = _qp(probe_after=1)
+def test_a_solve_not_expected_to_fail_is_probed_after_probe_after_iterations(straight_qp):
+    qp = straight_qp(probe_after=1)
     result = qp.solve(XI0, U0, SHUT)
     assert not result.solved and result.status == PROBED_INFEASIBLE
     assert qp.probe_count == 1 and qp.solve_count == 1 and result.iterations > 1
 
 
-def test_without_the_probe_osqp_decides_alone():
-    qp = _qp(infeasibility_probe=False, probe_after=1)
+def test_without_the_probe_osqp_decides_alone(straight_qp):
+    qp = straight_qp(infeasibility_probe=False, probe_after=1)
     result = qp.solve(XI0, U0, SHUT, probe=True)
     assert not result.solved and "daqp" not in result.status
     assert qp.probe_count == 0 and qp.solve_count == 1
 
 
-def test_a_feasible_problem_is_osqps_to_answer_bit_for_bit():
-    probed, plain = _qp(), _qp(infeasibility_probe=False)
+def test_a_feasible_problem_is_osqps_to_answer_bit_for_bit(straight_qp):
+    probed, plain = straight_qp(), straight_qp(infeasibility_probe=False)
     a = probed.solve(XI0, U0, SWERVE, probe=True)
     b = plain.solve(XI0, U0, SWERVE, probe=True)
     assert a.solved and probed.probe_count == 1 and "daqp" not in a.status
@@ -63,24 +55,24 @@ def test_a_feasible_problem_is_osqps_to_answer_bit_for_bit():
     np.testing.assert_array_equal(a.states, b.states)
 
 
-def test_after_a_probe_that_finds_a_solution_osqp_goes_on_to_it():
+def test_after_a_probe_that_finds_a_solution_osqp_goes_on_to_it(straight_qp):
     """The swerve takes OSQP ~125 iterations. ``probe_after`` 100: OSQP stops at 100, DAQP finds the
     problem feasible, OSQP goes on from its own iterate and converges to the plan of an uninterrupted
     solve (to its tolerance); ``probe_after`` 20: it may go on for only 20 more, and fails unfinished."""
-    split, whole = _qp(probe_after=100), _qp(infeasibility_probe=False)
+    split, whole = straight_qp(probe_after=100), straight_qp(infeasibility_probe=False)
     a, b = split.solve(XI0, U0, SWERVE), whole.solve(XI0, U0, SWERVE)
     assert b.solved and 100 < b.iterations < 200
     assert a.solved and split.probe_count == 1 and 100 < a.iterations <= 200
     assert a.states[4:, 1].min() >= 2.5 - 1e-4  # the swerve the rows ask for
     np.testing.assert_allclose(a.states, b.states, atol=1e-3)
-    short = _qp(probe_after=20)
+    short = straight_qp(probe_after=20)
     c = short.solve(XI0, U0, SWERVE)
     assert not c.solved and c.status == "maximum iterations reached" and c.iterations == 40
 
 
-def test_osqps_warm_start_is_kept_when_it_does_not_run():
+def test_osqps_warm_start_is_kept_when_it_does_not_run(straight_qp):
     """A certified solve between two others leaves the next one exactly as if it had not happened."""
-    with_gap, without = _qp(), _qp()
+    with_gap, without = straight_qp(), straight_qp()
     for qp in (with_gap, without):
         qp.solve(XI0, U0, FREE)
     with_gap.solve(XI0, U0, SHUT, probe=True)
@@ -97,8 +89,8 @@ def test_osqps_warm_start_is_kept_when_it_does_not_run():
         (2, {}, {"min_violation": True}),  # so does the plan of least violation
     ],
 )
-def test_the_probe_applies_to_hard_rows_against_several_opponents_only(opponents, tuning, solve):
-    qp = _qp(opponents, probe_after=1, **tuning)
+def test_the_probe_applies_to_hard_rows_against_several_opponents_only(straight_qp, opponents, tuning, solve):
+    qp = straight_qp(opponents, probe_after=1, **tuning)
     rows = SHUT if opponents == 2 else SHUT[:N]
     qp.solve(XI0, U0, rows, probe=True, **solve)
     assert qp.probe_count == 0

@@ -22,8 +22,8 @@ status checked: only ``solved`` returns an input; anything else is reported as a
 the caller decides the fallback. On circuits, and with hard rows against one opponent, a solve OSQP
 leaves unfinished is solved again exactly by DAQP (``QPTuning.exact_rescue``,
 :mod:`agents.smpc.exact_qp`; OSQP keeps its own warm start); against several opponents on the
-straight road DAQP only certifies infeasibility early (``QPTuning.infeasibility_probe``,
-:mod:`agents.smpc.qp_solvers`).
+straight road DAQP certifies infeasibility early (``QPTuning.infeasibility_probe``) and solves the
+recovery's plans of least violation (``QPTuning.exact_least_violation``; :mod:`agents.smpc.qp_solvers`).
 """
 
 from __future__ import annotations

@@ -132,7 +132,7 @@ class QPTuning:
     """Against several opponents on the straight road, the recovery's plans of least violation (the rows
     soft at ``MIN_VIOLATION_PENALTY``) are DAQP's exact optima, OSQP's only where DAQP finds none. OSQP
     took 600 iterations at the median and up to its 10 000 cap for them, and the plan it returned
-    depended on its warm start (:mod:`agents.smpc.qp_solvers`). ``False``: OSQP's (until 0.22.0)."""
+    depended on its warm start (:mod:`agents.smpc.qp_solvers`). ``False``: OSQP's (until 0.21.0)."""
     polish: bool = True
     edge_heading: bool = True
     """On a circuit, every stage's heading is also bounded to what the grip can still take back before

@@ -369,7 +369,9 @@ class OvertakeQP(SolverSteps):
         ``iteration_cap``: at most this many OSQP iterations (below the mode's own cap), for a solve
         the caller expects to fail (``QPTuning.retry_max_iter``). ``soften``: the rows soft for this
         solve, at the mode's own exact penalty (``QPTuning.tolerated_slack``). ``probe``: the caller
-        expects it to fail; DAQP may certify that first (``QPTuning.infeasibility_probe``).
+        expects it to fail, so DAQP may certify that before OSQP runs; other solves with hard rows
+        against several opponents on the straight road are probed after ``QPTuning.probe_after``
+        OSQP iterations (``QPTuning.infeasibility_probe``).
         """
         if self._solver is None:
             self.reset(xi0, u_prev)

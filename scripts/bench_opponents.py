@@ -9,6 +9,15 @@ p95 and p99 per K and the machine; ``--json`` writes the numbers.
     python scripts/bench_opponents.py                          # env + rule, K = 1..4
     python scripts/bench_opponents.py --agents rule,gp_smpc --episodes 10 --circuit
     python scripts/bench_opponents.py --agents gp_smpc --prefill 200   # the budget's n = 200 per GP
+    python scripts/bench_opponents.py --agents mpc,gp_smpc --opponents 3 --presets train,mixed_traffic \
+        --env-steps 1 --episodes 40 --prefill 200 --agent-options '{"relinearize_rollout": false}' --phases
+
+``--presets`` names the base presets (``train`` by default, ``circuit_train`` with ``--circuit``),
+``--opponents`` the K to time (default 1 to ``--max-opponents``), ``--agent-options`` the options
+(JSON) every controller is built with, so that two settings can be timed side by side: on a noisy
+VM run the two at once, one per CPU (``taskset -c 0`` / ``taskset -c 1``), and compare only pairs.
+``--phases`` adds the MPC agents' own split of the step (``gp_update``, ``sampling``, ``constraints``,
+``qp``; the JSON always has it).
 
 Without ``--prefill`` every GP starts each episode empty and holds at most the episode's steps so far
 (a few dozen to ~150 points); issue 12's budget is stated for ``n = 200`` per GP, the steady state of a
@@ -38,6 +47,7 @@ import gp_overtake_env  # noqa: E402,F401  (registers Overtake-v0)
 from agents.base import Agent, AgentError  # noqa: E402
 from agents.episode import run_episode  # noqa: E402
 from agents.threads import limit_threads  # noqa: E402
+from experiments.benchmark.cli import csv_list, json_value  # noqa: E402
 from experiments.usage import as_usage_error, positive_int  # noqa: E402
 
 
@@ -73,30 +83,43 @@ def env_step_us(preset: str, steps: int, seed: int) -> dict[str, float]:
 
 
 def agent_act_ms(
-    name: str, preset: str, episodes: int, seed: int, prefill: tuple[np.ndarray, np.ndarray] | None = None
+    name: str,
+    preset: str,
+    episodes: int,
+    seed: int,
+    prefill: tuple[np.ndarray, np.ndarray] | None = None,
+    options: dict[str, Any] | None = None,
 ) -> dict[str, float] | None:
     """Per-step ``act`` times [ms] over seeded episodes; ``None`` if the agent does not race K.
     ``prefill``: GP data ``(X, Y)`` put into every opponent's GP at each reset (``gp_smpc``, the agent
-    with GPs: :class:`bench_agent.PrefilledGPSMPC`)."""
+    with GPs: :class:`bench_agent.PrefilledGPSMPC`); ``options``: the agent's options."""
     env = gym.make("Overtake-v0", scenario=preset, max_episode_steps=300)
+    options = options or {}
     if prefill is not None and name == "gp_smpc":
         from bench_agent import PrefilledGPSMPC  # the sibling script (scripts/ is on the path)
 
-        prefilled = PrefilledGPSMPC(env)
+        prefilled = PrefilledGPSMPC(env, **options)
         prefilled.prefill = prefill
         agent: Agent = prefilled
     else:
-        agent = agents.make(name, env)
+        agent = agents.make(name, env, **options)
     times: list[float] = []
+    phases: dict[str, list[float]] = {}  # the MPC agents' own split of each step (diagnostics.timings_ms)
+
+    def record(_: Any) -> None:
+        for phase, ms in getattr(getattr(agent, "diagnostics", None), "timings_ms", {}).items():
+            phases.setdefault(phase, []).append(ms)
+
     outcomes: dict[str, int] = {}
     for episode_seed in range(seed, seed + episodes):
         try:
-            episode = run_episode(env, agent, episode_seed)
+            episode = run_episode(env, agent, episode_seed, callback=record)
         except AgentError:
             return None
         times.extend(episode.act_ms.tolist())
         outcomes[episode.outcome] = outcomes.get(episode.outcome, 0) + 1
-    return {**_stats(times), "outcomes": outcomes}  # type: ignore[dict-item]
+    split = {phase: _stats(ms) for phase, ms in phases.items()}
+    return {**_stats(times), "outcomes": outcomes, "phases": split}  # type: ignore[dict-item]
 
 
 def _opponent_count(text: str) -> int:
@@ -107,6 +130,11 @@ def _opponent_count(text: str) -> int:
     if value > MAX_OPPONENTS:
         raise argparse.ArgumentTypeError(f"a race has at most {MAX_OPPONENTS} opponents, got {value}")
     return value
+
+
+def _opponent_counts(text: str) -> list[int]:
+    """``--opponents``: comma-separated counts, each one :func:`_opponent_count` accepts."""
+    return [_opponent_count(item) for item in csv_list(text)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -121,15 +149,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--prefill", type=positive_int, default=None, help="points in every opponent's GP at each reset"
     )
+    parser.add_argument("--presets", type=csv_list, default=None, help="base presets (default: train)")
+    parser.add_argument(
+        "--opponents", type=_opponent_counts, default=None, help="the K to time (default: 1..max)"
+    )
+    parser.add_argument("--agent-options", type=json_value, default={}, help="JSON: every agent's options")
+    parser.add_argument("--phases", action="store_true", help="also print the MPC agents' phases per step")
     args = parser.parse_args(argv)
-    base = "circuit_train" if args.circuit else "train"
+    if not isinstance(args.agent_options, dict):
+        parser.error("--agent-options must be a JSON object of option names and values")
+    presets = args.presets or ["circuit_train" if args.circuit else "train"]
     names = [a for a in args.agents.split(",") if a]
     results: dict[str, Any] = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
                                "cpus": os.cpu_count(), "python": platform.python_version(), "rows": []}  # fmt: skip
-    print(
+    header = (
         f"| K | env step µs median / p95 / p99 | {' | '.join(f'{n} ms median / p95 / p99' for n in names)} |"
     )
-    print("|---|---|" + "---|" * len(names))
     with warnings.catch_warnings(), limit_threads(1):
         warnings.simplefilter("ignore")
         data = None
@@ -137,23 +172,44 @@ def main(argv: Sequence[str] | None = None) -> int:
             from bench_agent import record_transitions  # the sibling script (scripts/ is on the path)
 
             data = record_transitions(args.prefill, 10_000)
-        for count in range(1, args.max_opponents + 1):
-            preset = f"{base}[opponents={count}]"
-            row: dict[str, Any] = {"K": count, "env_us": env_step_us(preset, args.env_steps, args.seed)}
-            cells = [_cell(row["env_us"], "{:.1f}")]
-            for name in names:
-                row[name] = agent_act_ms(name, preset, args.episodes, args.seed, data)
-                cells.append("—" if row[name] is None else _cell(row[name], "{:.2f}"))
-            results["rows"].append(row)
-            print(f"| {count} | {' | '.join(cells)} |", flush=True)
+        for base in presets:
+            print(f"\n{base}" + (f", options {args.agent_options}" if args.agent_options else "") + ":\n")
+            print(header + "\n|---|---|" + "---|" * len(names))
+            for count in args.opponents or range(1, args.max_opponents + 1):
+                preset = f"{base}[opponents={count}]"
+                row: dict[str, Any] = {"preset": base, "K": count}
+                row["env_us"] = env_step_us(preset, args.env_steps, args.seed)
+                cells = [_cell(row["env_us"], "{:.1f}")]
+                for name in names:
+                    row[name] = agent_act_ms(name, preset, args.episodes, args.seed, data, args.agent_options)
+                    cells.append("—" if row[name] is None else _cell(row[name], "{:.2f}"))
+                results["rows"].append(row)
+                print(f"| {count} | {' | '.join(cells)} |", flush=True)
+            if args.phases:
+                _print_phases([r for r in results["rows"] if r["preset"] == base], names)
     print(
-        f"\nmachine: {results['machine']}, {results['cpus']} CPUs, Python {results['python']}; preset {base}"
+        f"\nmachine: {results['machine']}, {results['cpus']} CPUs, Python {results['python']}"
         + ("" if args.prefill is None else f"; every GP prefilled with {args.prefill} points")
     )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=2)
     return 0
+
+
+def _print_phases(rows: list[dict[str, Any]], names: list[str]) -> None:
+    """The phases of each agent that reports them, per K (ms, median / p95 / p99)."""
+    print("\n| K | agent | " + " | ".join(PHASES) + " |\n|---|---|" + "---|" * len(PHASES))
+    for row in rows:
+        for name in names:
+            split = (row[name] or {}).get("phases", {})
+            if split:
+                cells = [_cell(split[p], "{:.2f}") if p in split else "—" for p in PHASES]
+                print(f"| {row['K']} | {name} | " + " | ".join(cells) + " |")
+
+
+PHASES = ("gp_update", "sampling", "constraints", "qp")
+"""The step's phases :func:`_print_phases` shows (``SMPCDiagnostics.timings_ms``; ``total`` is the step)."""
 
 
 def _cell(stats: dict[str, Any], fmt: str) -> str:

@@ -53,10 +53,11 @@ from agents.smpc.constraints import ConstraintGenerator
 from agents.smpc.diagnostics import SMPCDiagnostics
 from agents.smpc.escape_cap import first_accel_cap
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter
-from agents.smpc.fallback import behind_within_reach, braking_progress, follow_rows
+from agents.smpc.fallback import behind_within_reach, braking_progress, follow_rows, rollout_ev
 from agents.smpc.gap_choice import OpponentGap, choose_sides
 from agents.smpc.opponent_model import OpponentModel
 from agents.smpc.options import FixedSMPCOptions, GPSMPCOptions, MPCOptions, SMPCOptions
+from agents.smpc.prediction_model import StageModel
 from agents.smpc.predictors import (
     ConstantVelocityPredictor,
     FixedGaussianPredictor,
@@ -65,8 +66,9 @@ from agents.smpc.predictors import (
     predict_together,
 )
 from agents.smpc.pressure import FollowPressure
-from agents.smpc.qp import OvertakeQP, VehicleLimits
+from agents.smpc.qp import OvertakeQP, QPResult, VehicleLimits
 from agents.smpc.recovery import FALLBACKS, PlanRecovery, reachable
+from agents.smpc.rollout_check import ROW_TOLERANCE, model_along, rollout_excess
 from agents.spec import ControllerSpec
 from agents.threads import ThreadScope
 from gp_overtake_env.overlay import Overlay
@@ -156,6 +158,7 @@ class SMPCAgent(PlanRecovery, Agent):
         self._plan_inputs: np.ndarray | None = None
         self._plan_age = 0
         self._stages: CircuitStages | None = None
+        self._along: StageModel | None = None
         self._pressure.reset()
         self._pressing = False
         self._step = 0
@@ -254,8 +257,11 @@ class SMPCAgent(PlanRecovery, Agent):
             iteration_cap=retry_cap,
             probe=retry_cap is not None,
         )
+        self._along = None
         if result.solved:
             result = self._relinearized(ev, rows, result)
+        if result.solved and len(sets) > 1 and not self.road.circuit and self.options.qp.relinearize_rollout:
+            result = self._along_rollout(ev, rows, result, retry_cap)
         recovery, road_check = "", ""
         # Hard rows anywhere, or several opponents: the recovery before the fallback chain (QPTuning.recover;
         # until 0.11.0 one opponent on the straight road went to the chain alone).
@@ -304,6 +310,27 @@ class SMPCAgent(PlanRecovery, Agent):
             opponent_cases=tuple(f"{c.case}{'' if c.side is None else c.side[0]}" for c in sets),
         )  # fmt: skip
         return action
+
+    def _along_rollout(
+        self, ev: np.ndarray, rows: np.ndarray, result: QPResult, iteration_cap: int | None
+    ) -> QPResult:
+        """The plan, re-solved once with the model linearised along its rollout if that breaks a row
+        by more than ``ROW_TOLERANCE`` where the plan meets it (:mod:`agents.smpc.rollout_check`;
+        several opponents, the straight road). A failed re-solve is the step's result: it recovers."""
+        if not np.any(rows):  # most steps: nothing to break
+            return result
+        rolled = rollout_ev(ev, result.inputs, self.spec)
+        if rollout_excess(rows, result.states, rolled) <= ROW_TOLERANCE:
+            return result
+        self.counters["relinearized"] += 1
+        along = model_along(ev, rolled, result.inputs, self.spec)
+        again = self.qp.solve(
+            ev, self._u_prev, rows, speed_cap=self._speed_cap, iteration_cap=iteration_cap, along=along
+        )
+        if not again.solved:
+            self.counters["relinearize_failed"] += 1
+        self._along = along if again.solved else None
+        return again
 
     def _gap_choice(
         self, ev: np.ndarray, ev_expected: np.ndarray, tracked: list[tuple[np.ndarray, Any, np.ndarray]]

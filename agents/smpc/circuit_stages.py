@@ -17,7 +17,7 @@ import numpy as np
 
 from agents.road import AgentRoad
 from agents.smpc.edge_heading import edge_heading_bounds
-from agents.smpc.prediction_model import linearize_along
+from agents.smpc.prediction_model import StageModel, linearize_along
 
 NX, NU = 4, 2
 GRIP_SHARE = 0.98
@@ -83,6 +83,10 @@ class CircuitStages:
             raise ValueError(f"CircuitStages.{name} must be finite")
         if np.any(self.d_lo > self.d_hi) or np.any(self.v_max < 0.0) or np.any(self.delta_max < 0.0):
             raise ValueError("CircuitStages bounds are empty (d_lo > d_hi, v_max < 0 or delta_max < 0)")
+
+    def shifted(self, s0: float) -> CircuitStages:
+        """The stages where ``s`` is measured from ``s0`` (:meth:`StageModel.shifted`)."""
+        return dataclasses.replace(self, c_d=StageModel(self.a_d, self.b_d, self.c_d).shifted(s0).c_d)
 
 
 _FINITE = ("a_d", "b_d", "c_d", "v_ref", "u_ref", "grip_slope", "v_bar")

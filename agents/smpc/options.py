@@ -15,7 +15,8 @@ group              class                                 names
                                                          rescue_after, rescue_max_iter,
                                                          infeasibility_probe, probe_after,
                                                          exact_least_violation, polish,
-                                                         relinearize, edge_heading,
+                                                         relinearize, relinearize_rollout,
+                                                         edge_heading,
                                                          road_margin,
                                                          circuit_road_margin
 ``constraints``    :class:`~agents.smpc.constraints.      beta, tighten, eps_safe, c_a, far_gap,

@@ -44,6 +44,31 @@ class DiscreteModel:
         return np.array(states)
 
 
+@dataclass(frozen=True)
+class StageModel:
+    """A time-varying linear model ``xi_{k+1} = a_d[k] xi_k + b_d[k] u_k + c_d[k]``, ``k = 0..N-1``
+    (:func:`linearize_along`'s; a circuit's :class:`~agents.smpc.circuit_stages.CircuitStages` holds
+    one too): ``a_d (N, 4, 4)``, ``b_d (N, 4, 2)``, ``c_d (N, 4)``, absolute ``s``."""
+
+    a_d: np.ndarray
+    b_d: np.ndarray
+    c_d: np.ndarray
+
+    def check(self, n: int) -> None:
+        """Raise ``ValueError`` unless the arrays are finite with horizon ``n``'s shapes."""
+        for name, shape in (("a_d", (n, 4, 4)), ("b_d", (n, 4, 2)), ("c_d", (n, 4))):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != shape or not np.all(np.isfinite(value)):
+                raise ValueError(f"StageModel.{name} must be finite with shape {shape}, got {value.shape}")
+
+    def shifted(self, s0: float) -> StageModel:
+        """The same model where ``s`` is measured from ``s0``: ``xi = xi_rel + s0 e_s``, so ``c``
+        gains ``s0 (A e_s - e_s)``."""
+        shift = self.a_d[:, :, 0].copy()
+        shift[:, 0] -= 1.0
+        return StageModel(a_d=self.a_d, b_d=self.b_d, c_d=self.c_d + s0 * shift)
+
+
 def linearize_discretize(xi0: np.ndarray, dt: float, l_f: float, l_r: float) -> DiscreteModel:
     """Exact zero-order-hold discretisation of the EV model linearised at ``(xi0, u=0)``."""
     xi0 = np.asarray(xi0, dtype=float)

@@ -36,7 +36,7 @@ import scipy.sparse as sp
 
 from agents.smpc.circuit_stages import CircuitStages
 from agents.smpc.exact_qp import dense_hessian
-from agents.smpc.prediction_model import DiscreteModel, linearize_discretize
+from agents.smpc.prediction_model import DiscreteModel, StageModel, linearize_discretize
 from agents.smpc.qp_settings import MAX_HORIZON, NU, NX, CostWeights, QPResult, QPTuning, VehicleLimits
 from agents.smpc.qp_solvers import SolverSteps
 from agents.smpc.sparsity import SparsityPattern
@@ -44,6 +44,9 @@ from agents.smpc.sparsity import SparsityPattern
 MIN_VIOLATION_PENALTY = 1e4
 """Linear slack cost [per m and step] of a ``min_violation`` solve: far above any multiplier the
 cost can produce, so the plan gives up everything else before a centimetre of clearance."""
+
+Dynamics = StageModel | CircuitStages | None
+"""A time-varying model of the solve (``None``: the model linearised at the current state)."""
 
 __all__ = ["MAX_HORIZON", "NU", "NX", "CostWeights", "OvertakeQP", "QPResult", "QPTuning", "VehicleLimits"]
 
@@ -221,15 +224,15 @@ class OvertakeQP(SolverSteps):
         self._at_col, self._at_grip = at(self._slot_col), at(self._slot_grip)
 
     def _constraint_values(
-        self, model: DiscreteModel, rows: np.ndarray, stages: CircuitStages | None = None
+        self, model: DiscreteModel, rows: np.ndarray, stages: CircuitStages | None, dynamics: Dynamics
     ) -> np.ndarray:
         vals = self._values
-        if stages is None:
+        if dynamics is None:
             vals[self._at_dyn_a] = np.tile((-model.a_d).ravel(), len(self._slot_dyn_a))
             vals[self._at_dyn_b] = np.tile((-model.b_d).ravel(), len(self._slot_dyn_b))
         else:  # _slot_dyn_a[k - 1] holds A of stage k (xi_0 is data, stage 0 has no A block)
-            vals[self._at_dyn_a] = (-stages.a_d[1:]).ravel()
-            vals[self._at_dyn_b] = (-stages.b_d).ravel()
+            vals[self._at_dyn_a] = (-dynamics.a_d[1:]).ravel()
+            vals[self._at_dyn_b] = (-dynamics.b_d).ravel()
         vals[self._at_col] = rows[:, :2].ravel()  # (q_y, q_x) of every row
         if self._slot_grip:  # rows k = 1..N-1, two each
             vals[self._at_grip] = 0.0 if stages is None else np.repeat(-stages.grip_slope[1:], 2)
@@ -244,18 +247,19 @@ class OvertakeQP(SolverSteps):
         stages: CircuitStages | None = None,
         min_violation: bool = False,
         soften: bool = False,
+        dynamics: Dynamics = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         n = self.tuning.horizon
         lo, hi = self._fixed_lo.copy(), self._fixed_hi.copy()
         dyn = slice(self._dyn_rows, self._dyn_rows + NX * n)
-        if stages is None:
+        if dynamics is None:
             c_first = model.xi0 + model.g_d
             c_rest = model.xi0 + model.g_d - model.a_d @ model.xi0
             lo[dyn] = np.tile(c_rest, n)
             lo[self._dyn_rows : self._dyn_rows + NX] = c_first
         else:
-            c = stages.c_d + 0.0  # (+ 0.0: the stage loop's sum, bit for bit, -0.0 included)
-            c[0] = stages.c_d[0] + stages.a_d[0] @ model.xi0
+            c = dynamics.c_d + 0.0  # (+ 0.0: the stage loop's sum, bit for bit, -0.0 included)
+            c[0] = dynamics.c_d[0] + dynamics.a_d[0] @ model.xi0
             lo[dyn] = c.ravel()
         hi[dyn] = lo[dyn]
         b = self._box_rows
@@ -314,7 +318,7 @@ class OvertakeQP(SolverSteps):
         model = linearize_discretize(xi0, self.limits.dt, self.limits.l_f, self.limits.l_r)
         rows = np.zeros((self.opponents * self.tuning.horizon, 3))
         a = self.a_matrix.copy()
-        a.data = self._constraint_values(model, rows)
+        a.data = self._constraint_values(model, rows, None, None)
         lo, hi = self._bounds(model, u_prev, rows)
         tuning = self.tuning
         self._solver = osqp.OSQP()
@@ -353,6 +357,7 @@ class OvertakeQP(SolverSteps):
         iteration_cap: int | None = None,
         soften: bool = False,
         probe: bool = False,
+        along: StageModel | None = None,
     ) -> QPResult:
         """Solve about the current state ``xi0`` given the last applied input and ``(K N, 3)`` rows.
 
@@ -371,7 +376,9 @@ class OvertakeQP(SolverSteps):
         solve, at the mode's own exact penalty (``QPTuning.tolerated_slack``). ``probe``: the caller
         expects it to fail, so DAQP may certify that before OSQP runs; other solves with hard rows
         against several opponents on the straight road are probed after ``QPTuning.probe_after``
-        OSQP iterations (``QPTuning.infeasibility_probe``).
+        OSQP iterations (``QPTuning.infeasibility_probe``). ``along``: on the straight road, the model
+        linearised along a trajectory (:class:`StageModel`) in place of the one at ``xi0``, all else the
+        straight road's (``QPTuning.relinearize_rollout``).
         """
         if self._solver is None:
             self.reset(xi0, u_prev)
@@ -390,12 +397,16 @@ class OvertakeQP(SolverSteps):
         xi_rel[0] = 0.0
         rows = rows.copy()
         rows[:, 2] += rows[:, 1] * s0
+        dynamics: Dynamics = None  # a time-varying model, in s - s0
+        if stages is not None and along is not None:
+            raise ValueError("along is the straight road's: a circuit's stages hold their own model")
         if stages is not None:
             stages.check(self.tuning.horizon)
-            # In the coordinates where s0 is 0: xi = xi_rel + s0 e_s, so c gains s0 (A e_s - e_s).
-            shift = stages.a_d[:, :, 0].copy()
-            shift[:, 0] -= 1.0
-            stages = dataclasses.replace(stages, c_d=stages.c_d + s0 * shift)
+            stages = dynamics = stages.shifted(s0)
+        elif along is not None:
+            along.check(self.tuning.horizon)
+            dynamics = along.shifted(s0)
+        if dynamics is not None:
             model = DiscreteModel(xi0=xi_rel, a_d=np.eye(NX), b_d=np.zeros((NX, NU)), g_d=np.zeros(NX))
         else:
             model = linearize_discretize(xi_rel, self.limits.dt, self.limits.l_f, self.limits.l_r)
@@ -406,10 +417,10 @@ class OvertakeQP(SolverSteps):
                 raise ValueError(
                     f"road_bounds must be (N,) = ({self.tuning.horizon},) and >= 0, got {road!r}"
                 )
-        lo, hi = self._bounds(model, u_prev, rows, road, stages, min_violation, soften)
+        lo, hi = self._bounds(model, u_prev, rows, road, stages, min_violation, soften, dynamics)
         q, a_values = (
             self._linear_cost(u_prev, stages, min_violation, speed_cap, soften),
-            self._constraint_values(model, rows, stages),
+            self._constraint_values(model, rows, stages, dynamics),
         )
         hard = not (self.soft_collision or min_violation or soften)
         several_hard = self.opponents > 1 and hard and stages is None

@@ -146,6 +146,11 @@ class QPTuning:
     """On a circuit, a solved plan that steers beyond the grip at its own speeds is re-solved once
     with its stages linearised along it (one more SQP step,
     :meth:`~agents.smpc.recovery.PlanRecovery._relinearized`); ``False``: never (until 0.12.1)."""
+    relinearize_rollout: bool = True
+    """Against several opponents on the straight road, a solved plan whose rollout with the car's own
+    model breaks a collision row by more than ``ROW_TOLERANCE`` where the plan meets it is re-solved
+    once with the model linearised along that rollout (one SQP step, :mod:`agents.smpc.rollout_check`);
+    if that fails, the step recovers as from a failed solve. ``False``: never (until 0.22.0)."""
     road_margin: float = 0.01
     """The QP keeps the EV's centre ``road_margin`` [m] inside the env's off-road limit: the
     solver's tolerance and the linearisation error would otherwise put it micrometres outside."""
@@ -197,6 +202,7 @@ class QPTuning:
         check_bool("exact_least_violation", self.exact_least_violation)
         check_bool("polish", self.polish)
         check_bool("relinearize", self.relinearize)
+        check_bool("relinearize_rollout", self.relinearize_rollout)
         check_bool("edge_heading", self.edge_heading)
         check_real("road_margin", self.road_margin, low=0.0, high=1.0)
         check_real("circuit_road_margin", self.circuit_road_margin, low=0.0, high=1.0)

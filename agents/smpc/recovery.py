@@ -45,7 +45,7 @@ from agents.smpc.gap_choice import OpponentGap, follow_instead
 from agents.smpc.least_violation import least_violation_plan, row_weights
 from agents.smpc.opponent_model import OpponentModel
 from agents.smpc.options import SMPCOptions
-from agents.smpc.prediction_model import linearize_discretize
+from agents.smpc.prediction_model import StageModel, linearize_discretize
 from agents.smpc.qp import OvertakeQP, QPResult
 from agents.spec import ControllerSpec
 
@@ -89,6 +89,8 @@ class PlanRecovery:
     _plan_age: int
     _last_fallback: str
     """What the previous control step applied (:data:`FALLBACKS`)."""
+    _along: StageModel | None
+    """This step's plan was re-solved along its rollout with this model (:mod:`agents.smpc.rollout_check`)."""
 
     @property
     def horizon(self) -> int:
@@ -393,7 +395,7 @@ class PlanRecovery:
         bounds = np.maximum(limit - np.maximum(excess, 0.0), 0.0)
         tightened = self.qp.solve(
             ev, self._u_prev, rows, road_bounds=bounds, speed_cap=self._speed_cap,
-            min_violation=min_violation, soften=soften,
+            min_violation=min_violation, soften=soften, along=self._along,
         )  # fmt: skip
         if tightened.solved:
             return tightened, tightened.status

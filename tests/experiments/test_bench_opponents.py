@@ -1,9 +1,10 @@
-"""``scripts/bench_opponents.py --prefill`` (``bench_agent.PrefilledGPSMPC``): every opponent's GP holds the
-budget's points from each reset."""
+"""``scripts/bench_opponents.py``: ``--prefill`` (``bench_agent.PrefilledGPSMPC``) puts the budget's points in
+every opponent's GP at each reset; ``--presets``, ``--opponents`` and ``--agent-options`` time what they name."""
 
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -16,7 +17,12 @@ SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
 def _bench_agent():  # type: ignore[no-untyped-def]
     """``scripts/bench_agent.py`` as a module (the scripts are no package)."""
-    spec = importlib.util.spec_from_file_location("bench_agent", SCRIPTS / "bench_agent.py")
+    return _script("bench_agent")
+
+
+def _script(name: str):  # type: ignore[no-untyped-def]
+    """``scripts/<name>.py`` as a module (the scripts are no package)."""
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -40,3 +46,32 @@ def test_prefill_puts_the_points_in_every_opponents_gp_at_each_reset():
         assert np.all(np.isfinite(action))
         obs, _, _, _, info = env.step(action)
     assert [m.gp_points() for m in agent.opponent_models] == [31, 31]
+
+
+def test_the_presets_counts_and_options_named_are_the_ones_timed(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(SCRIPTS))  # bench_opponents imports its sibling bench_agent
+    bench = _script("bench_opponents")
+    built = []
+    make = bench.agents.make
+    monkeypatch.setattr(
+        bench.agents, "make", lambda name, env, **options: built.append(options) or make(name, env, **options)
+    )
+    out = tmp_path / "times.json"
+    argv = [
+        "--agents",
+        "mpc",
+        "--presets",
+        "mixed_traffic",
+        "--opponents",
+        "2",
+        "--env-steps",
+        "5",
+        "--episodes",
+        "1",
+    ]
+    assert bench.main([*argv, "--agent-options", '{"relinearize_rollout": false}', "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["preset"], r["K"]) for r in rows] == [("mixed_traffic", 2)]
+    assert rows[0]["mpc"]["n"] > 0 and rows[0]["env_us"]["n"] == 5
+    assert rows[0]["mpc"]["phases"]["qp"]["n"] == rows[0]["mpc"]["n"]  # the agent's own split, every step
+    assert built == [{"relinearize_rollout": False}]

@@ -343,9 +343,10 @@ def test_a_plan_whose_road_check_fails_against_several_opponents_falls_back_not_
     # of a second at the left edge, the hard QP plans a slalom to 4.9 m and back at 47 m/s; its rollout
     # leaves the road, the tightened re-solve fails, and the kept plan drove off the road (0.12.1).
     # Since 0.12.7 the recovery drops back behind the first opponent before that slalom
-    # (QPTuning.drop_back); without it the slalom, and the road check's fallback, come as before.
+    # (QPTuning.drop_back); without it the slalom, and the road check's fallback, come as before
+    # (and since 0.23.0 without the re-solve along the rollout, whose plans leave the slalom out).
     env = get_family("mixed_traffic").make_env()
-    agent = agents.make("gp_smpc", env, drop_back=False)
+    agent = agents.make("gp_smpc", env, drop_back=False, relinearize_rollout=False)
     episode = run_episode(env, agent, seed=3481963884, keep_diagnostics=True)
     checks = [d.road_check for d in episode.diagnostics]
     failed = [i for i, c in enumerate(checks) if c.startswith("failed:")]

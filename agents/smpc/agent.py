@@ -24,7 +24,9 @@ Each control step (:meth:`SMPCAgent.act`):
    (:func:`~agents.smpc.follow_speed.follow_speed`);
 4. the QP (:mod:`agents.smpc.qp`) is updated about the current state and solved; a plan that
    comes near the road edge is rolled out with the EV's own nonlinear model and, if it would
-   leave the road in reality, re-solved with the road bound tightened by the excess;
+   leave the road in reality, re-solved with the road bound tightened by the excess; against
+   several opponents on the straight road a plan whose rollout breaks a collision row is first
+   re-solved with the model linearised along that rollout (:mod:`agents.smpc.rollout_check`);
 5. solved: apply ``u_0``. Not solved with several opponents or hard rows (``recover``): fall in behind the
    nearest opponent the EV can still brake behind, else the plan of least violation, else brake
    and hold the lane (:meth:`~agents.smpc.recovery.PlanRecovery._recover`). Still not solved

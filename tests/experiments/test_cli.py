@@ -146,6 +146,10 @@ def test_render_refuses_a_bad_out_or_steps_with_a_usage_error(where, steps, mess
     assert message in capsys.readouterr().err
 
 
+BENCH_ONE_K = ["bench_opponents.py", "--agents", "mpc", "--opponents", "1", "--env-steps", "5"]
+"""A quick ``bench_opponents.py`` run (one K, five env steps) that the option cases complete."""
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("argv", "message"),
@@ -164,34 +168,8 @@ def test_render_refuses_a_bad_out_or_steps_with_a_usage_error(where, steps, mess
         (["bench_opponents.py", "--max-opponents", "9"], "at most 4 opponents"),
         (["bench_opponents.py", "--prefill", "0"], "--prefill: must be >= 1"),
         (["bench_opponents.py", "--opponents", "2,5"], "--opponents: a race has at most 4 opponents"),
-        (
-            [
-                "bench_opponents.py",
-                "--agents",
-                "mpc",
-                "--opponents",
-                "1",
-                "--env-steps",
-                "5",
-                "--agent-options",
-                "[1]",
-            ],
-            "--agent-options must be a JSON object",
-        ),
-        (
-            [
-                "bench_opponents.py",
-                "--agents",
-                "mpc",
-                "--opponents",
-                "1",
-                "--env-steps",
-                "5",
-                "--agent-options",
-                '{"nope": 1}',
-            ],
-            "unknown option(s) ['nope']",
-        ),
+        ([*BENCH_ONE_K, "--agent-options", "[1]"], "--agent-options must be a JSON object"),
+        ([*BENCH_ONE_K, "--agent-options", '{"nope": 1}'], "unknown option(s) ['nope']"),
         (["unseen_opponents.py", "--option", "horizon=abc"], "the value is not JSON"),
         (["unseen_opponents.py", "--agents", "rule", "--episodes", "-1"], "--episodes: must be >= 1"),
     ],

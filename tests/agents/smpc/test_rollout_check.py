@@ -112,3 +112,31 @@ def test_one_opponent_or_a_circuit_never_resolves_along_the_rollout(family):
             break
     env.close()
     assert alongs and all(a is None for a in alongs) and agent.counters["relinearized"] == 0
+
+
+def test_the_road_checks_re_solve_keeps_the_model_along_the_rollout(monkeypatch):
+    # a step re-solved along its rollout whose plan then needs the road check's tightened re-solve:
+    # that re-solve keeps the model along the rollout (not the paper's model at the current state)
+    from agents.smpc import recovery
+    from agents.smpc.qp import QPResult
+
+    env = get_family("train").make_env()
+    agent = agents.make("mpc", env)
+    obs, info = env.reset(seed=3)
+    agent.reset(seed=3)
+    agent.act(obs, info)
+    ev = np.asarray(obs[:4], dtype=float)
+    inputs = np.zeros((N, 2))
+    near_edge = np.vstack([ev, rollout_ev(ev, inputs, agent.spec)])
+    near_edge[1:, 1] = agent.spec.d_max - 0.02  # within the road check's band of the QP's bound
+    plan = QPResult(solved=True, status="solved", inputs=inputs, states=near_edge)
+    beyond = near_edge[1:].copy()
+    beyond[:, 1] = agent.spec.d_max + 0.3  # the car's own model leaves the road
+    monkeypatch.setattr(recovery, "rollout_ev", lambda *_: beyond)
+    agent._along = model_along(ev, near_edge[1:], inputs, agent.spec)
+    seen = []
+    solve = agent.qp.solve
+    agent.qp.solve = lambda *args, **kwargs: seen.append(kwargs.get("along")) or solve(*args, **kwargs)
+    agent._kept_on_road(ev, np.zeros((3 * N, 3)), plan)
+    env.close()
+    assert seen == [agent._along]

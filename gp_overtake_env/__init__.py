@@ -26,7 +26,7 @@ __all__ = [
     "SCENARIOS",
     "UnknownScenarioError",
 ]
-__version__ = "0.23.0"
+__version__ = "0.24.0"
 
 MAX_EPISODE_STEPS = 150
 """Registered step limit: 150 steps of 0.2 s = 30 s."""

@@ -53,6 +53,7 @@ from agents.road import AgentRoad, agent_road
 from agents.smpc.circuit_stages import CircuitStages
 from agents.smpc.constraints import ConstraintGenerator
 from agents.smpc.diagnostics import SMPCDiagnostics
+from agents.smpc.edge_heading import stoppable_heading_bounds
 from agents.smpc.escape_cap import first_accel_cap
 from agents.smpc.estimation import SensorNoiseEstimator, TVKalmanFilter
 from agents.smpc.fallback import behind_within_reach, braking_progress, follow_rows, rollout_ev
@@ -179,6 +180,7 @@ class SMPCAgent(PlanRecovery, Agent):
             "fallback_tolerated": 0,
             "relinearized": 0,
             "relinearize_failed": 0,
+            "stoppable_resolved": 0,
         }
 
     # --- the control step ------------------------------------------------------------------
@@ -226,15 +228,12 @@ class SMPCAgent(PlanRecovery, Agent):
             )
         tv, prediction, var = tracked[0]
         self.qp.first_accel_cap = first_accel_cap(
-            ev,
-            float(self._u_prev[0]),
-            models,
-            estimates,
-            tracked,
-            self.spec,
-            self.options.constraints,
-            self.road.circuit,
-        )
+            ev, float(self._u_prev[0]), models, estimates, tracked, self.spec, self.options.constraints, self.road.circuit
+        )  # fmt: skip
+        stoppable = len(sets) > 1 and not self.road.circuit and self.options.qp.stoppable_heading
+        self.qp.heading_bounds = (
+            stoppable_heading_bounds(self.road, ev, ev_expected, self._u_prev, self.qp.limits.d_max) if stoppable else None
+        )  # fmt: skip
         t_cons = time.perf_counter()
 
         self._stages = (

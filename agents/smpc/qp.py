@@ -12,7 +12,8 @@ step ``q_y d_k + q_x s_k + q_t <= eps_k`` (a block per opponent). With hard rows
 ``soft_collision`` False or None) the slack is fixed at 0 (the paper's hard constraint); with soft
 rows it is an exact penalty (``rho_1`` larger than any multiplier the hard problem needs, so the
 soft QP returns the hard solution whenever that is feasible). ``first_accel_cap`` bounds ``a_0``;
-``lateral_reference`` (``(N,)``, or None) replaces the reference offset ``d_ref`` of ``xi_1..xi_N``.
+``lateral_reference`` (``(N,)``, or None) replaces the reference offset ``d_ref`` of ``xi_1..xi_N``;
+``heading_bounds`` (``(phi_lo, phi_hi)``, each ``(N,)``, or None) bounds the straight road's headings.
 
 OSQP is set up once (:meth:`OvertakeQP.reset`) and then only updated: the sparsity pattern
 is fixed, with every entry that can ever be non-zero stored explicitly (an entry that is 0
@@ -85,6 +86,7 @@ class OvertakeQP(SolverSteps):
         self.first_accel_cap = np.inf  # on a_0 in every solve (agents.smpc.escape)
         #: ``(N,)`` lateral reference of ``xi_1..xi_N`` in place of ``ev_d_ref`` (agents.smpc.pressure)
         self.lateral_reference: np.ndarray | None = None
+        self.heading_bounds: tuple[np.ndarray, np.ndarray] | None = None  # (agents.smpc.edge_heading)
 
     # --- indices ---------------------------------------------------------------------------
     def ix(self, k: int) -> int:
@@ -137,12 +139,10 @@ class OvertakeQP(SolverSteps):
             q[: self.n_x] = np.tile(self._q_state, n)
         if speed_cap is not None:  # the speed reference, capped (below the stages' own, if any)
             v_ref = np.full(n, self.limits.reference[2]) if stages is None else stages.v_ref
-            stages = (
-                None if stages is None else dataclasses.replace(stages, v_ref=np.minimum(v_ref, speed_cap))
-            )
             if stages is None:
-                w_v = float(self.weights.q[3])
-                q[3 : self.n_x : NX] = -2.0 * w_v * np.minimum(v_ref, speed_cap)
+                q[3 : self.n_x : NX] = -2.0 * float(self.weights.q[3]) * np.minimum(v_ref, speed_cap)
+            else:
+                stages = dataclasses.replace(stages, v_ref=np.minimum(v_ref, speed_cap))
         if stages is not None:  # per-stage references: the speed the corner allows, the steering it needs
             w_q, w_r = np.asarray(self.weights.q), np.asarray(self.weights.r)
             d_ref, phi_ref, _ = self.limits.reference
@@ -266,6 +266,8 @@ class OvertakeQP(SolverSteps):
         if road is not None:  # per-step road bounds |d_k| <= road[k-1]
             lo[b + 1 : b + self.n_x : NX], hi[b + 1 : b + self.n_x : NX] = -road, road
         hi[b + self.n_x] = min(hi[b + self.n_x], self.first_accel_cap)
+        if stages is None and self.heading_bounds is not None:
+            lo[b + 2 : b + self.n_x : NX], hi[b + 2 : b + self.n_x : NX] = self.heading_bounds
         if stages is not None:
             d_lo, d_hi = stages.d_lo, stages.d_hi
             if road is not None:  # a tightened re-solve: the road check's bounds as well
@@ -331,8 +333,7 @@ class OvertakeQP(SolverSteps):
         self._setup_point = (np.array(xi0, dtype=float), u_prev.copy())
         self.solve_count = 0
 
-    # OSQP's solver object cannot be pickled: a pickled QP is set up again at the same point
-    # when unpickled (same pattern, same matrices); only the warm start is lost.
+    # OSQP's solver cannot be pickled: unpickled, the QP is set up again at the same point (no warm start).
     def __getstate__(self) -> dict[str, object]:
         state = self.__dict__.copy()
         state["_solver"] = None

@@ -142,6 +142,10 @@ class QPTuning:
     the collisions in other episodes; one opponent on the nine circuit families, seeds 84-85 (360),
     every episode overtaken both ways; ``mpc`` and ``smpc_fixed`` ``circuit_train`` 70-72 (240 each)
     no outcome changed (README, circuits, "Headings the grip can take back")."""
+    stoppable_heading: bool = True
+    """Against several opponents on the straight road, every stage's heading is bounded to one whose
+    sideways motion the steering's rate can still stop before the road's edge
+    (:func:`agents.smpc.edge_heading.stoppable_heading_bounds`; False: unbounded, until 0.23.0)."""
     relinearize: bool = True
     """On a circuit, a solved plan that steers beyond the grip at its own speeds is re-solved once
     with its stages linearised along it (one more SQP step,
@@ -204,6 +208,7 @@ class QPTuning:
         check_bool("relinearize", self.relinearize)
         check_bool("relinearize_rollout", self.relinearize_rollout)
         check_bool("edge_heading", self.edge_heading)
+        check_bool("stoppable_heading", self.stoppable_heading)
         check_real("road_margin", self.road_margin, low=0.0, high=1.0)
         check_real("circuit_road_margin", self.circuit_road_margin, low=0.0, high=1.0)
 

@@ -3,9 +3,7 @@
 
 * :meth:`~PlanRecovery._relinearized` — on a circuit, a solved plan that steers beyond the grip at
   its own speeds (its stages were linearised along a much slower one) is re-solved once along itself;
-* :meth:`~PlanRecovery._kept_on_road` — a solved plan that the EV's own nonlinear model says
-  leaves the road is re-solved with the road bound tightened by the excess (if that fails against
-  several opponents on the straight road, the step takes the fallback chain);
+* the road check (:mod:`agents.smpc.road_check`, the base class :class:`~agents.smpc.road_check.RoadCheck`);
 * :meth:`~PlanRecovery._recover` — several opponents, or hard rows, and the QP
   failed: (if ``QPTuning.tolerated_slack`` allows) the chosen rows' soft plan when it needs only a
   little slack, else follow the nearest opponent the EV can still brake behind, else the plan of
@@ -24,13 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.road import AgentRoad
-from agents.smpc.circuit_stages import CircuitStages, circuit_stages, tightened_for
+from agents.smpc.circuit_stages import CircuitStages, circuit_stages
 from agents.smpc.constraints import FOLLOW, ConstraintSet
 from agents.smpc.fallback import (
     BRAKING_MARGIN,
-    ROAD_CHECK_BAND,
-    ROAD_TOLERANCE,
     behind_front_within_reach,
     behind_within_reach,
     brake_and_hold_lane,
@@ -43,11 +38,9 @@ from agents.smpc.fallback import (
 from agents.smpc.follow_speed import APPROACH_BRAKING_SHARE, follow_speed
 from agents.smpc.gap_choice import OpponentGap, follow_instead
 from agents.smpc.least_violation import least_violation_plan, row_weights
-from agents.smpc.opponent_model import OpponentModel
-from agents.smpc.options import SMPCOptions
-from agents.smpc.prediction_model import StageModel, linearize_discretize
-from agents.smpc.qp import OvertakeQP, QPResult
-from agents.spec import ControllerSpec
+from agents.smpc.prediction_model import linearize_discretize
+from agents.smpc.qp import QPResult
+from agents.smpc.road_check import RoadCheck
 
 FALLBACKS = ("none", "shifted_plan", "safe", "follow", "brake", "least_violation", "tolerated")
 """What a control step applied: the plan (``none``) or how it recovered (module doc)."""
@@ -68,19 +61,10 @@ GRIP_TOLERANCE = 1e-3
 (:meth:`PlanRecovery._relinearized`): the solver's tolerance is not a broken linearisation."""
 
 
-class PlanRecovery:
+class PlanRecovery(RoadCheck):
     """The failure handling of :class:`~agents.smpc.agent.SMPCAgent` (module doc); it uses the
-    agent's state declared here."""
+    agent's state declared here and in :class:`~agents.smpc.road_check.RoadCheck`."""
 
-    options: SMPCOptions
-    spec: ControllerSpec
-    road: AgentRoad
-    qp: OvertakeQP
-    opponent_models: list[OpponentModel]
-    counters: dict[str, int]
-    _u_prev: np.ndarray
-    _stages: CircuitStages | None
-    _speed_cap: np.ndarray | None
     _pressing: bool
     """This step follows one opponent on a circuit with pressure (:mod:`agents.smpc.pressure`)."""
     _mattering: list[tuple[int, OpponentGap]]
@@ -89,8 +73,6 @@ class PlanRecovery:
     _plan_age: int
     _last_fallback: str
     """What the previous control step applied (:data:`FALLBACKS`)."""
-    _along: StageModel | None
-    """This step's plan was re-solved along its rollout with this model (:mod:`agents.smpc.rollout_check`)."""
 
     @property
     def horizon(self) -> int:
@@ -343,66 +325,6 @@ class PlanRecovery:
         self._stages = along
         return again
 
-    def _kept_on_road(
-        self,
-        ev: np.ndarray,
-        rows: np.ndarray,
-        result: QPResult,
-        min_violation: bool = False,
-        soften: bool = False,
-    ) -> tuple[QPResult, str]:
-        """The solved plan, re-solved once if the EV's own model says it leaves the road.
-
-        The QP plans with the model linearised at the current state; a plan that swerves at the
-        road bound (heading and speed changing together) can leave the road by centimetres in
-        reality, and the next steps then start from a state with no way back. Plans that come
-        within ``ROAD_CHECK_BAND`` of the bound are rolled out with the nonlinear model; where the
-        rollout passes the bound, the bound is tightened by that excess and the QP re-solved.
-        If the re-solve fails the plan is kept (its first input is still the best there is) and
-        the status says so (``kept: …``) — except on the straight road against several opponents,
-        where the failed result is returned (``failed: …``) and the caller takes the fallback chain:
-        there such a plan was a slalom between two opponents at the limit of the paper's steering,
-        and keeping it drove off the road (``mixed_traffic`` 3481963884 of seed 20; over traffic
-        seeds 0, 2, 18, 19, 20 it also turned an `smpc_fixed` collision into an overtake and changed no
-        other outcome). No plan far from the edge pays for any of it. A least-violation plan
-        (``min_violation``) is re-solved as one: with hard rows the problem it relaxed is still
-        infeasible (measured: the re-solve failed at every step and the kept plans left the road,
-        ``circuit_shanghai`` 3975520962); a tolerated one (``soften``) as a soft one.
-        """
-        if self._stages is not None:
-            rolled = rollout_ev(ev, result.inputs, self.spec)
-            tightened_stages = tightened_for(self._stages, rolled)
-            if tightened_stages is None:
-                return result, ""
-            tightened = self.qp.solve(
-                ev,
-                self._u_prev,
-                rows,
-                stages=tightened_stages,
-                speed_cap=self._speed_cap,
-                min_violation=min_violation,
-                soften=soften,
-            )
-            return (
-                (tightened, tightened.status) if tightened.solved else (result, f"kept: {tightened.status}")
-            )
-        limit = self.spec.d_max - self.options.qp.edge_margin(self.road.circuit)  # the QP's own bound
-        if float(np.max(np.abs(result.states[1:, 1]))) < limit - ROAD_CHECK_BAND:
-            return result, ""
-        excess = np.abs(rollout_ev(ev, result.inputs, self.spec)[:, 1]) - limit
-        if float(np.max(excess)) <= ROAD_TOLERANCE:
-            return result, ""
-        bounds = np.maximum(limit - np.maximum(excess, 0.0), 0.0)
-        tightened = self.qp.solve(
-            ev, self._u_prev, rows, road_bounds=bounds, speed_cap=self._speed_cap,
-            min_violation=min_violation, soften=soften, along=self._along,
-        )  # fmt: skip
-        if tightened.solved:
-            return tightened, tightened.status
-        if len(self.opponent_models) > 1:  # the fallback chain, not a plan known to leave the road
-            return tightened, f"failed: {tightened.status}"
-        return result, f"kept: {tightened.status}"
-
     # --- when the QP fails ---------------------------------------------------------------------
     def _fallback(self, ev: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, str, str]:
         """``(action, fallback, recovery_status)`` after a failed solve.
@@ -442,9 +364,3 @@ class PlanRecovery:
         """EV states ``(N, 4)`` repeated for every opponent's block of collision rows."""
         count = len(self.opponent_models)
         return states if count == 1 else np.tile(states, (count, 1))
-
-    def _stays_on_road(self, states: np.ndarray) -> bool:
-        """Do the EV states ``(k, 4)`` keep its centre within the road (the env's off-road limit)?"""
-        if not self.road.circuit:
-            return bool(np.all(np.abs(states[:, 1]) <= self.spec.d_max))
-        return bool(np.all(self.road.excess(states) <= 0.0))

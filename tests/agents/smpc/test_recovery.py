@@ -53,10 +53,11 @@ def test_a_pass_that_cannot_work_from_inside_the_rectangle_becomes_a_follow():
     # As 0.18.0 drove it without the way back: since 0.19.0 the plan of least violation keeps clear
     # of the nearest car first (nearest_rows_weight), which passes this episode too; and OSQP alone
     # (0.22.0's infeasibility probe and exact plans of least violation, with which this counterfactual
-    # passes too: its plans of least violation were OSQP's warm-start-dependent ones).
+    # passes too: its plans of least violation were OSQP's warm-start-dependent ones), and with no
+    # stoppable-heading bounds (0.24.0's, with which it passes too).
     unguarded = {
         "follow_way_back": False, "nearest_rows_weight": 1.0,
-        "infeasibility_probe": False, "exact_least_violation": False,
+        "infeasibility_probe": False, "exact_least_violation": False, "stoppable_heading": False,
     }  # fmt: skip
     off = run_episode(env, agents.make("gp_smpc", env, **unguarded), seed=2872214356)
     assert off.outcome == "collision"

@@ -91,7 +91,11 @@ def test_the_slalom_that_hit_the_first_blocker_now_passes(episode_outcome):
     # train 2572234930 (benchmark seed 101), GP-SMPC, three blockers: at step 27 a plan passing the
     # first blocker on the left met its row 0.4 s ahead with nothing to spare; the car's own model put
     # it 0.23 m short, the next problem was infeasible with the heading committed, contact at step 29.
-    assert episode_outcome("train", 2572234930, relinearize_rollout=False) == "collision"
+    # (0.24.0's stoppable headings alone pass it too: pinned off for the counterfactual)
+    assert (
+        episode_outcome("train", 2572234930, relinearize_rollout=False, stoppable_heading=False)
+        == "collision"
+    )
     assert episode_outcome("train", 2572234930) == "overtaken"
 
 
@@ -117,7 +121,7 @@ def test_one_opponent_or_a_circuit_never_resolves_along_the_rollout(family):
 def test_the_road_checks_re_solve_keeps_the_model_along_the_rollout(monkeypatch):
     # a step re-solved along its rollout whose plan then needs the road check's tightened re-solve:
     # that re-solve keeps the model along the rollout (not the paper's model at the current state)
-    from agents.smpc import recovery
+    from agents.smpc import road_check
     from agents.smpc.qp import QPResult
 
     env = get_family("train").make_env()
@@ -132,7 +136,7 @@ def test_the_road_checks_re_solve_keeps_the_model_along_the_rollout(monkeypatch)
     plan = QPResult(solved=True, status="solved", inputs=inputs, states=near_edge)
     beyond = near_edge[1:].copy()
     beyond[:, 1] = agent.spec.d_max + 0.3  # the car's own model leaves the road
-    monkeypatch.setattr(recovery, "rollout_ev", lambda *_: beyond)
+    monkeypatch.setattr(road_check, "rollout_ev", lambda *_: beyond)
     agent._along = model_along(ev, near_edge[1:], inputs, agent.spec)
     seen = []
     solve = agent.qp.solve

@@ -68,12 +68,13 @@ def test_a_heading_is_bounded_where_its_sideways_motion_would_not_stop_before_th
 
 
 def test_a_bound_is_eased_to_the_heading_the_car_can_still_reach():
-    # at the edge, heading 0.2 rad into it: the bound gives way to the hardest turn away from now,
+    # at the edge, heading 0.45 rad into it: the bound gives way to the hardest turn away from now,
     # so the heading bound alone never makes the QP infeasible
     road, d_max = AgentRoad(SPEC), 4.99
-    plan = _plan(4.9, 0.2, 50.0)
+    plan = _plan(4.9, 0.45, 50.0)
     _, hi = stoppable_heading_bounds(road, plan[0], plan, np.zeros(2), d_max)
-    heading, delta = 0.2, 0.0
+    assert hi[0] > 0.15  # eased: 9 cm from the edge only 0.06 rad would stop in time
+    heading, delta = 0.45, 0.0
     for k in range(N):
         delta = max(delta - 0.1, -0.2)
         heading += SPEC.dt * 50.0 / SPEC.l_r * math.sin(math.atan(0.5 * math.tan(delta)))

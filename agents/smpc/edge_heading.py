@@ -41,6 +41,7 @@ import math
 import numpy as np
 
 from agents.road import AgentRoad
+from agents.spec import ControllerSpec
 
 SPARE_FLOOR = 0.1
 """The lateral grip counted as spare is at least this share of ``ev_a_lat_max`` (a curve taken at
@@ -145,6 +146,19 @@ def lateral_stop(
     return np.where(moving, np.inf, travel)
 
 
+def stopping_at_once(spec: ControllerSpec) -> float:
+    """[rad] The largest tabulated heading from which the car moves no further sideways at any speed
+    (below the first step's ``|alpha|``): a heading within it never breaks a stoppable bound."""
+    return _zero_stop_heading(
+        spec.dt, spec.ev_du_max[1], min(abs(spec.ev_u_min[1]), spec.ev_u_max[1]), spec.l_f, spec.l_r
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _zero_stop_heading(dt: float, du: float, lock: float, l_f: float, l_r: float) -> float:
+    return float(STOP_HEADINGS[(_stop_table(dt, du, lock, l_f, l_r) == 0.0).all(axis=0)].max())
+
+
 @functools.lru_cache(maxsize=8)
 def _stop_table(dt: float, du: float, lock: float, l_f: float, l_r: float) -> np.ndarray:
     """:func:`lateral_stop` at the speeds ``0, STOP_SPEED_STEP, ...`` and :data:`STOP_HEADINGS`."""
@@ -182,6 +196,8 @@ def stoppable_heading_bounds(
         )
     bound = STOP_HEADINGS[last] + np.clip(share, 0.0, 1.0) * (STOP_HEADINGS[nxt] - STOP_HEADINGS[last])
     bound = np.where(fits[:, -1], np.inf, bound)
+    if np.isinf(bound).all():  # far from both edges (most steps): easing an infinite bound keeps it
+        return -bound[n:], bound[:n]
     steering = road.grip_steering_along(expected[:n, 3])
     lowest, highest = _reachable_headings(road, ev, expected, u_prev, np.zeros(n), steering)
     return np.minimum(-bound[n:], highest - REACH_MARGIN), np.maximum(bound[:n], lowest + REACH_MARGIN)

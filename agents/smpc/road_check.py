@@ -15,7 +15,7 @@ import numpy as np
 
 from agents.road import AgentRoad
 from agents.smpc.circuit_stages import CircuitStages, tightened_for
-from agents.smpc.edge_heading import stoppable_heading_bounds
+from agents.smpc.edge_heading import stoppable_heading_bounds, stopping_at_once
 from agents.smpc.fallback import ROAD_CHECK_BAND, ROAD_TOLERANCE, rollout_ev
 from agents.smpc.opponent_model import OpponentModel
 from agents.smpc.options import SMPCOptions
@@ -122,8 +122,10 @@ class RoadCheck:
         if self.qp.heading_bounds is None:
             return None
         rolled = np.vstack([ev, rollout_ev(ev, result.inputs, self.spec)])
-        lo, hi = stoppable_heading_bounds(self.road, ev, rolled, self._u_prev, limit)
         phi = rolled[1:, 2]
+        if float(np.max(np.abs(phi))) <= stopping_at_once(self.spec) + HEADING_TOLERANCE:
+            return None  # (exact: every bound lies beyond these headings; the common case)
+        lo, hi = stoppable_heading_bounds(self.road, ev, rolled, self._u_prev, limit)
         if float(np.max(np.maximum(phi - hi, lo - phi))) <= HEADING_TOLERANCE:
             return None
         step_lo, step_hi = self.qp.heading_bounds

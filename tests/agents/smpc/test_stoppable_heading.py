@@ -10,7 +10,7 @@ import pytest
 
 import agents
 from agents.road import AgentRoad
-from agents.smpc.edge_heading import MAX_ALLOWANCE, lateral_stop, stoppable_heading_bounds
+from agents.smpc.edge_heading import MAX_ALLOWANCE, lateral_stop, stoppable_heading_bounds, stopping_at_once
 from agents.smpc.qp import QPTuning
 from agents.spec import ControllerSpec
 from experiments.benchmark.families import get_family
@@ -79,6 +79,19 @@ def test_a_bound_is_eased_to_the_heading_the_car_can_still_reach():
         delta = max(delta - 0.1, -0.2)
         heading += SPEC.dt * 50.0 / SPEC.l_r * math.sin(math.atan(0.5 * math.tan(delta)))
         assert hi[k] >= heading + 0.01 - 1e-9
+
+
+def test_no_bound_is_tighter_than_the_heading_that_stops_at_once():
+    # the road check skips its bounds for a rollout within stopping_at_once (+ the tolerance):
+    # exact only if no bound ever lies inside it, at any offset and speed
+    road, d_max = AgentRoad(SPEC), 4.99
+    assert stopping_at_once(SPEC) == pytest.approx(0.05)
+    for d in np.linspace(-d_max, d_max, 21):
+        for v in (0.0, 5.0, 20.0, 47.3, 60.0, 90.0):
+            lo, hi = stoppable_heading_bounds(
+                road, np.array([0.0, d, 0.0, v]), _plan(d, 0.0, v), np.zeros(2), d_max
+            )
+            assert np.all(hi >= stopping_at_once(SPEC)) and np.all(lo <= -stopping_at_once(SPEC))
 
 
 def test_the_option_is_checked():

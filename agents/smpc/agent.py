@@ -227,13 +227,16 @@ class SMPCAgent(PlanRecovery, Agent):
                 rows, braking_progress(ev, self._u_prev, self.spec, n), self._holding(ev, tracked)
             )
         tv, prediction, var = tracked[0]
+        u_prev, circuit = self._u_prev, self.road.circuit
         self.qp.first_accel_cap = first_accel_cap(
-            ev, float(self._u_prev[0]), models, estimates, tracked, self.spec, self.options.constraints, self.road.circuit
-        )  # fmt: skip
-        stoppable = len(sets) > 1 and not self.road.circuit and self.options.qp.stoppable_heading
+            ev, float(u_prev[0]), models, estimates, tracked, self.spec, self.options.constraints, circuit
+        )
+        stoppable = len(sets) > 1 and not circuit and self.options.qp.stoppable_heading
         self.qp.heading_bounds = (
-            stoppable_heading_bounds(self.road, ev, ev_expected, self._u_prev, self.qp.limits.d_max) if stoppable else None
-        )  # fmt: skip
+            stoppable_heading_bounds(self.road, ev, ev_expected, u_prev, self.qp.limits.d_max)
+            if stoppable
+            else None
+        )
         t_cons = time.perf_counter()
 
         self._stages = (

@@ -149,9 +149,12 @@ def lateral_stop(
 def stopping_at_once(spec: ControllerSpec) -> float:
     """[rad] The largest tabulated heading from which the car moves no further sideways at any speed
     (below the first step's ``|alpha|``): a heading within it never breaks a stoppable bound."""
-    return _zero_stop_heading(
-        spec.dt, spec.ev_du_max[1], min(abs(spec.ev_u_min[1]), spec.ev_u_max[1]), spec.l_f, spec.l_r
-    )
+    return _zero_stop_heading(*_stop_parameters(spec))
+
+
+def _stop_parameters(spec: ControllerSpec) -> tuple[float, float, float, float, float]:
+    """``(dt, du, lock, l_f, l_r)`` of :func:`lateral_stop` for the spec's car (the tables' cache key)."""
+    return spec.dt, spec.ev_du_max[1], min(abs(spec.ev_u_min[1]), spec.ev_u_max[1]), spec.l_f, spec.l_r
 
 
 @functools.lru_cache(maxsize=8)
@@ -178,9 +181,7 @@ def stoppable_heading_bounds(
     are tabulated by speed and taken at the next tabulated speed up (the stop grows with speed)."""
     spec = road.spec
     n = len(expected) - 1
-    table = _stop_table(
-        spec.dt, spec.ev_du_max[1], min(abs(spec.ev_u_min[1]), spec.ev_u_max[1]), spec.l_f, spec.l_r
-    )
+    table = _stop_table(*_stop_parameters(spec))
     speed_row = np.ceil(np.maximum(expected[1:, 3], 0.0) / STOP_SPEED_STEP).astype(int)
     stop = np.tile(table[np.minimum(speed_row, len(table) - 1)], (2, 1))  # (2N, headings): left, right
     d = expected[1:, 1]

@@ -92,10 +92,16 @@ class RoadCheck:
                 (tightened, tightened.status) if tightened.solved else (result, f"kept: {tightened.status}")
             )
         limit = self.spec.d_max - self.options.qp.edge_margin(self.road.circuit)  # the QP's own bound
-        headings = self._stoppable_headings(ev, result, limit)
+        # the rollout: always where the headings are bounded, else only for a plan near the edge
+        rollout: np.ndarray | None = None
+        if self.qp.heading_bounds is not None:
+            rollout = rollout_ev(ev, result.inputs, self.spec)
+        headings = None if rollout is None else self._stoppable_headings(ev, rollout, limit)
         if headings is None and float(np.max(np.abs(result.states[1:, 1]))) < limit - ROAD_CHECK_BAND:
             return result, ""
-        excess = np.abs(rollout_ev(ev, result.inputs, self.spec)[:, 1]) - limit
+        if rollout is None:
+            rollout = rollout_ev(ev, result.inputs, self.spec)
+        excess = np.abs(rollout[:, 1]) - limit
         leaves = float(np.max(excess)) > ROAD_TOLERANCE
         if headings is None and not leaves:
             return result, ""
@@ -114,18 +120,16 @@ class RoadCheck:
         return result, f"kept: {tightened.status}"
 
     def _stoppable_headings(
-        self, ev: np.ndarray, result: QPResult, limit: float
+        self, ev: np.ndarray, rolled: np.ndarray, limit: float
     ) -> tuple[np.ndarray, np.ndarray] | None:
-        """The step's heading bounds tightened to the plan's rollout, if that breaks its own
-        (:func:`~agents.smpc.edge_heading.stoppable_heading_bounds` at the rollout's offsets) by more
-        than ``HEADING_TOLERANCE``; ``None`` if it does not or the step's headings are unbounded."""
-        if self.qp.heading_bounds is None:
-            return None
-        rolled = np.vstack([ev, rollout_ev(ev, result.inputs, self.spec)])
-        phi = rolled[1:, 2]
+        """The step's heading bounds (set) tightened to the plan's rollout ``rolled (N, 4)``, if that
+        breaks its own (:func:`~agents.smpc.edge_heading.stoppable_heading_bounds` at the rollout's
+        offsets) by more than ``HEADING_TOLERANCE``; ``None`` if it does not."""
+        assert self.qp.heading_bounds is not None
+        phi = rolled[:, 2]
         if float(np.max(np.abs(phi))) <= stopping_at_once(self.spec) + HEADING_TOLERANCE:
             return None  # (exact: every bound lies beyond these headings; the common case)
-        lo, hi = stoppable_heading_bounds(self.road, ev, rolled, self._u_prev, limit)
+        lo, hi = stoppable_heading_bounds(self.road, ev, np.vstack([ev, rolled]), self._u_prev, limit)
         if float(np.max(np.maximum(phi - hi, lo - phi))) <= HEADING_TOLERANCE:
             return None
         step_lo, step_hi = self.qp.heading_bounds
